@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Union
 
 __all__ = [
+    "BatterySample",
     "AccelSample",
     "GyroSample",
     "MagSample",
@@ -77,6 +78,15 @@ class AttitudeSample:
 
 
 SensorSample = Union[AccelSample, GyroSample, MagSample, BaroSample, GnssSample, AttitudeSample]
+
+
+@dataclass(frozen=True, slots=True)
+class BatterySample:
+    """The vehicle battery, as the ESC gateway measures it."""
+
+    t_s: float
+    voltage_v: float
+    current_a: float  # NaN where the hardware has no current sensor
 
 
 @dataclass(frozen=True, slots=True)

@@ -38,7 +38,7 @@ def weights_for(mode: str, controller: str, design: str):
 
 def design_controller(mode: str, controller: str, vehicle: VehicleParameters | None = None,
                       design: str = "tuned", sample_time_s: float = SAMPLE_TIME_S,
-                      use_cache: bool = True) -> ControllerDesign:
+                      use_cache: bool = True, weights=None) -> ControllerDesign:
     """Design (or fetch from the cache) one controller.
 
     Parameters
@@ -53,6 +53,9 @@ def design_controller(mode: str, controller: str, vehicle: VehicleParameters | N
         The control period the design is discretized for [s].
     use_cache : bool
         Read and write the on-disk cache.
+    weights : LqiWeights, HinfWeights or TwoDofHinfWeights, optional
+        Weights that replace the named design's (a vehicle's parameters); the
+        formulation is still the one ``design`` names.
 
     Returns
     -------
@@ -62,7 +65,10 @@ def design_controller(mode: str, controller: str, vehicle: VehicleParameters | N
     """
     started = time.perf_counter()
     vehicle = vehicle or VehicleParameters()
-    weights = weights_for(mode, controller, design)
+    named = weights_for(mode, controller, design)
+    if weights is not None and type(weights) is not type(named):
+        raise ParameterError("weights", type(weights).__name__, f"{type(named).__name__} for the {design} design")
+    weights = weights if weights is not None else named
     key = design_key(mode=mode, controller=controller, vehicle=vehicle, weights=weights,
                      sample_time_s=sample_time_s)
 

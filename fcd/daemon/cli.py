@@ -1,0 +1,129 @@
+"""``fcd run``: the flight controller daemon.
+
+Exit status: 0 after a clean stop, 1 when the control loop failed, 2 for a bad
+config or command line (one line on stderr naming the key).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import os
+import sys
+from pathlib import Path
+
+__all__ = ["add_parser", "run"]
+
+log = logging.getLogger("fcd")
+
+_SYSLOG_PRIORITY = {logging.DEBUG: 7, logging.INFO: 6, logging.WARNING: 4, logging.ERROR: 3, logging.CRITICAL: 2}
+
+
+class _JournalFormatter(logging.Formatter):
+    """journald reads a leading <N> on stderr as the syslog priority (SyslogLevelPrefix=)."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        return f"<{_SYSLOG_PRIORITY.get(record.levelno, 6)}>{record.name}: {record.getMessage()}"
+
+
+def _setup_logging(level: str) -> None:
+    handler = logging.StreamHandler(sys.stderr)
+    if os.environ.get("JOURNAL_STREAM"):
+        handler.setFormatter(_JournalFormatter())
+    else:
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(level.upper())
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("run", help="run the flight controller daemon",
+                       description="Run the flight controller: the control loop, the flight modes, the links.")
+    p.add_argument("--config", metavar="FILE", help="TOML config (defaults for every key)")
+    p.add_argument("--sitl", action="store_true", help="fly the built-in simulated vehicle")
+    pace = p.add_mutually_exclusive_group()
+    pace.add_argument("--speedup", type=float, default=1.0, metavar="X",
+                      help="simulated time X times faster than real time (SITL)")
+    pace.add_argument("--lockstep", action="store_true", help="simulate as fast as possible (SITL)")
+    p.add_argument("--print-config", action="store_true", help="print the effective config and exit")
+    p.set_defaults(handler=run)
+
+
+def _fail(message: str) -> int:
+    print(f"fcd run: {message}", file=sys.stderr)
+    return 2
+
+
+def run(args: argparse.Namespace) -> int:
+    from fcd.daemon.config import ConfigError, format_config, load_config
+
+    try:
+        config = load_config(args.config, sitl=args.sitl)
+    except ConfigError as error:
+        return _fail(str(error))
+    if args.print_config:
+        print(format_config(config), end="")
+        return 0
+    if not (args.speedup > 0 and args.speedup <= 1000):
+        return _fail("--speedup must be in 0..1000")
+    if (args.speedup != 1.0 or args.lockstep) and not args.sitl:
+        return _fail("--speedup and --lockstep need --sitl: real hardware runs in real time")
+    if not args.sitl:
+        return _fail("no hardware drivers are available in this build yet: run with --sitl")
+    _setup_logging(config["logs"]["level"])
+    return asyncio.run(_serve(config, args))
+
+
+async def _serve(config: dict, args: argparse.Namespace) -> int:
+    from fcd.daemon.core import FlightCore
+    from fcd.daemon.parameters import ParameterService
+    from fcd.daemon.runtime import Daemon, Pacing
+    from fcd.geodesy.projection import HomeLocation
+    from fcd.mavlink.endpoint import VehicleEndpoint
+    from fcd.mavlink.tlog import FlightLog
+    from fcd.params.registry import ParameterSet
+    from fcd.params.store import load_parameters
+    from sitl.vehicle import make_sitl_vehicle
+
+    params = ParameterSet()
+    store = Path(config["params"]["path"])
+    report = load_parameters(store, params)
+    for problem in report.problems:
+        log.warning("%s", problem)
+    params.set("FRAME", 1 if config["vehicle"]["frame"] == "+" else 0)
+    home = HomeLocation(**config["home"])
+    core = FlightCore(params, home)
+    hardware = make_sitl_vehicle(core.vehicle, core.period_s, noise=config["sitl"]["noise"],
+                                 seed=config["sitl"]["seed"], home=home)
+    flight_log = FlightLog(config["logs"]["directory"], config["logs"]["max_files"], config["logs"]["max_bytes"],
+                           config["links"]["sysid"])
+    endpoint: VehicleEndpoint | None = None
+
+    def on_output(item) -> None:
+        if isinstance(item, tuple):  # an event
+            flight_log.statustext(int(item[1]), item[2])
+            if endpoint is not None:
+                endpoint.on_event(item)
+            return
+        if item.armed and not flight_log.open:
+            log.info("flight log %s", flight_log.start())
+        elif not item.armed and flight_log.open:
+            flight_log.close()
+        flight_log.record(item)
+
+    daemon = Daemon(core, hardware, Pacing(args.speedup, args.lockstep), on_output)
+    daemon.parameters = ParameterService(daemon, store)
+    endpoint = VehicleEndpoint(daemon, config["links"]["mavlink"], config["links"]["sysid"])
+    log.info("fcd running: SITL, %s, links %s", "lockstep" if args.lockstep else f"{args.speedup:g}x real time",
+             ", ".join(config["links"]["mavlink"]) or "none")
+    try:
+        status = await daemon.run([lambda d: endpoint.run()])
+    finally:
+        flight_log.close()
+        daemon.parameters.close()
+    out = daemon.latest
+    log.info("exit (%s): %s, mode %s, motors stopped", daemon.exit_reason or "stopped",
+             "armed" if out and out.armed else "disarmed", out.mode if out else "-")
+    return status

@@ -1,0 +1,169 @@
+"""The daemon's configuration file (TOML, read with the standard library's tomllib).
+
+Every key has a default, so no file is needed; ``fcd run --print-config`` prints
+the effective configuration.  An unknown key, a wrong type or an impossible value
+raises :class:`ConfigError` naming the key, and ``fcd run`` exits with status 2
+and that one line.
+
+Sections and keys (defaults in :data:`DEFAULTS`):
+
+``[links]`` ``mavlink``: MAVLink link strings (``udpout:HOST:PORT``, ``udpin:HOST:PORT``,
+``tcpin:HOST:PORT``, ``serial:DEVICE:BAUD``); ``sysid`` (1..255).
+``[gateway]`` ``port`` (serial device of the ESC gateway), ``baud``.
+``[sensors]`` ``source``: ``sitl`` (the built-in plant) or a hardware source.
+``[sitl]`` ``noise`` (a profile of :mod:`sitl.noise`), ``seed``.
+``[logs]`` ``directory``, ``level``, ``max_files`` (flight logs kept), ``max_bytes`` (per log).
+``[params]`` ``path``: the parameter store.
+``[home]`` ``lat_deg``, ``lon_deg``, ``alt_amsl_m``: origin of the local frame (and SITL's start).
+``[vehicle]`` ``frame``: ``X`` or ``+`` (sets ``FRAME`` at start).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import tomllib
+from pathlib import Path
+
+from fcd.geodesy.projection import THESIS_HOME
+
+__all__ = ["ConfigError", "DEFAULTS", "load_config", "format_config", "SITL_LINKS", "BAUD_RATES"]
+
+BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400, 250000, 460800, 500000, 921600, 1000000, 2000000)
+#: The links ``--sitl`` uses when the config names none: as the common simulators do.
+SITL_LINKS = ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540", "tcpin:127.0.0.1:5760"]
+SENSOR_SOURCES = ("sitl",)
+LOG_LEVELS = ("debug", "info", "warning", "error")
+
+
+def _state_dir() -> str:
+    # systemd's StateDirectory= sets STATE_DIRECTORY; otherwise the XDG state home.
+    base = os.environ.get("STATE_DIRECTORY") or os.path.join(
+        os.environ.get("XDG_STATE_HOME") or os.path.expanduser("~/.local/state"), "fcd")
+    return base
+
+
+DEFAULTS: dict[str, dict] = {
+    "links": {"mavlink": [], "sysid": 1},
+    "gateway": {"port": "/dev/ttyACM0", "baud": 115200},
+    "sensors": {"source": "sitl"},
+    "sitl": {"noise": "ideal", "seed": 0},
+    "logs": {"directory": os.path.join(_state_dir(), "logs"), "level": "info", "max_files": 20,
+             "max_bytes": 64_000_000},
+    "params": {"path": os.path.join(_state_dir(), "params.json")},
+    "home": {"lat_deg": THESIS_HOME.lat_deg, "lon_deg": THESIS_HOME.lon_deg, "alt_amsl_m": THESIS_HOME.alt_amsl_m},
+    "vehicle": {"frame": "X"},
+}
+
+
+class ConfigError(ValueError):
+    """A bad configuration: ``key`` (``section.name``) and what is wrong."""
+
+    def __init__(self, key: str, problem: str) -> None:
+        super().__init__(f"config: {key}: {problem}")
+        self.key = key
+
+
+def _check_link(key: str, link: str) -> None:
+    kind, _, rest = link.partition(":")
+    if kind in ("udpout", "udpin", "tcpin", "tcp"):
+        host, _, port = rest.rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise ConfigError(key, f"{link!r} is not {kind}:HOST:PORT")
+    elif kind == "serial":
+        device, _, baud = rest.rpartition(":")
+        if not device or not baud.isdigit() or int(baud) not in BAUD_RATES:
+            raise ConfigError(key, f"{link!r} is not serial:DEVICE:BAUD with a standard baud rate")
+    else:
+        raise ConfigError(key, f"{link!r}: the link kind must be udpout, udpin, tcpin or serial")
+
+
+def _validate(config: dict) -> None:
+    from sitl.noise import PROFILES
+
+    def number(key, value, lo, hi, integer=False):
+        kinds = (int,) if integer else (int, float)
+        if isinstance(value, bool) or not isinstance(value, kinds) or not math.isfinite(value) \
+                or not lo <= value <= hi:
+            kind = "an integer" if integer else "a number"
+            raise ConfigError(key, f"{value!r} must be {kind} in {lo}..{hi}")
+
+    links = config["links"]["mavlink"]
+    for i, link in enumerate(links):
+        _check_link(f"links.mavlink[{i}]", link)
+    number("links.sysid", config["links"]["sysid"], 1, 255, integer=True)
+    if config["gateway"]["baud"] not in BAUD_RATES or isinstance(config["gateway"]["baud"], bool):
+        raise ConfigError("gateway.baud", f"{config['gateway']['baud']!r} is not one of {BAUD_RATES}")
+    if config["sensors"]["source"] not in SENSOR_SOURCES:
+        raise ConfigError("sensors.source", f"{config['sensors']['source']!r}: available: {', '.join(SENSOR_SOURCES)}")
+    if config["sitl"]["noise"] not in PROFILES:
+        raise ConfigError("sitl.noise", f"{config['sitl']['noise']!r}: one of {', '.join(PROFILES)}")
+    number("sitl.seed", config["sitl"]["seed"], 0, 2**32 - 1, integer=True)
+    if config["logs"]["level"] not in LOG_LEVELS:
+        raise ConfigError("logs.level", f"{config['logs']['level']!r}: one of {', '.join(LOG_LEVELS)}")
+    number("logs.max_files", config["logs"]["max_files"], 1, 10000, integer=True)
+    number("logs.max_bytes", config["logs"]["max_bytes"], 100_000, 2**40, integer=True)
+    number("home.lat_deg", config["home"]["lat_deg"], -90, 90)
+    number("home.lon_deg", config["home"]["lon_deg"], -180, 180)
+    number("home.alt_amsl_m", config["home"]["alt_amsl_m"], -500, 9000)
+    if config["vehicle"]["frame"] not in ("X", "+"):
+        raise ConfigError("vehicle.frame", f"{config['vehicle']['frame']!r} must be 'X' or '+'")
+
+
+def load_config(path: str | Path | None = None, sitl: bool = False) -> dict:
+    """The effective configuration: defaults, overridden by the file at ``path``.
+
+    Raises
+    ------
+    ConfigError
+        Naming the first bad key.
+    """
+    config = copy.deepcopy(DEFAULTS)
+    if path is not None:
+        try:
+            with open(path, "rb") as f:
+                document = tomllib.load(f)
+        except OSError as error:
+            raise ConfigError("file", f"cannot read {path}: {error.strerror}") from None
+        except tomllib.TOMLDecodeError as error:
+            raise ConfigError("file", f"{path} is not valid TOML ({error})") from None
+        for section, values in document.items():
+            if section not in DEFAULTS:
+                raise ConfigError(section, f"unknown section; sections: {', '.join(DEFAULTS)}")
+            if not isinstance(values, dict):
+                raise ConfigError(section, "must be a table")
+            for key, value in values.items():
+                if key not in DEFAULTS[section]:
+                    raise ConfigError(f"{section}.{key}", f"unknown key; keys: {', '.join(DEFAULTS[section])}")
+                default = DEFAULTS[section][key]
+                expected = type(default)
+                if expected is float and isinstance(value, int) and not isinstance(value, bool):
+                    value = float(value)
+                if not isinstance(value, expected) or isinstance(value, bool) != isinstance(default, bool):
+                    raise ConfigError(f"{section}.{key}", f"{value!r} must be of type {expected.__name__}")
+                if expected is list and not all(isinstance(v, str) for v in value):
+                    raise ConfigError(f"{section}.{key}", "must be a list of strings")
+                config[section][key] = value
+    if sitl and not config["links"]["mavlink"]:
+        config["links"]["mavlink"] = list(SITL_LINKS)
+    _validate(config)
+    return config
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)
+
+
+def format_config(config: dict) -> str:
+    """The configuration as TOML that :func:`load_config` reads back unchanged."""
+    lines = []
+    for section, values in config.items():
+        lines.append(f"[{section}]")
+        lines += [f"{key} = {_toml_value(value)}" for key, value in values.items()]
+        lines.append("")
+    return "\n".join(lines)

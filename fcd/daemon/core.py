@@ -1,0 +1,536 @@
+"""The flight core: one call per control period, from sensor samples to motor commands.
+
+:meth:`FlightCore.step` is the whole data flow of docs/architecture.md, pure
+and synchronous: samples -> Kalman filter -> failsafes -> mode manager -> the
+mode's setpoint -> controller (LQI or H-infinity for the setpoint's reduced
+model) -> thrust compensation and mixer -> four 0..255 motor commands.  The
+runtime (:mod:`fcd.daemon.runtime`) calls it at the loop rate and calls the
+command methods (:meth:`arm`, :meth:`set_mode`, ...) between periods, on the
+same thread; tests call both directly in simulated time.
+
+Safety rules kept here:
+
+* disarmed, every motor command is 0 (stopped), whatever else happens;
+* armed on the ground and not asked to take off, the motors idle at
+  ``MOT_SPIN_ARM`` and the controllers hold no state;
+* a mode change refused by the manager leaves the vehicle in its mode;
+* every failsafe's action goes through the mode manager, RTL falling back to
+  Land when it cannot be entered.
+
+The GNSS controllers were designed at psi = 0 (eq. 4.40: x'' = g theta,
+y'' = g phi); the core hands them position and velocity rotated into the
+heading's frame, so they hold at any heading.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fcd.control.designer import design_controller
+from fcd.control.runtime import LinearController, leash_reference
+from fcd.daemon.arming import prearm_failures
+from fcd.daemon.commands import CommandResult, Outcome, Severity
+from fcd.daemon.design_params import (CONTROLLER_KINDS, controller_kind, design_name, loop_period_s,
+                                      vehicle_from_params, weights_from_params)
+from fcd.daemon.failsafe import FailsafeMonitor
+from fcd.daemon.health import Health
+from fcd.daemon.land_detector import LandDetector
+from fcd.estimation.kalman import EstimateFlag, KalmanConfig, KalmanFilter
+from fcd.geodesy.projection import HomeLocation
+from fcd.messages import BatterySample, GnssSample, SensorSample
+from fcd.mission.items import MissionError, MissionItem, validate_mission
+from fcd.mixing.mixer import Mixer, compensate_thrust
+from fcd.models.linearization import STATE_NAMES, hover_input
+from fcd.models.reduced import MODES
+from fcd.modes import AltHold, Auto, Brake, Guided, Land, Loiter, ReturnToLaunch, Stabilize
+from fcd.modes.base import DX, DY, PHI, PSI, THETA, X, Y, Z, ModeInputs, PilotInput
+from fcd.modes.manager import ModeManager
+from fcd.params.registry import ParameterSet, declare
+
+__all__ = ["FlightCore", "CoreOutput", "ControllerBank", "design_bank"]
+
+log = logging.getLogger(__name__)
+
+declare("MOT_SPIN_ARM", float, 20.0, "", 0.0, 80.0, "Motor command (0..255) while armed on the ground.")
+declare("MOT_TEST_MAX_S", float, 5.0, "s", 0.5, 30.0, "Longest motor test.")
+
+#: Periods of clamped dt: a late period counts as at most this many periods.
+DT_CLAMP_PERIODS = 2.0
+
+
+@dataclass
+class CoreOutput:
+    """One period's result, for the actuators, telemetry and the flight log."""
+
+    t_s: float
+    armed: bool
+    mode: str
+    motor_commands: np.ndarray
+    estimate: np.ndarray
+    reference: np.ndarray
+    u: np.ndarray
+    saturated: bool
+    landed: bool
+    health: Health
+
+
+ControllerBank = dict[tuple[str, str], LinearController]
+
+
+def design_bank(params: ParameterSet, use_cache: bool = True) -> ControllerBank:
+    """Every (reduced model, controller kind) controller for the parameters; raises DesignError."""
+    vehicle = vehicle_from_params(params)
+    period = loop_period_s(params)
+    bank: ControllerBank = {}
+    for model in MODES:
+        for kind in CONTROLLER_KINDS:
+            design = design_controller(model, kind, vehicle, design_name(params), sample_time_s=period,
+                                       use_cache=use_cache, weights=weights_from_params(params, model, kind))
+            bank[(model, kind)] = LinearController(design)
+    return bank
+
+
+@dataclass
+class _MotorTest:
+    motor: int
+    command: float
+    until_s: float
+
+
+@dataclass
+class _Links:
+    gcs_heard_s: float | None = None
+    pilot: PilotInput | None = None
+    battery: BatterySample | None = None
+    gnss_fix_s: float = -math.inf
+    gateway_heard_s: float = 0.0
+    events: deque = field(default_factory=lambda: deque(maxlen=200))
+
+
+class FlightCore:
+    """The flight controller's logic for one vehicle.
+
+    Parameters
+    ----------
+    params : ParameterSet
+    home : HomeLocation
+        Origin of the estimator's local frame (the config's home); the vehicle's
+        home is set at arming.
+    bank : ControllerBank, optional
+        Default: designed (or taken from the cache) from ``params``.
+    kalman_config : KalmanConfig, optional
+        Default: the IMU-aided filter at the loop period.
+    """
+
+    def __init__(self, params: ParameterSet, home: HomeLocation | None = None, bank: ControllerBank | None = None,
+                 kalman_config: KalmanConfig | None = None) -> None:
+        self.params = params
+        self.period_s = loop_period_s(params)
+        self.vehicle = vehicle_from_params(params)
+        home = home or HomeLocation()
+        config = kalman_config or KalmanConfig(prediction="imu", period_s=self.period_s, home=home)
+        self.kalman = KalmanFilter(self.vehicle, config)
+        self.projection = self.kalman.projection
+        self.bank = bank if bank is not None else design_bank(params)
+        self.mixer = Mixer(self.vehicle)
+        self.u_bar = hover_input(self.vehicle)
+        self.modes = ModeManager([Stabilize(self.vehicle.hover_thrust_n), AltHold(), Loiter(), Auto(), Guided(),
+                                  ReturnToLaunch(), Land(), Brake()])
+        self.failsafes = FailsafeMonitor()
+        self.land_detector = LandDetector()
+        self.links = _Links()
+        self.armed = False
+        self.home_enu_m = np.zeros(3)
+        self.home_set = False
+        self.mission: list[MissionItem] = []
+        self._controller: LinearController | None = None
+        self._transfer_pending = False
+        self._du = np.zeros(4)
+        self._du_applied = np.zeros(4)
+        self._saturated = False
+        self._t_s: float | None = None
+        self._motor_test: _MotorTest | None = None
+        self._estimate = np.zeros(12)
+        self._estimate_flags = EstimateFlag.NONE
+        self._indices = {model: np.array([STATE_NAMES.index(n) for n in MODES[model][0]]) for model in MODES}
+        self.last: CoreOutput | None = None
+        self.armed_since_s: float | None = None
+
+    # -- inputs from the links, called between periods -------------------------------------
+
+    def gcs_heard(self, t_s: float) -> None:
+        """A ground station's heartbeat arrived."""
+        self.links.gcs_heard_s = t_s
+
+    def pilot_input(self, pilot: PilotInput) -> None:
+        """Sticks from MANUAL_CONTROL, RC override or a local receiver."""
+        values = (pilot.roll, pilot.pitch, pilot.yaw, pilot.throttle)
+        if not all(math.isfinite(v) for v in values):
+            self.event(Severity.WARNING, "pilot input with a non-finite value ignored")
+            return
+        self.links.pilot = PilotInput(pilot.t_s, *(min(max(v, -1.0), 1.0) for v in values[:3]),
+                                      min(max(pilot.throttle, 0.0), 1.0))
+
+    def event(self, severity: Severity, text: str) -> None:
+        """Record a message for the ground station (STATUSTEXT) and the log."""
+        self.links.events.append((self._t_s or 0.0, severity, text))
+        log.log(logging.WARNING if severity <= Severity.WARNING else logging.INFO, "%s", text)
+
+    def take_events(self) -> list[tuple[float, Severity, str]]:
+        events = list(self.links.events)
+        self.links.events.clear()
+        return events
+
+    # -- commands ----------------------------------------------------------------------
+
+    def _inputs(self) -> ModeInputs:
+        t = self._t_s if self._t_s is not None else 0.0
+        return ModeInputs(t, self.period_s, self._estimate.copy(), self._pilot_for(self.modes.current),
+                          self.params, self.land_detector.landed, self.position_ok, self.home_enu_m.copy(),
+                          self._to_local)
+
+    def _to_local(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        east, north, _ = self.projection.to_local(lat_deg, lon_deg, 0.0)
+        return east, north
+
+    @property
+    def position_ok(self) -> bool:
+        """The horizontal position is trustworthy: aligned filter and a recent 3-D fix."""
+        aligned = bool(self._estimate_flags & EstimateFlag.HORIZONTAL_ALIGNED)
+        fresh = (self._t_s or 0.0) - self.links.gnss_fix_s <= self.params["FS_GNSS_TIMEOUT"]
+        return aligned and fresh
+
+    def health(self) -> Health:
+        t = self._t_s or 0.0
+        variance = self.kalman.covariance
+        pilot = self.links.pilot
+        return Health(
+            t_s=t,
+            estimate_aligned=bool(self._estimate_flags & EstimateFlag.HORIZONTAL_ALIGNED)
+            and bool(self._estimate_flags & EstimateFlag.VERTICAL_ALIGNED)
+            and bool(self._estimate_flags & EstimateFlag.ATTITUDE_ALIGNED),
+            position_sigma_m=float(math.sqrt(max(variance[X, X], variance[Y, Y]))),
+            tilt_rad=float(max(abs(self._estimate[THETA]), abs(self._estimate[PHI]))),
+            estimator_failed=bool(self._estimate_flags & EstimateFlag.RESET)
+            or not bool(np.all(np.isfinite(self._estimate))),
+            gnss_fix_age_s=t - self.links.gnss_fix_s,
+            gateway_age_s=t - self.links.gateway_heard_s,
+            battery_v=self.links.battery.voltage_v if self.links.battery else None,
+            gcs_age_s=None if self.links.gcs_heard_s is None else t - self.links.gcs_heard_s,
+            rc_age_s=None if pilot is None else t - pilot.t_s,
+            throttle=pilot.throttle if pilot is not None else 0.0,
+        )
+
+    def prearm_failures(self) -> list[str]:
+        """Every reason arming would be refused now."""
+        reasons = prearm_failures(self.health(), self.modes.current, self.params, sorted(self.failsafes.active))
+        if self.modes.name in ("rtl", "land", "brake"):
+            reasons.insert(0, f"mode {self.modes.name} does not allow arming")
+        return reasons
+
+    def arm(self, force: bool = False) -> Outcome:
+        """Arm after the pre-arm checks (``force`` or ``ARMING_CHECK`` = 0 skips them); sets home."""
+        if self.armed:
+            return Outcome.accepted()
+        if self._motor_test is not None:
+            return Outcome.denied("motor test running")
+        if not force and self.params["ARMING_CHECK"]:
+            reasons = self.prearm_failures()
+            if reasons:
+                self.event(Severity.CRITICAL, "PreArm: " + reasons[0])
+                return Outcome.denied(reasons[0])
+        self.armed = True
+        self.armed_since_s = self._t_s
+        self.land_detector = LandDetector() if self.land_detector.landed else self.land_detector
+        if not self.home_set:
+            self.home_enu_m = self._estimate[[X, Y, Z]].copy()
+        self.failsafes.reset()
+        self._reset_controller()
+        self.modes.current.enter(self._inputs())  # re-initialise the mode's references at the take-off point
+        self.event(Severity.INFO, f"armed in {self.modes.name}")
+        return Outcome.accepted()
+
+    def disarm(self, reason: str = "commanded", force: bool = False) -> Outcome:
+        """Disarm: on the ground always; in the air only with ``force`` (motors stop, it falls)."""
+        if not self.armed:
+            return Outcome.accepted()
+        if not force and not self.land_detector.landed:
+            return Outcome.denied("in the air: land first, or force the disarm")
+        self.armed = False
+        self.armed_since_s = None
+        self.home_set = False
+        self._reset_controller()
+        self.failsafes.reset()
+        self.event(Severity.INFO, f"disarmed: {reason}")
+        return Outcome.accepted()
+
+    def set_mode(self, name: str, reason: str = "commanded") -> Outcome:
+        """Change the flight mode through the manager."""
+        if name == self.modes.name:
+            return Outcome.accepted()
+        refusal = self.modes.set_mode(name, self._inputs(), reason)
+        if refusal is not None:
+            self.event(Severity.WARNING, f"mode change refused: {refusal}")
+            return Outcome.denied(refusal)
+        self.event(Severity.INFO, f"mode {name} ({reason})")
+        return Outcome.accepted()
+
+    def takeoff(self, altitude_rel_m: float) -> Outcome:
+        """Guided take-off to ``altitude_rel_m`` above home."""
+        if not (math.isfinite(altitude_rel_m) and 1.0 <= altitude_rel_m <= 500.0):
+            return Outcome.denied(f"take-off altitude {altitude_rel_m} m outside 1..500 m")
+        if self.modes.name != "guided":
+            return Outcome.denied("take-off needs Guided mode")
+        if not self.armed:
+            return Outcome.denied("not armed")
+        if not self.land_detector.landed:
+            return Outcome.denied("already flying")
+        self.modes.current.takeoff(self.home_enu_m[2] + altitude_rel_m)
+        return Outcome.accepted()
+
+    def go_to(self, lat_deg: float, lon_deg: float, alt_rel_m: float) -> Outcome:
+        """Guided: fly to a WGS84 position at ``alt_rel_m`` above home."""
+        try:
+            validate_mission([MissionItem(16), MissionItem(16, lat_deg, lon_deg, alt_rel_m)],
+                             home=self.home_geodetic()[:2])
+        except MissionError as error:
+            return Outcome.denied(error.reason)
+        if self.modes.name != "guided":
+            return Outcome.denied("go-to needs Guided mode")
+        if not self.armed or self.land_detector.landed:
+            return Outcome.denied("not flying: take off first")
+        east, north = self._to_local(lat_deg, lon_deg)
+        self.modes.current.go_to((east, north, self.home_enu_m[2] + alt_rel_m))
+        return Outcome.accepted()
+
+    def go_to_local(self, position_enu_m) -> Outcome:
+        """Guided: fly to a position in the estimate's frame [m]."""
+        p = np.asarray(position_enu_m, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)) or p[2] < self.home_enu_m[2]:
+            return Outcome.denied("position must be three finite numbers at or above home")
+        if self.modes.name != "guided":
+            return Outcome.denied("go-to needs Guided mode")
+        if not self.armed or self.land_detector.landed:
+            return Outcome.denied("not flying: take off first")
+        self.modes.current.go_to(p)
+        return Outcome.accepted()
+
+    def set_mission(self, items: list[MissionItem]) -> Outcome:
+        """Replace the mission after validating every item; a bad item loses nothing."""
+        try:
+            validate_mission(items, home=self.home_geodetic()[:2])
+        except MissionError as error:
+            return Outcome.denied(str(error))
+        self.mission = list(items)
+        self.modes.modes["auto"].load(self.mission)
+        return Outcome.accepted()
+
+    def start_mission(self, first: int = 1) -> Outcome:
+        """MISSION_START: Auto from item ``first``."""
+        if not 1 <= first < max(len(self.mission), 2):
+            return Outcome.denied(f"no mission item {first}")
+        self.modes.modes["auto"].load(self.mission, first)
+        if self.modes.name == "auto":
+            self.modes.modes["auto"].enter(self._inputs())
+            return Outcome.accepted()
+        return self.set_mode("auto", "mission start")
+
+    def home_geodetic(self) -> tuple[float, float, float]:
+        """Home as (lat_deg, lon_deg, alt_amsl_m)."""
+        e, n, u = self.home_enu_m
+        return self.projection.to_geodetic(float(e), float(n), float(u))
+
+    def set_home(self, lat_deg: float | None = None, lon_deg: float | None = None) -> Outcome:
+        """DO_SET_HOME: here (no arguments) or at a WGS84 position."""
+        if lat_deg is None:
+            self.home_enu_m = self._estimate[[X, Y, Z]].copy()
+        else:
+            if not (math.isfinite(lat_deg) and math.isfinite(lon_deg) and -90 <= lat_deg <= 90
+                    and -180 <= lon_deg <= 180):
+                return Outcome.denied("home must be a valid WGS84 position")
+            east, north = self._to_local(lat_deg, lon_deg)
+            if math.hypot(east, north) > 10_000.0:
+                return Outcome.denied("home more than 10 km away")
+            self.home_enu_m = np.array([east, north, self.home_enu_m[2]])
+        self.home_set = True
+        return Outcome.accepted()
+
+    def motor_test(self, motor: int, command: float, duration_s: float) -> Outcome:
+        """Spin one motor (1..4) at ``command`` (0..255) for ``duration_s``; disarmed and landed only."""
+        if self.armed or not self.land_detector.landed:
+            return Outcome.denied("motor test only disarmed on the ground")
+        if motor not in (1, 2, 3, 4):
+            return Outcome.denied(f"motor {motor} is not 1..4")
+        if not (math.isfinite(command) and 0.0 <= command <= 255.0):
+            return Outcome.denied("command outside 0..255")
+        if not (math.isfinite(duration_s) and 0.0 < duration_s <= self.params["MOT_TEST_MAX_S"]):
+            return Outcome.denied(f"duration outside 0..MOT_TEST_MAX_S {self.params['MOT_TEST_MAX_S']:g} s")
+        self._motor_test = _MotorTest(motor, command, (self._t_s or 0.0) + duration_s)
+        return Outcome.accepted()
+
+    # -- the period ----------------------------------------------------------------------
+
+    def _pilot_for(self, mode) -> PilotInput:
+        t = self._t_s or 0.0
+        pilot = self.links.pilot
+        if pilot is not None and t - pilot.t_s <= self.params["FS_RC_TIMEOUT"]:
+            return pilot
+        # No pilot: sticks centred; a manual-throttle mode gets a closed throttle, never hover.
+        return PilotInput(t, throttle=0.0 if mode.manual_throttle else 0.5)
+
+    def _reset_controller(self) -> None:
+        if self._controller is not None:
+            self._controller.reset()
+        self._controller = None
+        self._du = np.zeros(4)
+        self._saturated = False
+
+    def _intake(self, samples: list[SensorSample]) -> list[SensorSample]:
+        rest = []
+        for sample in samples:
+            if isinstance(sample, BatterySample):
+                if math.isfinite(sample.voltage_v):
+                    self.links.battery = sample
+                continue
+            if isinstance(sample, GnssSample) and sample.fix_type >= 3 and math.isfinite(sample.lat_deg):
+                self.links.gnss_fix_s = sample.t_s
+            rest.append(sample)
+        return rest
+
+    def _apply_failsafes(self) -> None:
+        health = self.health()
+        for action in self.failsafes.evaluate(health, self.params, self.armed, self.land_detector.landed,
+                                              self.modes.name):
+            self.event(Severity.CRITICAL, f"failsafe {action.failsafe}: {action.reason} -> {action.action}")
+            if action.action == "disarm":
+                self.disarm(f"failsafe {action.failsafe}", force=True)
+            elif action.action == "rtl" and self.set_mode("rtl", f"failsafe {action.failsafe}").ok:
+                pass
+            elif action.action in ("rtl", "land"):
+                self.set_mode("land", f"failsafe {action.failsafe}")
+            else:
+                self.set_mode(action.action, f"failsafe {action.failsafe}")
+
+    def step(self, t_s: float, samples: list[SensorSample], gateway_heard_s: float | None = None) -> CoreOutput:
+        """One control period at time ``t_s`` [s] with the samples that arrived since the last."""
+        previous = self._t_s
+        self._t_s = t_s
+        dt = self.period_s if previous is None else min(max(t_s - previous, 0.0), DT_CLAMP_PERIODS * self.period_s)
+        self.links.gateway_heard_s = t_s if gateway_heard_s is None else gateway_heard_s
+        estimate = self.kalman.step(t_s, self._du_applied, self._intake(samples))
+        self._estimate = np.array(estimate.state)
+        self._estimate_flags = estimate.flags
+        self._apply_failsafes()
+        request = self.modes.current.take_request()
+        if request is not None and self.set_mode(request.mode, request.reason).result != CommandResult.ACCEPTED:
+            self.set_mode("land", f"{request.mode} refused")
+        commands, u, reference = np.zeros(4), self.u_bar.copy(), self._estimate.copy()
+        landed = self.land_detector.landed
+        if self.armed:
+            inputs = self._inputs()
+            inputs.dt_s = dt if dt > 0 else self.period_s
+            setpoint = self.modes.current.update(inputs)
+            reference = setpoint.reference
+            if landed and not setpoint.wants_airborne:
+                self._reset_controller()
+                commands = np.full(4, self.params["MOT_SPIN_ARM"])
+                u = np.zeros(4)
+                self._du_applied = np.zeros(4)
+                self._du_applied[0] = -self.u_bar[0]
+            else:
+                if landed:
+                    self.land_detector.take_off()
+                    self._reset_controller()
+                commands, u = self._control(setpoint)
+                landed = self.land_detector.update(t_s, reference[Z], self._estimate[Z], self._estimate[5],
+                                                   self.params)
+                if landed:
+                    self.event(Severity.INFO, "landed")
+                    if setpoint.touchdown_disarms:
+                        self.disarm("landed")
+                        commands = np.zeros(4)
+            if self.armed and landed and self.params["DISARM_DELAY"] > 0 and self._landed_for_s(t_s) is not None \
+                    and self._landed_for_s(t_s) >= self.params["DISARM_DELAY"]:
+                self.disarm("auto-disarm after landing")
+                commands = np.zeros(4)
+        else:
+            self._du_applied = np.zeros(4)
+            self._du_applied[0] = -self.u_bar[0]
+            commands = self._motor_test_commands(t_s)
+        self._track_landed(t_s, landed)
+        self.last = CoreOutput(t_s, self.armed, self.modes.name, commands, self._estimate, reference, u,
+                               self._saturated, landed, self.health())
+        return self.last
+
+    _landed_at_s: float | None = None
+
+    def _track_landed(self, t_s: float, landed: bool) -> None:
+        if not (landed and self.armed):
+            self._landed_at_s = None
+        elif self._landed_at_s is None:
+            self._landed_at_s = t_s
+
+    def _landed_for_s(self, t_s: float) -> float | None:
+        return None if self._landed_at_s is None else t_s - self._landed_at_s
+
+    def _motor_test_commands(self, t_s: float) -> np.ndarray:
+        commands = np.zeros(4)
+        test = self._motor_test
+        if test is not None:
+            if t_s >= test.until_s:
+                self._motor_test = None
+            else:
+                commands[test.motor - 1] = test.command
+        return commands
+
+    @property
+    def motor_test_active(self) -> bool:
+        return self._motor_test is not None
+
+    def _control(self, setpoint) -> tuple[np.ndarray, np.ndarray]:
+        kind = controller_kind(self.params)
+        controller = self.bank[(setpoint.model, kind)]
+        index = self._indices[setpoint.model]
+        estimate, reference = self._estimate.copy(), setpoint.reference.copy()
+        if setpoint.model == "gnss":
+            _to_heading_frame(estimate, self._estimate[PSI])
+            _to_heading_frame(reference, self._estimate[PSI])
+        seen = leash_reference(reference, estimate)
+        if controller is not self._controller or self._transfer_pending:
+            if self._controller is None:  # taking off: start from hover where the estimate says it is
+                controller.reset()
+                controller.transfer(np.zeros(4), estimate[index], estimate[index])
+            else:  # another mode, controller kind or design: continue the last output
+                controller.transfer(self._du, seen[index], estimate[index])
+            self._controller = controller
+            self._transfer_pending = False
+        du = controller.step(seen[index], estimate[index], self._saturated)
+        self._du = du
+        u = self.u_bar + du
+        if setpoint.thrust_n is not None:
+            u[0] = setpoint.thrust_n
+        u[0] = compensate_thrust(u[0], self._estimate[THETA], self._estimate[PHI])
+        mix = self.mixer.mix(u)
+        self._saturated = mix.saturated
+        self._du_applied = mix.achieved_u - self.u_bar
+        self._du_applied[0] = mix.achieved_u[0] * math.cos(self._estimate[THETA]) * math.cos(self._estimate[PHI]) \
+            - self.u_bar[0]
+        return mix.motor_command, u
+
+    def swap_bank(self, bank: ControllerBank) -> None:
+        """Use newly designed controllers from the next period, bumplessly."""
+        self.bank = bank
+        self._transfer_pending = self._controller is not None
+
+
+def _to_heading_frame(state: np.ndarray, psi_rad: float) -> None:
+    """Rotate the horizontal position and velocity of an eq. 2.30 vector by -psi, in place."""
+    c, s = math.cos(psi_rad), math.sin(psi_rad)
+    for i, j in ((X, Y), (DX, DY)):
+        a, b = state[i], state[j]
+        state[i], state[j] = c * a + s * b, -s * a + c * b

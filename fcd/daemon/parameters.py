@@ -1,0 +1,81 @@
+"""Changing a parameter in flight: checked, re-designed off the control path, stored atomically.
+
+:meth:`ParameterService.set` checks the value against its declaration; a value of
+group ``design`` (physical parameters, weights) re-designs every controller on a
+worker thread with the new value, and only if all of them pass their checks
+(:func:`fcd.control.design.check_design`) are they swapped into the flight core
+(bumplessly, from the next period) and the value kept; otherwise the value is
+refused with the design's reason and nothing changes.  Every kept change is
+written to the store atomically (:mod:`fcd.params.store`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import logging
+from pathlib import Path
+
+from fcd.control.design import DesignError
+from fcd.daemon.commands import Outcome
+from fcd.daemon.core import design_bank
+from fcd.errors import ParameterError
+from fcd.params.store import save_parameters
+
+__all__ = ["ParameterService"]
+
+log = logging.getLogger(__name__)
+
+
+class ParameterService:
+    """Parameter changes for a running daemon.
+
+    Parameters
+    ----------
+    daemon : Daemon
+    store_path : Path or None
+        Where kept changes are written (None: not stored).
+    """
+
+    def __init__(self, daemon, store_path: Path | None) -> None:
+        self.daemon = daemon
+        self.store_path = store_path
+        self._designer = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="fcd-design")
+        self._lock = asyncio.Lock()
+
+    async def set(self, name: str, value) -> Outcome:
+        """Set ``name`` to ``value``; returns the outcome (DENIED with the reason when refused)."""
+        params = self.daemon.core.params
+        try:
+            value = params.check(name, value)
+        except ParameterError as error:
+            return Outcome.denied(str(error))
+        async with self._lock:
+            if params[name] == value:
+                return Outcome.accepted()
+            parameter = params.parameter(name)
+            loop = asyncio.get_running_loop()
+            if parameter.group == "design":
+                trial = params.copy()
+                trial.set(name, value)
+                try:
+                    bank = await loop.run_in_executor(self._designer, design_bank, trial)
+                except (DesignError, ParameterError) as error:
+                    log.warning("parameter %s = %r refused: %s", name, value, error)
+                    return Outcome.denied(f"{name} refused: {error}")
+
+                def swap():
+                    params.set(name, value)
+                    self.daemon.core.swap_bank(bank)
+
+                await asyncio.wrap_future(self.daemon.call(swap))
+            else:
+                await asyncio.wrap_future(self.daemon.call(params.set, name, value))
+            if parameter.group == "restart":
+                log.info("parameter %s takes effect at the next start", name)
+            if self.store_path is not None:
+                await loop.run_in_executor(None, save_parameters, params, self.store_path)
+            return Outcome.accepted()
+
+    def close(self) -> None:
+        self._designer.shutdown(wait=False, cancel_futures=True)

@@ -1,0 +1,16 @@
+"""One control period against the hardware interface: the loop body every runner shares."""
+
+from __future__ import annotations
+
+from fcd.daemon.core import CoreOutput, FlightCore
+from fcd.daemon.hardware import Hardware
+
+__all__ = ["run_period"]
+
+
+def run_period(core: FlightCore, hardware: Hardware) -> CoreOutput:
+    """Read the fresh samples, step the core, write the motors (stopped unless armed or testing)."""
+    samples = hardware.read()
+    out = core.step(hardware.now_s(), samples, hardware.gateway_heard_s())
+    hardware.write(out.motor_commands, out.armed or core.motor_test_active)
+    return out

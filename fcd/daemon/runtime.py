@@ -1,0 +1,294 @@
+"""The daemon's shell: a dedicated control thread and an asyncio I/O loop, and how they meet.
+
+Why a thread, not the event loop, and not a process
+    The control period must not wait for I/O.  On the event loop it would share
+    its turn with every datagram and log write (a flood of MAVLink frames delays
+    it by the whole backlog).  In its own thread, the only coupling is the GIL:
+    CPython hands it over at least every ``sys.getswitchinterval()``, which the
+    daemon lowers to :data:`SWITCH_INTERVAL_S`, so a busy I/O thread delays the
+    control thread's wake-up by about that much, far below the period.  A
+    separate process would remove even that, at the price of serializing every
+    command, parameter and telemetry record across a pipe; the loop-jitter
+    benchmark (``fcd bench loop-jitter``) measures the thread's jitter under a
+    flood, which is what decides it (figures in docs/daemon.md).
+Threads and queues
+    The control thread owns the :class:`~fcd.daemon.core.FlightCore` and the
+    hardware; nothing else touches them.  The I/O side calls
+    :meth:`Daemon.call`, which queues a function for the control thread and
+    returns a future: the control thread runs queued calls at the start of a
+    period (at most :data:`MAX_CALLS_PER_PERIOD`).  Each period's output goes
+    the other way through a queue to the flight log and telemetry.
+Time
+    Real time paces periods by absolute deadlines on the monotonic clock (sleep,
+    then a short spin); ``speedup`` divides the wall period; ``lockstep`` runs
+    periods back to back.  A period that starts more than a period late skips
+    ahead rather than bursting to catch up; both are counted.
+Exits
+    On SIGTERM or SIGINT on the ground the vehicle disarms and the daemon exits;
+    in the air it switches to Land and exits once disarmed (at most
+    :data:`LAND_ON_EXIT_TIMEOUT_S` of the hardware's time); a second signal exits
+    at once.  Every exit path commands the motors to stop.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import logging
+import queue
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from fcd.daemon.core import CoreOutput, FlightCore
+from fcd.daemon.hardware import Hardware
+from fcd.daemon.notify import Notifier, watchdog_interval_s
+from fcd.daemon.period import run_period
+from fcd.daemon.scheduler import PeriodStats, format_tasks
+
+__all__ = ["Daemon", "Pacing", "SWITCH_INTERVAL_S", "MAX_CALLS_PER_PERIOD", "LAND_ON_EXIT_TIMEOUT_S"]
+
+log = logging.getLogger(__name__)
+
+#: The interpreter's thread switch interval while the daemon runs [s] (CPython's default is 5 ms).
+SWITCH_INTERVAL_S = 0.0005
+#: Queued calls run at the start of one period, at most.
+MAX_CALLS_PER_PERIOD = 32
+#: Longest wait for a landing after SIGTERM in the air [s of hardware time].
+LAND_ON_EXIT_TIMEOUT_S = 180.0
+#: The last wall-clock instant of the spin before a deadline [s]: sleep until this much before it.
+_SPIN_S = 0.0003
+#: The control loop counts as healthy while its last period ended within this many periods.
+_HEALTHY_PERIODS = 20
+
+
+@dataclass(frozen=True)
+class Pacing:
+    """How periods are paced: ``speedup`` x real time, or ``lockstep`` (as fast as possible)."""
+
+    speedup: float = 1.0
+    lockstep: bool = False
+
+    def wall_period_s(self, period_s: float) -> float:
+        return 0.0 if self.lockstep else period_s / self.speedup
+
+
+@dataclass
+class _Call:
+    function: Callable
+    args: tuple
+    future: concurrent.futures.Future = field(default_factory=concurrent.futures.Future)
+
+
+class Daemon:
+    """Runs a :class:`FlightCore` against a :class:`Hardware` until stopped.
+
+    Parameters
+    ----------
+    core : FlightCore
+    hardware : Hardware
+    pacing : Pacing
+    on_output : callable, optional
+        Called on the I/O loop with each period's :class:`CoreOutput` (flight log, telemetry).
+    notifier : Notifier, optional
+        systemd notifications (default: from ``$NOTIFY_SOCKET``).
+    """
+
+    def __init__(self, core: FlightCore, hardware: Hardware, pacing: Pacing = Pacing(),
+                 on_output: Callable[[CoreOutput], None] | None = None, notifier: Notifier | None = None) -> None:
+        self.core = core
+        self.hardware = hardware
+        self.pacing = pacing
+        self.on_output = on_output
+        self.notifier = notifier or Notifier()
+        self.stats = PeriodStats()
+        self.latest: CoreOutput | None = None
+        self._calls: queue.SimpleQueue[_Call] = queue.SimpleQueue()
+        self._outputs: queue.SimpleQueue[CoreOutput] = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._last_period_end = 0.0
+        self._failure: BaseException | None = None
+        self.exit_reason = ""
+        self._signals = 0
+        self.events: list[tuple[float, int, str]] = []
+
+    # -- the control thread ---------------------------------------------------------------
+
+    def call(self, function: Callable, *args) -> concurrent.futures.Future:
+        """Run ``function(*args)`` on the control thread at the start of the next period."""
+        item = _Call(function, args)
+        self._calls.put(item)
+        return item.future
+
+    def _run_calls(self) -> None:
+        for _ in range(MAX_CALLS_PER_PERIOD):
+            try:
+                item = self._calls.get_nowait()
+            except queue.Empty:
+                return
+            if not item.future.set_running_or_notify_cancel():
+                continue
+            try:
+                item.future.set_result(item.function(*item.args))
+            except Exception as error:  # a failing command must not stop the loop
+                log.exception("command %s failed", getattr(item.function, "__name__", item.function))
+                item.future.set_exception(error)
+
+    def _control_loop(self) -> None:
+        period = self.core.period_s
+        wall_period = self.pacing.wall_period_s(period)
+        deadline = time.perf_counter()
+        try:
+            while not self._stop.is_set():
+                if wall_period > 0:
+                    _sleep_until(deadline)
+                start = time.perf_counter()
+                self._run_calls()
+                out = run_period(self.core, self.hardware)
+                for event in self.core.take_events():
+                    self._outputs.put(event)
+                self._outputs.put(out)
+                self.latest = out
+                end = time.perf_counter()
+                self._last_period_end = end
+                self.stats.record(start - deadline if wall_period > 0 else 0.0, end - start, wall_period)
+                if wall_period > 0:
+                    deadline += wall_period
+                    if end - deadline > wall_period:  # more than a period behind: skip ahead, do not burst
+                        self.stats.skipped += 1
+                        deadline = end
+        except BaseException as error:  # the loop died: stop the motors below, report, exit non-zero
+            self._failure = error
+            log.critical("control loop failed: %r", error)
+        finally:
+            self._stop_motors()
+            self._stop.set()
+
+    def _stop_motors(self) -> None:
+        try:
+            self.hardware.write(_ZEROS, False)
+        finally:
+            self.hardware.close()
+
+    # -- the I/O side ----------------------------------------------------------------------
+
+    @property
+    def healthy(self) -> bool:
+        """The control loop ran a period recently."""
+        limit = max(_HEALTHY_PERIODS * self.pacing.wall_period_s(self.core.period_s), 0.5)
+        return self._thread is not None and self._thread.is_alive() and \
+            time.perf_counter() - self._last_period_end <= limit
+
+    def request_stop(self, reason: str) -> None:
+        """SIGTERM's action: disarm on the ground and exit, or land and exit once disarmed."""
+        self._signals += 1
+        if self._signals > 1:
+            log.warning("second stop request: exiting now")
+            self.exit_reason = "second signal"
+            self._stop.set()
+            return
+        log.info("stop requested (%s)", reason)
+        self.exit_reason = reason
+
+        def begin_exit() -> None:
+            core = self.core
+            if core.armed and not core.land_detector.landed:
+                if core.modes.name != "land":
+                    core.set_mode("land", reason)
+                self._land_deadline_s = self.hardware.now_s() + LAND_ON_EXIT_TIMEOUT_S
+            else:
+                core.disarm(reason, force=True)
+                self._stop.set()
+
+        self.call(begin_exit)
+
+    _land_deadline_s: float | None = None
+
+    def _check_exit(self) -> None:
+        if self._land_deadline_s is None or self._stop.is_set():
+            return
+        out = self.latest
+        if out is not None and not out.armed:
+            self._stop.set()
+        elif out is not None and out.t_s > self._land_deadline_s:
+            log.error("no landing within %g s after the stop request: disarming", LAND_ON_EXIT_TIMEOUT_S)
+            self.call(lambda: (self.core.disarm("stop timeout", force=True), self._stop.set()))
+
+    async def _drain_outputs(self) -> None:
+        while True:
+            try:
+                item = self._outputs.get_nowait()
+            except queue.Empty:
+                return
+            if isinstance(item, tuple):
+                self.events.append(item)
+                if self.on_output is not None:
+                    self.on_output(item)
+            elif self.on_output is not None:
+                self.on_output(item)
+
+    async def run(self, tasks: list[Callable[["Daemon"], "asyncio.Future"]] = ()) -> int:
+        """Run until stopped; returns the exit status (0 clean, 1 the control loop failed)."""
+        previous_interval = sys.getswitchinterval()
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        loop = asyncio.get_running_loop()
+        installed = []
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                loop.add_signal_handler(sig, self.request_stop, signal.Signals(sig).name)
+                installed.append(sig)
+        log.info("periodic tasks:\n%s", format_tasks(1.0 / self.core.period_s))
+        self._thread = threading.Thread(target=self._control_loop, name="fcd-control", daemon=True)
+        self._thread.start()
+        extra = [asyncio.ensure_future(task(self)) for task in tasks]
+        watchdog = watchdog_interval_s()
+        next_watchdog = time.monotonic()
+        next_status = time.monotonic() + 10.0
+        ready = False
+        try:
+            while not self._stop.is_set():
+                await asyncio.sleep(0.02)
+                await self._drain_outputs()
+                self._check_exit()
+                now = time.monotonic()
+                if not ready and self.stats.periods > 0:
+                    ready = True
+                    self.notifier.ready("control loop running")
+                if watchdog is not None and now >= next_watchdog and self.healthy:
+                    self.notifier.watchdog()
+                    next_watchdog = now + watchdog
+                if now >= next_status:
+                    next_status = now + 10.0
+                    s = self.stats.summary()
+                    log.info("mode %s armed %s | periods %d overruns %d jitter p99 %.0f us",
+                             self.latest.mode if self.latest else "-", self.latest.armed if self.latest else False,
+                             s["periods"], s["overruns"], s["jitter_p99_us"])
+        finally:
+            self.notifier.stopping()
+            self._stop.set()
+            self._thread.join(timeout=5.0)
+            await self._drain_outputs()
+            for task in extra:
+                task.cancel()
+            await asyncio.gather(*extra, return_exceptions=True)
+            for sig in installed:
+                loop.remove_signal_handler(sig)
+            sys.setswitchinterval(previous_interval)
+        return 1 if self._failure is not None else 0
+
+
+def _sleep_until(deadline: float) -> None:
+    remaining = deadline - time.perf_counter()
+    if remaining > _SPIN_S:
+        time.sleep(remaining - _SPIN_S)
+    while time.perf_counter() < deadline:
+        pass
+
+
+import numpy as _np  # noqa: E402
+
+_ZEROS = _np.zeros(4)

@@ -1,0 +1,95 @@
+"""The table of periodic tasks, and the control period's timing statistics.
+
+The control period runs on its own thread (:mod:`fcd.daemon.runtime`); every
+other task runs on the I/O event loop and never inside the control period.  The
+table below is the one statement of what runs, how often and within what budget;
+``fcd run`` logs it at start and the loop-jitter benchmark measures it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Task", "TASKS", "format_tasks", "PeriodStats"]
+
+
+@dataclass(frozen=True)
+class Task:
+    """One periodic task: where it runs, its rate (None: the loop rate) and its time budget."""
+
+    name: str
+    thread: str
+    rate_hz: float | None
+    budget_us: float
+    does: str
+
+
+#: In data-flow order (the control period's parts first).
+TASKS = (
+    Task("commands", "control", None, 50.0, "apply queued commands from the links (arm, mode, mission, ...)"),
+    Task("sensors", "control", None, 100.0, "read the samples that arrived since the last period"),
+    Task("estimator", "control", None, 150.0, "Kalman filter predict + fresh updates (eq. 4.47-4.53)"),
+    Task("failsafes", "control", None, 30.0, "failsafe monitor and its actions"),
+    Task("mode", "control", None, 60.0, "the flight mode's setpoint"),
+    Task("controller", "control", None, 40.0, "LQI or H-infinity period, leash, bumpless transfer"),
+    Task("mixer", "control", None, 20.0, "thrust compensation (eq. 2.49) and mixing to 0..255"),
+    Task("actuators", "control", None, 50.0, "motor commands to the ESC gateway (or SITL)"),
+    Task("flight-log", "io", 20.0, 2000.0, "queued periods written to the .tlog"),
+    Task("mavlink", "io", None, 2000.0, "links read and written (telemetry streams at their own rates)"),
+    Task("watchdog", "io", 2.0, 100.0, "systemd watchdog, fed only while the control loop is healthy"),
+    Task("status", "io", 0.1, 500.0, "a status line with the loop statistics in the log"),
+)
+
+
+def format_tasks(loop_rate_hz: float) -> str:
+    """The table as text, with the loop rate filled in."""
+    rows = [f"{'task':<11} {'thread':<8} {'rate Hz':>8} {'budget us':>10}  does"]
+    for t in TASKS:
+        rate = loop_rate_hz if t.rate_hz is None else t.rate_hz
+        rows.append(f"{t.name:<11} {t.thread:<8} {rate:>8g} {t.budget_us:>10g}  {t.does}")
+    return "\n".join(rows)
+
+
+class PeriodStats:
+    """Start-time jitter and compute time of the control periods, over a sliding window.
+
+    Parameters
+    ----------
+    window : int
+        Periods kept for the percentiles.
+    """
+
+    def __init__(self, window: int = 60_000) -> None:
+        self._jitter = np.zeros(window)
+        self._compute = np.zeros(window)
+        self._n = 0
+        self.periods = 0
+        self.overruns = 0
+        self.skipped = 0
+
+    def record(self, jitter_s: float, compute_s: float, period_s: float) -> None:
+        """One period: how late it started and how long it took; counts an overrun past the period."""
+        i = self._n % self._jitter.size
+        self._jitter[i] = jitter_s
+        self._compute[i] = compute_s
+        self._n += 1
+        self.periods += 1
+        if period_s > 0 and jitter_s + compute_s > period_s:
+            self.overruns += 1
+
+    def summary(self) -> dict:
+        """p50 / p99 / max of |jitter| and of the compute time [us], and the counts."""
+        n = min(self._n, self._jitter.size)
+        jitter = np.abs(self._jitter[:n]) * 1e6
+        compute = self._compute[:n] * 1e6
+        if n == 0:
+            jitter = compute = np.zeros(1)
+        return {
+            "periods": self.periods, "overruns": self.overruns, "skipped": self.skipped,
+            "jitter_p50_us": float(np.percentile(jitter, 50)), "jitter_p99_us": float(np.percentile(jitter, 99)),
+            "jitter_max_us": float(jitter.max()),
+            "compute_p50_us": float(np.percentile(compute, 50)), "compute_p99_us": float(np.percentile(compute, 99)),
+            "compute_max_us": float(compute.max()),
+        }

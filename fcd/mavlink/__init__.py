@@ -1,0 +1,1 @@
+"""MAVLink: the only package that knows it (the endpoint, the flight log's format)."""

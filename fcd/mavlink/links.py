@@ -1,0 +1,203 @@
+"""MAVLink links on the asyncio loop: UDP out, UDP in, TCP server, serial.
+
+Each link parses its own byte stream with its own pymavlink parser (so one
+client's garbage never corrupts another's frames), counts the bad frames, and
+hands good messages to a callback.  Sending goes to every peer the link knows:
+the fixed address of ``udpout``, every address heard on ``udpin``, every
+connected ``tcpin`` client, the serial device.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from typing import Callable
+
+from fcd.mavlink.dialect import encoder, mavlink
+
+__all__ = ["Link", "open_link"]
+
+log = logging.getLogger(__name__)
+
+#: A udpin link forgets a peer it has not heard for this long [s].
+UDP_PEER_TIMEOUT_S = 10.0
+
+
+class Link:
+    """One configured link.
+
+    Attributes
+    ----------
+    name : str
+        The link string from the config.
+    bad_frames : int
+        Frames that failed their CRC or framing (MAVLink's BAD_DATA), dropped.
+    received, sent : int
+    """
+
+    def __init__(self, name: str, on_message: Callable[["Link", object], None]) -> None:
+        self.name = name
+        self.on_message = on_message
+        self.bad_frames = 0
+        self.received = 0
+        self.sent = 0
+
+    def _parser(self):
+        parser = encoder()
+        return parser
+
+    def _feed(self, parser, data: bytes) -> None:
+        try:
+            messages = parser.parse_buffer(data) or []
+        except mavlink.MAVError:
+            self.bad_frames += 1
+            return
+        for message in messages:
+            if message.get_type() == "BAD_DATA":
+                self.bad_frames += 1
+                continue
+            self.received += 1
+            self.on_message(self, message)
+
+    def send(self, packet: bytes) -> None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release the link's socket or device."""
+
+
+class _UdpProtocol(asyncio.DatagramProtocol):
+    def __init__(self, link: "UdpLink") -> None:
+        self.link = link
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        self.link.datagram(data, addr)
+
+    def error_received(self, exc) -> None:  # e.g. ICMP port unreachable when nobody listens on udpout
+        pass
+
+
+class UdpLink(Link):
+    """``udpout`` (send to a fixed peer, answer it) or ``udpin`` (listen; answer whoever spoke)."""
+
+    def __init__(self, name, on_message, fixed_peer=None) -> None:
+        super().__init__(name, on_message)
+        self.fixed_peer = fixed_peer
+        self.peers: dict[tuple, list] = {}  # addr -> [parser, last heard (loop time)]
+        self.transport = None
+
+    def datagram(self, data: bytes, addr) -> None:
+        entry = self.peers.get(addr)
+        if entry is None:
+            entry = self.peers[addr] = [self._parser(), 0.0]
+        entry[1] = asyncio.get_running_loop().time()
+        self._feed(entry[0], data)
+
+    def send(self, packet: bytes) -> None:
+        if self.transport is None:
+            return
+        now = asyncio.get_running_loop().time()
+        targets = [self.fixed_peer] if self.fixed_peer else []
+        for addr, (_, heard) in list(self.peers.items()):
+            if now - heard > UDP_PEER_TIMEOUT_S:
+                del self.peers[addr]
+            elif addr != self.fixed_peer:
+                targets.append(addr)
+        for addr in targets:
+            self.transport.sendto(packet, addr)
+            self.sent += 1
+
+    def close(self) -> None:
+        if self.transport is not None:
+            self.transport.close()
+
+
+class TcpServerLink(Link):
+    """``tcpin``: several clients at once, each with its own parser."""
+
+    def __init__(self, name, on_message) -> None:
+        super().__init__(name, on_message)
+        self.writers: set[asyncio.StreamWriter] = set()
+        self.server = None
+
+    async def client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        parser = self._parser()
+        self.writers.add(writer)
+        try:
+            while data := await reader.read(4096):
+                self._feed(parser, data)
+        except (ConnectionError, asyncio.IncompleteReadError):
+            pass
+        finally:
+            self.writers.discard(writer)
+            writer.close()
+
+    def send(self, packet: bytes) -> None:
+        for writer in list(self.writers):
+            if writer.is_closing():
+                self.writers.discard(writer)
+                continue
+            if writer.transport.get_write_buffer_size() > 256_000:
+                continue  # a client that does not read loses telemetry, not the daemon
+            writer.write(packet)
+            self.sent += 1
+
+    def close(self) -> None:
+        if self.server is not None:
+            self.server.close()
+        for writer in list(self.writers):
+            writer.close()
+
+
+class SerialLink(Link):
+    """``serial:DEVICE:BAUD`` through pyserial, read without blocking from the loop."""
+
+    def __init__(self, name, on_message, device: str, baud: int) -> None:
+        super().__init__(name, on_message)
+        import serial
+
+        self.port = serial.Serial(device, baud, timeout=0, write_timeout=0)
+        self.parser = self._parser()
+        asyncio.get_running_loop().add_reader(self.port.fileno(), self._readable)
+
+    def _readable(self) -> None:
+        data = self.port.read(4096)
+        if data:
+            self._feed(self.parser, data)
+
+    def send(self, packet: bytes) -> None:
+        try:
+            self.port.write(packet)
+            self.sent += 1
+        except Exception:  # a full buffer or a vanished device: drop this packet
+            pass
+
+    def close(self) -> None:
+        asyncio.get_running_loop().remove_reader(self.port.fileno())
+        self.port.close()
+
+
+async def open_link(spec: str, on_message: Callable[[Link, object], None]) -> Link:
+    """Open the link a config string names (validated by :mod:`fcd.daemon.config`)."""
+    kind, _, rest = spec.partition(":")
+    loop = asyncio.get_running_loop()
+    if kind in ("udpout", "udpin"):
+        host, _, port = rest.rpartition(":")
+        address = (host, int(port))
+        if kind == "udpout":
+            link = UdpLink(spec, on_message, fixed_peer=address)
+            link.transport, _ = await loop.create_datagram_endpoint(lambda: _UdpProtocol(link),
+                                                                    local_addr=("0.0.0.0", 0))
+        else:
+            link = UdpLink(spec, on_message)
+            link.transport, _ = await loop.create_datagram_endpoint(lambda: _UdpProtocol(link), local_addr=address)
+        return link
+    if kind == "tcpin":
+        host, _, port = rest.rpartition(":")
+        link = TcpServerLink(spec, on_message)
+        link.server = await asyncio.start_server(link.client, host, int(port), reuse_address=True)
+        return link
+    if kind == "serial":
+        device, _, baud = rest.rpartition(":")
+        return SerialLink(spec, on_message, device, int(baud))
+    raise ValueError(f"unknown link kind in {spec!r}")

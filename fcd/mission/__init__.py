@@ -1,0 +1,1 @@
+"""Waypoint missions: the items, their validation, and the executor Auto flies."""

@@ -1,0 +1,231 @@
+"""The flight-mode interface: what a mode sees each period and what it returns.
+
+As ArduPilot's ``Mode`` classes, each mode has ``enter`` (refuse with a reason or
+initialise), ``update`` (one control period) and ``exit``, and capability flags
+(``requires_position``) that the mode manager checks before switching.  A mode
+is pure: it reads :class:`ModeInputs` and returns a :class:`Setpoint` (which
+reduced model to fly, the eq. 2.30 reference, the pilot's thrust in Stabilize).
+The mode manager (:mod:`fcd.modes.manager`) is the only place modes change.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from fcd.params.registry import ParameterSet
+
+__all__ = ["PilotInput", "ModeInputs", "Setpoint", "FlightMode", "ModeRequest", "X", "DX", "Y", "DY", "Z", "DZ",
+           "PSI", "THETA", "PHI"]
+
+# Indices of the eq. 2.30 state vector.
+X, DX, Y, DY, Z, DZ, PSI, DPSI, THETA, DTHETA, PHI, DPHI = range(12)
+
+
+@dataclass(frozen=True, slots=True)
+class PilotInput:
+    """Sticks, normalized.
+
+    Attributes
+    ----------
+    t_s : float
+        When the input arrived [s] (the RC timeout counts from here).
+    roll, pitch, yaw : float
+        -1..1; +pitch accelerates forward, +roll to the right, +yaw turns clockwise
+        seen from above (as the sticks of a mode-2 transmitter).
+    throttle : float
+        0..1; 0.5 is hover in Stabilize and zero climb rate in the altitude modes.
+    """
+
+    t_s: float
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+    throttle: float = 0.5
+
+
+#: Sticks centred, throttle at mid: what the modes see without a pilot.
+NEUTRAL = PilotInput(0.0)
+
+
+@dataclass
+class ModeInputs:
+    """What a mode sees in one period.
+
+    Attributes
+    ----------
+    t_s, dt_s : float
+        Time and period [s].
+    estimate : ndarray, shape (12,)
+        x_hat (eq. 2.30): ENU from home [m, m/s], thesis angles [rad, rad/s].
+    pilot : PilotInput
+        The pilot's sticks (neutral when there is none or it timed out).
+    params : ParameterSet
+    landed : bool
+        The land detector's verdict.
+    position_ok : bool
+        Whether the horizontal position is trustworthy (GNSS fix, filter aligned).
+    home_enu_m : ndarray, shape (3,)
+        Home in the estimate's frame [m] (set at arming).
+    to_local : callable
+        (lat_deg, lon_deg) -> (east_m, north_m) in the estimate's frame.
+    """
+
+    t_s: float
+    dt_s: float
+    estimate: np.ndarray
+    pilot: PilotInput
+    params: ParameterSet
+    landed: bool
+    position_ok: bool
+    home_enu_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    to_local: Callable[[float, float], tuple[float, float]] | None = None
+
+
+@dataclass
+class Setpoint:
+    """A mode's output for one period.
+
+    Attributes
+    ----------
+    model : {'stabilize', 'althold', 'gnss'}
+        Which reduced model's controller flies it.
+    reference : ndarray, shape (12,)
+        The eq. 2.30 reference; the model's states are used.
+    thrust_n : float or None
+        Stabilize: the pilot's total thrust [N] (its controller has no thrust row).
+    wants_airborne : bool
+        False when the mode is content on the ground (Land after touchdown, a
+        takeoff not yet asked for); the core then idles the motors.
+    touchdown_disarms : bool
+        Land: disarm once the land detector sees touchdown.
+    """
+
+    model: str
+    reference: np.ndarray
+    thrust_n: float | None = None
+    wants_airborne: bool = True
+    touchdown_disarms: bool = False
+
+
+@dataclass(frozen=True)
+class ModeRequest:
+    """A mode's request to the manager, e.g. Auto at the end of its mission asking for RTL."""
+
+    mode: str
+    reason: str
+
+
+class FlightMode:
+    """Base class: one subclass per flight mode.
+
+    Attributes
+    ----------
+    name : str
+        Lower-case, as the command API and logs name it.
+    number : int
+        ArduCopter's custom mode number (what MAVLink's HEARTBEAT carries).
+    requires_position : bool
+        Needs a horizontal position (Loiter, Auto, Guided, RTL, Brake).
+    manual_throttle : bool
+        Arming needs the throttle low (Stabilize).
+    """
+
+    name = "base"
+    number = -1
+    requires_position = False
+    manual_throttle = False
+
+    def __init__(self) -> None:
+        self.request: ModeRequest | None = None
+        self.status = ""
+
+    def enter(self, inputs: ModeInputs) -> str | None:
+        """Initialise from the current state; return a refusal reason, or None to accept."""
+        return None
+
+    def update(self, inputs: ModeInputs) -> Setpoint:
+        raise NotImplementedError
+
+    def exit(self) -> None:
+        """Leave the mode (nothing to undo by default)."""
+
+    def take_request(self) -> ModeRequest | None:
+        """The mode's pending request to the manager, cleared as it is taken."""
+        request, self.request = self.request, None
+        return request
+
+
+@dataclass
+class HeadingHold:
+    """A heading reference held on entry and turned by the pilot's yaw stick or a target.
+
+    ``psi_rad`` is continuous (not wrapped), as the estimate's psi.
+    """
+
+    psi_rad: float = 0.0
+    target_rad: float | None = None
+    rate_rads: float = math.radians(30.0)
+
+    def update(self, pilot_yaw: float, max_rate_rads: float, dt_s: float) -> float:
+        if abs(pilot_yaw) > 0.05:
+            self.target_rad = None
+            self.psi_rad -= pilot_yaw * max_rate_rads * dt_s  # + yaw stick: clockwise, psi decreases
+        elif self.target_rad is not None:
+            error = math.remainder(self.target_rad - self.psi_rad, 2.0 * math.pi)
+            step = math.copysign(min(abs(error), self.rate_rads * dt_s), error)
+            self.psi_rad += step
+        return self.psi_rad
+
+
+@dataclass
+class PositionTarget:
+    """A 3-D reference that moves towards a goal at a bounded speed (the carrot).
+
+    Attributes
+    ----------
+    position_m : ndarray (3,)
+        The reference now, ENU from home [m].
+    goal_m : ndarray (3,)
+    horizontal_speed_mps, vertical_speed_mps : float
+    """
+
+    position_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    goal_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    horizontal_speed_mps: float = 1.0
+    vertical_speed_mps: float = 0.5
+
+    def hold_at(self, position_m) -> None:
+        self.position_m = np.array(position_m, dtype=float)
+        self.goal_m = self.position_m.copy()
+
+    def update(self, dt_s: float) -> np.ndarray:
+        """Advance towards the goal; returns the velocity of the reference [m/s]."""
+        velocity = np.zeros(3)
+        horizontal = self.goal_m[:2] - self.position_m[:2]
+        distance = float(np.hypot(*horizontal))
+        if distance > 1e-9:
+            step = min(distance, self.horizontal_speed_mps * dt_s)
+            velocity[:2] = horizontal / distance * step / dt_s
+        vertical = self.goal_m[2] - self.position_m[2]
+        if abs(vertical) > 1e-9:
+            step = min(abs(vertical), self.vertical_speed_mps * dt_s)
+            velocity[2] = math.copysign(step, vertical) / dt_s
+        self.position_m = self.position_m + velocity * dt_s
+        return velocity
+
+    @property
+    def arrived(self) -> bool:
+        return bool(np.allclose(self.position_m, self.goal_m, atol=1e-6))
+
+
+def gnss_setpoint(target: PositionTarget, velocity_mps: np.ndarray, psi_rad: float) -> Setpoint:
+    """A GNSS-model setpoint: position and its rate from the target, heading held, level."""
+    r = np.zeros(12)
+    r[X], r[Y], r[Z] = target.position_m
+    r[DX], r[DY], r[DZ] = velocity_mps
+    r[PSI] = psi_rad
+    return Setpoint("gnss", r)

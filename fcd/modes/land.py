@@ -1,0 +1,51 @@
+"""Land: descend at ``LAND_SPEED`` holding position (or attitude without one), disarm at touchdown."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fcd.modes.base import PSI, X, Y, Z, FlightMode, ModeInputs, PositionTarget, Setpoint, gnss_setpoint
+from fcd.params.registry import declare
+
+__all__ = ["Land", "DESCENT_LEAD_M", "descent_setpoint"]
+
+declare("LAND_SPEED", float, 0.5, "m/s", 0.1, 2.0, "Descent rate of Land and of RTL's final descent.")
+
+#: How far below the vehicle the descending altitude reference runs [m]: the
+#: reference leads by this and no more, so the touchdown is at LAND_SPEED.
+DESCENT_LEAD_M = 1.0
+
+
+def descent_setpoint(target: PositionTarget, psi_rad: float, inputs: ModeInputs) -> Setpoint:
+    """Move ``target`` down at ``LAND_SPEED`` over where it is; disarm at touchdown."""
+    speed = inputs.params["LAND_SPEED"]
+    z = max(target.position_m[2] - speed * inputs.dt_s, float(inputs.estimate[Z]) - DESCENT_LEAD_M)
+    target.position_m[2] = z
+    target.goal_m = target.position_m.copy()
+    setpoint = gnss_setpoint(target, np.array([0.0, 0.0, -speed]), psi_rad)
+    setpoint.wants_airborne = not inputs.landed
+    setpoint.touchdown_disarms = True
+    return setpoint
+
+
+class Land(FlightMode):
+    """Descend where the vehicle is; without a position, level in Altitude Hold's model."""
+
+    name, number = "land", 9
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.target = PositionTarget()
+        self.psi_rad = 0.0
+
+    def enter(self, inputs: ModeInputs) -> str | None:
+        x = inputs.estimate
+        self.target.hold_at((x[X], x[Y], x[Z]))
+        self.psi_rad = float(x[PSI])
+        return None
+
+    def update(self, inputs: ModeInputs) -> Setpoint:
+        setpoint = descent_setpoint(self.target, self.psi_rad, inputs)
+        if not inputs.position_ok:
+            setpoint.model = "althold"
+        return setpoint

@@ -1,0 +1,192 @@
+"""The parameter table: every tunable value, declared beside the code that uses it.
+
+A module declares its parameters at import with :func:`declare` (name of at most
+16 characters, as MAVLink's PARAM_VALUE carries, type, default, unit, range and a
+description, as PX4's module YAML and ArduPilot's ``AP_Param`` tables do).  One
+table then serves the MAVLink parameter protocol, the ground station, the config
+file and the docs.  :class:`ParameterSet` holds the values of one vehicle and
+refuses an unknown name, a wrong type or a value out of range with
+:class:`fcd.errors.ParameterError`, naming the parameter and what it allows.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Iterator
+
+from fcd.errors import ParameterError
+
+__all__ = ["Parameter", "declare", "declared", "ParameterSet", "NAME_MAX_CHARS"]
+
+#: MAVLink's param_id is 16 characters.
+NAME_MAX_CHARS = 16
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One declared parameter.
+
+    Attributes
+    ----------
+    name : str
+        Upper-case, at most 16 characters, unique.
+    kind : {float, int}
+        Integers travel as MAVLink INT32, floats as REAL32.
+    default : float or int
+    unit : str
+        SI unit, '' for a plain number.
+    minimum, maximum : float
+        Inclusive range.
+    description : str
+    group : str
+        What a change affects: 'design' re-designs the controllers (physical
+        parameters and weights), 'runtime' takes effect at once, 'restart' at the
+        next start of the daemon.
+    """
+
+    name: str
+    kind: type
+    default: float | int
+    unit: str
+    minimum: float
+    maximum: float
+    description: str
+    group: str = "runtime"
+
+    def check(self, value) -> float | int:
+        """``value`` converted to this parameter's type, or :class:`ParameterError`."""
+        if isinstance(value, bool):
+            raise ParameterError(self.name, value, self.allowed)
+        if self.kind is int:
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            if not isinstance(value, int):
+                raise ParameterError(self.name, value, self.allowed)
+        else:
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ParameterError(self.name, value, self.allowed)
+            value = float(value)
+        if not self.minimum <= value <= self.maximum:
+            raise ParameterError(self.name, value, self.allowed)
+        return value
+
+    @property
+    def allowed(self) -> str:
+        kind = "an integer" if self.kind is int else "a number"
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{kind} in {self.minimum:g}..{self.maximum:g}{unit}"
+
+
+_TABLE: dict[str, Parameter] = {}
+
+
+def declare(name: str, kind: type, default, unit: str, minimum: float, maximum: float, description: str,
+            group: str = "runtime") -> Parameter:
+    """Declare a parameter (once per name; declaring the same again returns it).
+
+    Examples
+    --------
+    >>> p = declare("DOC_EXAMPLE", float, 1.5, "m", 0.0, 10.0, "An example.")
+    >>> p.check(2), p.allowed
+    (2.0, 'a number in 0..10 m')
+    """
+    if not (0 < len(name) <= NAME_MAX_CHARS and name == name.upper() and name.replace("_", "").isalnum()):
+        raise ValueError(f"parameter name {name!r}: 1..16 upper-case letters, digits and '_'")
+    if kind not in (int, float):
+        raise ValueError(f"parameter {name}: kind must be int or float")
+    if group not in ("runtime", "design", "restart"):
+        raise ValueError(f"parameter {name}: group must be runtime, design or restart")
+    parameter = Parameter(name, kind, default, unit, float(minimum), float(maximum), description, group)
+    parameter.check(default)
+    existing = _TABLE.get(name)
+    if existing is not None:
+        if existing != parameter:
+            raise ValueError(f"parameter {name} declared twice with different definitions")
+        return existing
+    _TABLE[name] = parameter
+    return parameter
+
+
+def declared() -> dict[str, Parameter]:
+    """Every declared parameter by name, in declaration order."""
+    _import_declaring_modules()
+    return dict(_TABLE)
+
+
+def _import_declaring_modules() -> None:
+    # The modules that declare parameters: importing them fills the table.
+    import fcd.daemon.arming  # noqa: F401
+    import fcd.daemon.failsafe  # noqa: F401
+    import fcd.daemon.design_params  # noqa: F401
+    import fcd.modes  # noqa: F401
+
+
+class ParameterSet:
+    """The values of every declared parameter for one vehicle.
+
+    Parameters
+    ----------
+    values : mapping, optional
+        Initial values by name (each checked); the rest take their defaults.
+
+    Examples
+    --------
+    >>> params = ParameterSet()
+    >>> params["RTL_ALT"]
+    15.0
+    >>> params.set("RTL_ALT", 2000.0)
+    Traceback (most recent call last):
+    ...
+    fcd.errors.ParameterError: RTL_ALT = 2000.0 is invalid: allowed a number in 0..300 m
+    """
+
+    def __init__(self, values: dict | None = None) -> None:
+        self.table = declared()
+        self._values = {name: p.default for name, p in self.table.items()}
+        self._listeners: list[Callable[[str, float | int], None]] = []
+        for name, value in (values or {}).items():
+            self._values[name] = self.parameter(name).check(value)
+
+    def parameter(self, name: str) -> Parameter:
+        """The declaration of ``name``, or :class:`ParameterError` for an unknown name."""
+        try:
+            return self.table[name]
+        except KeyError:
+            raise ParameterError("parameter", name, "a declared parameter name") from None
+
+    def __getitem__(self, name: str):
+        return self._values[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def values(self) -> dict[str, float | int]:
+        """A copy of every value by name."""
+        return dict(self._values)
+
+    def copy(self) -> "ParameterSet":
+        """An independent set with the same values and no listeners."""
+        return ParameterSet(self.changed_from_defaults())
+
+    def changed_from_defaults(self) -> dict[str, float | int]:
+        return {n: v for n, v in self._values.items() if v != self.table[n].default}
+
+    def check(self, name: str, value) -> float | int:
+        """``value`` as ``name`` would store it, without storing it."""
+        return self.parameter(name).check(value)
+
+    def set(self, name: str, value) -> float | int:
+        """Check and store one value; listeners hear of it. Returns the stored value."""
+        value = self.check(name, value)
+        self._values[name] = value
+        for listener in self._listeners:
+            listener(name, value)
+        return value
+
+    def subscribe(self, listener: Callable[[str, float | int], None]) -> None:
+        """Call ``listener(name, value)`` after every :meth:`set`."""
+        self._listeners.append(listener)
