@@ -3,7 +3,8 @@
 Each :meth:`SitlHardware.read` advances the plant by one control period with the
 commands last written, then returns the sensor samples due meanwhile and, at the
 gateway's telemetry rate, a battery sample.  Writing while disarmed stops the
-motors, as the gateway does.  ``gateway_alive`` lets a test cut the gateway link.
+motors, as the gateway does.  ``gateway_alive`` lets a test cut the gateway link,
+``failed_sensors`` (a set of sample types) silence sensors.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ class SitlHardware:
         self.period_s = period_s
         self.battery = battery or Battery()
         self.gateway_alive = True
+        self.failed_sensors: set[type] = set()
         self._heard_s = simulation.time_s
         self._next_battery_s = simulation.time_s
         self._started = False
@@ -46,7 +48,8 @@ class SitlHardware:
 
     def read(self) -> list[SensorSample]:
         sim = self.simulation
-        samples = list(sim.advance(self.period_s if self._started else 0.0))
+        samples = [s for s in sim.advance(self.period_s if self._started else 0.0)
+                   if type(s) not in self.failed_sensors]
         self._started = True
         t = sim.time_s
         self.battery.drain(float(np.sum(sim.plant.truth().motor_force_n)), self.period_s)

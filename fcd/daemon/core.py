@@ -448,7 +448,7 @@ class FlightCore:
                     self._reset_controller()
                 commands, u = self._control(setpoint)
                 landed = self.land_detector.update(t_s, reference[Z], self._estimate[Z], self._estimate[5],
-                                                   self.params)
+                                                   u[0] / self.u_bar[0], self.params)
                 if landed:
                     self.event(Severity.INFO, "landed")
                     if setpoint.touchdown_disarms:

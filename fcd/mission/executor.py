@@ -61,7 +61,7 @@ class MissionExecutor:
 
     def begin(self, inputs: ModeInputs) -> None:
         x = inputs.estimate
-        self.target.hold_at((x[X], x[Y], x[Z]))
+        self.target.hold_state(x)
         self.psi_rad = float(x[PSI])
         self._started_item = False
 
@@ -125,7 +125,7 @@ class MissionExecutor:
         self.target.vertical_speed_mps = params["WP_SPEED_UP"]
         if command == MissionCommand.NAV_TAKEOFF:
             if not self._started_item:
-                self.target.hold_at((x[X], x[Y], x[Z]))
+                self.target.hold_state(x)
                 self.target.goal_m[2] = inputs.home_enu_m[2] + item.alt_rel_m
                 self._started_item = True
             if self.target.arrived and abs(x[Z] - self.target.goal_m[2]) <= params["WP_ALT_ACCEPT"]:

@@ -112,9 +112,9 @@ def validate_mission(items: list[MissionItem], max_distance_m: float = 10_000.0,
         if command == MissionCommand.NAV_WAYPOINT and item.p2 < 0:
             raise MissionError(seq, "negative acceptance radius")
         if command == MissionCommand.DO_JUMP:
-            if not (item.p1.is_integer() and 1 <= item.p1 < len(items) and item.p1 != seq):
+            if not (float(item.p1).is_integer() and 1 <= item.p1 < len(items) and item.p1 != seq):
                 raise MissionError(seq, f"jump target {item.p1:g} is not another item of the mission")
-            if not (item.p2.is_integer() and item.p2 >= -1):
+            if not (float(item.p2).is_integer() and item.p2 >= -1):
                 raise MissionError(seq, "repeat count must be a whole number >= -1")
         if command == MissionCommand.DO_CHANGE_SPEED and not 0.0 < item.p2 <= 20.0:
             raise MissionError(seq, f"speed {item.p2:g} m/s outside 0..20 m/s")

@@ -29,20 +29,28 @@ def climb_rate_mps(pilot: PilotInput, params: ParameterSet) -> float:
 
 
 class AltitudeReference:
-    """An altitude reference held at entry and moved by the throttle stick."""
+    """An altitude reference held at entry and moved by the throttle stick.
 
-    def __init__(self, z_m: float = 0.0) -> None:
-        self.z_m = z_m
+    Its climb rate follows the stick's within ``vertical_accel_mps2``, and on entry
+    it starts from the vehicle's own climb rate and brakes, so the reference never
+    asks for a step the vehicle cannot fly.
+    """
+
+    def __init__(self, z_m: float = 0.0, rate_mps: float = 0.0, vertical_accel_mps2: float = 1.0) -> None:
+        self.z_m, self.rate_mps, self.accel_mps2 = z_m, rate_mps, vertical_accel_mps2
 
     def update(self, pilot: PilotInput, params: ParameterSet, dt_s: float, landed: bool, z_hat_m: float):
+        """Advance one period; returns (z_ref [m], climb rate [m/s], whether to be airborne)."""
         rate = climb_rate_mps(pilot, params)
         if landed:
-            self.z_m = z_hat_m
+            self.z_m, self.rate_mps = z_hat_m, 0.0
             if pilot.throttle < TAKEOFF_THROTTLE:
                 return self.z_m, 0.0, False
             rate = max(rate, 0.5 * params["PILOT_CLIMB_MAX"])
-        self.z_m += rate * dt_s
-        return self.z_m, rate, True
+        step = self.accel_mps2 * dt_s
+        self.rate_mps += min(max(rate - self.rate_mps, -step), step)
+        self.z_m += self.rate_mps * dt_s
+        return self.z_m, self.rate_mps, True
 
 
 class AltHold(FlightMode):
@@ -57,7 +65,7 @@ class AltHold(FlightMode):
 
     def enter(self, inputs: ModeInputs) -> str | None:
         self.heading = HeadingHold(float(inputs.estimate[PSI]))
-        self.altitude = AltitudeReference(float(inputs.estimate[Z]))
+        self.altitude = AltitudeReference(float(inputs.estimate[Z]), float(inputs.estimate[DZ]))
         return None
 
     def update(self, inputs: ModeInputs) -> Setpoint:

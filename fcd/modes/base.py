@@ -183,43 +183,80 @@ class HeadingHold:
 
 @dataclass
 class PositionTarget:
-    """A 3-D reference that moves towards a goal at a bounded speed (the carrot).
+    """A 3-D reference that moves towards a goal with bounded speed and acceleration (the carrot).
+
+    The target accelerates at most ``*_accel_mps2``, cruises at most at
+    ``*_speed_mps`` and decelerates so as to stop on the goal, so its position and
+    velocity are always a trajectory the vehicle can follow (the controllers take
+    both: the velocity is the reference's rate).
 
     Attributes
     ----------
-    position_m : ndarray (3,)
-        The reference now, ENU from home [m].
+    position_m, velocity_mps : ndarray (3,)
+        The reference now, ENU from home [m, m/s].
     goal_m : ndarray (3,)
     horizontal_speed_mps, vertical_speed_mps : float
+    horizontal_accel_mps2, vertical_accel_mps2 : float
     """
 
     position_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     goal_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    velocity_mps: np.ndarray = field(default_factory=lambda: np.zeros(3))
     horizontal_speed_mps: float = 1.0
     vertical_speed_mps: float = 0.5
+    horizontal_accel_mps2: float = 1.0
+    vertical_accel_mps2: float = 1.0
 
-    def hold_at(self, position_m) -> None:
+    def hold_at(self, position_m, velocity_mps=None) -> None:
+        """Hold ``position_m``; moving at ``velocity_mps``, brake to the nearest stop instead."""
         self.position_m = np.array(position_m, dtype=float)
+        self.velocity_mps = np.zeros(3) if velocity_mps is None else np.array(velocity_mps, dtype=float)
+        v = self.velocity_mps
+        stop = np.zeros(3)
+        stop[:2] = v[:2] * np.hypot(*v[:2]) / (2.0 * self.horizontal_accel_mps2)
+        stop[2] = v[2] * abs(v[2]) / (2.0 * self.vertical_accel_mps2)
+        self.goal_m = self.position_m + stop
+
+    def hold_state(self, estimate: np.ndarray) -> None:
+        """:meth:`hold_at` where an eq. 2.30 estimate says the vehicle is and moves."""
+        self.hold_at((estimate[X], estimate[Y], estimate[Z]), (estimate[DX], estimate[DY], estimate[DZ]))
+
+    def steer(self, velocity_mps, dt_s: float) -> np.ndarray:
+        """Move at the commanded velocity (the pilot's), reached within the acceleration limits."""
+        self._accelerate(np.asarray(velocity_mps, dtype=float), dt_s)
+        self.position_m = self.position_m + self.velocity_mps * dt_s
         self.goal_m = self.position_m.copy()
+        return self.velocity_mps.copy()
+
+    def _accelerate(self, desired: np.ndarray, dt_s: float) -> None:
+        v = self.velocity_mps
+        change = desired[:2] - v[:2]
+        size, limit = float(np.hypot(*change)), self.horizontal_accel_mps2 * dt_s
+        v[:2] += change if size <= limit else change * (limit / size)
+        change_z, limit_z = desired[2] - v[2], self.vertical_accel_mps2 * dt_s
+        v[2] += min(max(change_z, -limit_z), limit_z)
 
     def update(self, dt_s: float) -> np.ndarray:
         """Advance towards the goal; returns the velocity of the reference [m/s]."""
-        velocity = np.zeros(3)
+        desired = np.zeros(3)
         horizontal = self.goal_m[:2] - self.position_m[:2]
         distance = float(np.hypot(*horizontal))
         if distance > 1e-9:
-            step = min(distance, self.horizontal_speed_mps * dt_s)
-            velocity[:2] = horizontal / distance * step / dt_s
+            speed = min(self.horizontal_speed_mps, math.sqrt(2.0 * self.horizontal_accel_mps2 * distance))
+            desired[:2] = horizontal / distance * min(speed, distance / dt_s)
         vertical = self.goal_m[2] - self.position_m[2]
-        if abs(vertical) > 1e-9:
-            step = min(abs(vertical), self.vertical_speed_mps * dt_s)
-            velocity[2] = math.copysign(step, vertical) / dt_s
-        self.position_m = self.position_m + velocity * dt_s
-        return velocity
+        speed = min(self.vertical_speed_mps, math.sqrt(2.0 * self.vertical_accel_mps2 * abs(vertical)))
+        desired[2] = math.copysign(min(speed, abs(vertical) / dt_s), vertical)
+        self._accelerate(desired, dt_s)
+        self.position_m = self.position_m + self.velocity_mps * dt_s
+        if np.all(np.abs(self.goal_m - self.position_m) < 1e-3) and \
+                np.all(np.abs(self.velocity_mps) < max(self.horizontal_accel_mps2, self.vertical_accel_mps2) * dt_s):
+            self.position_m, self.velocity_mps = self.goal_m.copy(), np.zeros(3)
+        return self.velocity_mps.copy()
 
     @property
     def arrived(self) -> bool:
-        return bool(np.allclose(self.position_m, self.goal_m, atol=1e-6))
+        return bool(np.allclose(self.position_m, self.goal_m, atol=1e-6) and not self.velocity_mps.any())
 
 
 def gnss_setpoint(target: PositionTarget, velocity_mps: np.ndarray, psi_rad: float) -> Setpoint:

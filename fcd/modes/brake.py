@@ -21,14 +21,14 @@ class Brake(FlightMode):
 
     def enter(self, inputs: ModeInputs) -> str | None:
         x = inputs.estimate
-        self.target.hold_at((x[X], x[Y], x[Z]))
+        self.target.hold_state(x)
         self.psi_rad = float(x[PSI])
         return None
 
     def update(self, inputs: ModeInputs) -> Setpoint:
         if inputs.landed:
             x = inputs.estimate
-            self.target.hold_at((x[X], x[Y], x[Z]))
+            self.target.hold_state(x)
         setpoint = gnss_setpoint(self.target, np.zeros(3), self.psi_rad)
         setpoint.wants_airborne = not inputs.landed
         return setpoint

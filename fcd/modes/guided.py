@@ -23,7 +23,7 @@ class Guided(FlightMode):
 
     def enter(self, inputs: ModeInputs) -> str | None:
         x = inputs.estimate
-        self.target.hold_at((x[X], x[Y], x[Z]))
+        self.target.hold_state(x)
         self.psi_rad = float(x[PSI])
         self._airborne_requested = not inputs.landed
         return None
@@ -45,7 +45,7 @@ class Guided(FlightMode):
         self.target.horizontal_speed_mps = self.speed_mps or inputs.params["WP_SPEED"]
         self.target.vertical_speed_mps = inputs.params["WP_SPEED_UP"]
         if inputs.landed and not self._airborne_requested:
-            self.target.hold_at((x[X], x[Y], x[Z]))
+            self.target.hold_state(x)
         velocity = self.target.update(inputs.dt_s)
         setpoint = gnss_setpoint(self.target, velocity, self.psi_rad)
         setpoint.wants_airborne = self._airborne_requested

@@ -19,10 +19,12 @@ DESCENT_LEAD_M = 1.0
 def descent_setpoint(target: PositionTarget, psi_rad: float, inputs: ModeInputs) -> Setpoint:
     """Move ``target`` down at ``LAND_SPEED`` over where it is; disarm at touchdown."""
     speed = inputs.params["LAND_SPEED"]
-    z = max(target.position_m[2] - speed * inputs.dt_s, float(inputs.estimate[Z]) - DESCENT_LEAD_M)
-    target.position_m[2] = z
-    target.goal_m = target.position_m.copy()
-    setpoint = gnss_setpoint(target, np.array([0.0, 0.0, -speed]), psi_rad)
+    target.goal_m[2] = target.position_m[2]
+    velocity = target.update(inputs.dt_s)  # horizontally: brake to a stop and hold
+    target.position_m[2] = max(target.position_m[2] - speed * inputs.dt_s, float(inputs.estimate[Z]) - DESCENT_LEAD_M)
+    target.goal_m[2] = target.position_m[2]
+    velocity[2] = -speed
+    setpoint = gnss_setpoint(target, velocity, psi_rad)
     setpoint.wants_airborne = not inputs.landed
     setpoint.touchdown_disarms = True
     return setpoint
@@ -40,7 +42,7 @@ class Land(FlightMode):
 
     def enter(self, inputs: ModeInputs) -> str | None:
         x = inputs.estimate
-        self.target.hold_at((x[X], x[Y], x[Z]))
+        self.target.hold_state(x)
         self.psi_rad = float(x[PSI])
         return None
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from fcd.modes.althold import AltitudeReference
-from fcd.modes.base import PSI, X, Y, Z, FlightMode, HeadingHold, ModeInputs, PositionTarget, Setpoint, gnss_setpoint
+from fcd.modes.base import DZ, PSI, X, Y, Z, FlightMode, HeadingHold, ModeInputs, PositionTarget, Setpoint, gnss_setpoint
 from fcd.params.registry import declare
 
 __all__ = ["Loiter"]
@@ -28,9 +28,9 @@ class Loiter(FlightMode):
 
     def enter(self, inputs: ModeInputs) -> str | None:
         x = inputs.estimate
-        self.target.hold_at((x[X], x[Y], x[Z]))
+        self.target.hold_state(x)
         self.heading = HeadingHold(float(x[PSI]))
-        self.altitude = AltitudeReference(float(x[Z]))
+        self.altitude = AltitudeReference(float(x[Z]), float(x[DZ]))
         return None
 
     def update(self, inputs: ModeInputs) -> Setpoint:
@@ -40,7 +40,7 @@ class Loiter(FlightMode):
         z, climb, airborne = self.altitude.update(pilot, params, dt, inputs.landed, float(x[Z]))
         velocity = np.zeros(3)
         if inputs.landed and not airborne:
-            self.target.hold_at((x[X], x[Y], x[Z]))
+            self.target.hold_state(x)
         else:
             speed = params["LOIT_SPEED"]
             forward, right = pilot.pitch * speed, pilot.roll * speed
@@ -48,8 +48,9 @@ class Loiter(FlightMode):
             velocity[0] = forward * c + right * s  # body forward is (cos psi, sin psi); right is (sin, -cos)
             velocity[1] = forward * s - right * c
             velocity[2] = climb
-            self.target.position_m = self.target.position_m + velocity * dt
+            velocity = self.target.steer(velocity, dt)
             self.target.position_m[2] = z
+            velocity[2] = climb
             self.target.goal_m = self.target.position_m.copy()
         setpoint = gnss_setpoint(self.target, velocity, psi)
         setpoint.wants_airborne = airborne

@@ -32,7 +32,7 @@ class ReturnToLaunch(FlightMode):
         x = inputs.estimate
         if inputs.landed:
             return "already landed"
-        self.target.hold_at((x[X], x[Y], x[Z]))
+        self.target.hold_state(x)
         self.psi_rad = float(x[PSI])
         altitude = max(float(x[Z]), inputs.home_enu_m[2] + inputs.params["RTL_ALT"])
         self.target.goal_m[2] = altitude
