@@ -397,6 +397,8 @@ _F_REJECTED = int(EstimateFlag.REJECTED)
 _F_RESET = int(EstimateFlag.RESET)
 _F_VERTICAL_ALIGNED = int(EstimateFlag.VERTICAL_ALIGNED)
 _UPDATED_FLAG = (_F_GNSS_UPDATED, _F_BARO_UPDATED, _F_ATTITUDE_UPDATED, _F_GYRO_UPDATED)
+#: The gated groups (0.._GATED-1) of each bit mask, in group order.
+_GROUPS_OF_MASK = tuple(tuple(g for g in range(_GATED) if mask >> g & 1) for mask in range(1 << _GATED))
 
 
 @dataclass(frozen=True, slots=True)
@@ -633,9 +635,9 @@ def _cap_variances(p, cap):
 
 
 @njit(cache=True)
-def _step_kernel(a, a_nnz, a_cols, b, q, cap, x, p, inp, n_predict, n_rows, idx, zm, rv, grp, gate_by_dof,
-                 grp_status, grp_nis, w, vec):
-    """One filter period in place.  Returns 0 (healthy) or a failure code (1, 2, 3).
+def _period_kernel(a, a_nnz, a_cols, b, q, cap, x, p, inp, n_predict, n_rows, idx, zm, rv, grp, gate_by_dof,
+                   grp_status, grp_nis, w, vec):
+    """One filter period's numerics in place.  Returns 0 (healthy) or a failure code (1, 2, 3).
 
     n is 12 ('thesis') or 15 ('imu': + the accelerometer bias).
     a, b, q : A_k (n, n), B_k (n, nu), Q_k (n, n); a_nnz (n,), a_cols (n, n): the
@@ -807,6 +809,53 @@ def _step_kernel(a, a_nnz, a_cols, b, q, cap, x, p, inp, n_predict, n_rows, idx,
     return _health(x, p, w[1])
 
 
+@njit(cache=True)
+def _step_kernel(a, a_nnz, a_cols, b, q, cap, x, p, du, inp, n_predict, n_rows, idx, zm, rv, grp, gate_by_dof,
+                 grp_status, grp_nis, w, vec, x_good, last_meas, out):
+    """One step's compiled part: the input, :func:`_period_kernel` and its bookkeeping.
+
+    du : (4,) the step's input deviation; a non-finite one is replaced by zeros.
+    x_good : (n,) set to x when the period is healthy.  last_meas : (n,) the
+    measured values of the accepted position and attitude rows are stored in it.
+    out : (24,) out, x[:12] then the diagonal of P[:12, :12].  The other
+    arguments are :func:`_period_kernel`'s.
+
+    Returns ``code | rejected_du << 2 | present << 3``: the period's health code
+    (0..3), whether du was replaced (0 or 1), and the bit mask of the gated
+    sensor groups (bit g for group g) that had a sample this period.
+    """
+    d0, d1, d2, d3 = du[0], du[1], du[2], du[3]
+    rejected_du = 0
+    if math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2) and math.isfinite(d3):
+        inp[0], inp[1], inp[2], inp[3] = d0, d1, d2, d3
+    else:
+        inp[0] = inp[1] = inp[2] = inp[3] = 0.0
+        rejected_du = 1
+    code = _period_kernel(a, a_nnz, a_cols, b, q, cap, x, p, inp, n_predict, n_rows, idx, zm, rv, grp,
+                          gate_by_dof, grp_status, grp_nis, w, vec)
+    present = 0
+    for g in range(4):
+        if grp_status[g] != 0:
+            present |= 1 << g
+    for r in range(grp.shape[0]):
+        g = grp[r]
+        if 0 <= g < 3 and grp_status[g] == 1:  # GNSS, barometer, attitude rows (not the gyro's)
+            last_meas[idx[r]] = zm[r]
+    if code == 0:
+        for i in range(x.shape[0]):
+            x_good[i] = x[i]
+    _fill_output(x, p, out)
+    return code | rejected_du << 2 | present << 3
+
+
+@njit(cache=True)
+def _fill_output(x, p, out):
+    """out[:12] = x[:12], out[12:24] = the diagonal of P[:12, :12]."""
+    for i in range(12):
+        out[i] = x[i]
+        out[12 + i] = p[i, i]
+
+
 # ---------------------------------------------------------------------------------------
 # Model matrices
 # ---------------------------------------------------------------------------------------
@@ -878,15 +927,14 @@ class KalmanFilter:
             raise ParameterError("projection", projection, f"a projection around config.home {cfg.home}")
         self.projection = projection
         self.imu = cfg.prediction == "imu"
-        sea_level = cfg.sea_level_pressure_hpa
-        # sample type -> (sensor, conversion to the measured value or None, used only by 'imu')
-        self._intake = {
-            AttitudeSample: (_ATT, attitude_measurement, False),
-            AccelSample: (_ACCEL, accel_flu, True),
-            GyroSample: (_GYRO, gyro_rates_flu, True),
-            BaroSample: (_BARO, lambda sample: baro_altitude_amsl_m(sample, sea_level), False),
-            GnssSample: (_GNSS, lambda sample: gnss_measurement(sample, projection), False),
-        }
+        # sample type -> its sensor (counters and group); the step converts by sensor
+        self._kinds = {AttitudeSample: _ATT, AccelSample: _ACCEL, GyroSample: _GYRO, BaroSample: _BARO,
+                       GnssSample: _GNSS}
+        # Settings the step reads every period, as plain attributes.
+        self._sea_level_hpa = cfg.sea_level_pressure_hpa
+        self._period_s = cfg.period_s
+        self._max_catch_up = cfg.max_catch_up_periods
+        self._realign_after_s = cfg.realign_after_s
         self._n = _N_IMU if self.imu else N_STATES
         self._build_model()
 
@@ -921,6 +969,7 @@ class KalmanFilter:
         self._w = np.zeros((5, n, n))
         self._vec = np.zeros((8, n))
         self._x_good = np.zeros(n)
+        self._out = np.zeros(2 * N_STATES)  # the kernel's x[:12] and diag(P)[:12], for the Estimate
         # Most recent good measurement of each directly measured state (NaN: none yet).
         self._last_meas = np.full(n, np.nan)
 
@@ -1063,9 +1112,10 @@ class KalmanFilter:
         -------
         Estimate
         """
+        # Runs every control period: the numerics, the input's check and the gate's
+        # bookkeeping are in _step_kernel; this side reads the samples and counts.
         if not math.isfinite(t_s):
             raise ValueError(f"t_s must be finite, not {t_s!r}")
-        cfg = self.config
         self._steps += 1
         flags = 0
         # ---- how many periods to predict
@@ -1075,62 +1125,84 @@ class KalmanFilter:
             n_predict = 1
             self._t_model_s = t_s
         else:
-            n = int(round((t_s - self._t_model_s) / cfg.period_s))
+            period = self._period_s
+            n = int(round((t_s - self._t_model_s) / period))
             if n <= 0:
                 n_predict = 0
             else:
                 self._missed += n - 1
-                if n > cfg.max_catch_up_periods:
-                    n_predict = cfg.max_catch_up_periods
+                if n > self._max_catch_up:
+                    n_predict = self._max_catch_up
                     self._t_model_s = t_s
                 else:
                     n_predict = n
-                    self._t_model_s += n * cfg.period_s
-        # ---- input
-        inp = self._inp
-        d0, d1, d2, d3 = du
-        if math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2) and math.isfinite(d3):
-            inp[0], inp[1], inp[2], inp[3] = d0, d1, d2, d3
-        else:
-            inp[0] = inp[1] = inp[2] = inp[3] = 0.0
-            self._rejected_inputs += 1
+                    self._t_model_s += n * period
+        # ---- input (checked in the kernel)
+        if type(du) is not np.ndarray or du.dtype != np.float64:
+            du = np.asarray(du, dtype=np.float64)
+        if du.shape != (4,):
+            raise ValueError(f"du must be 4 numbers, not an array of shape {du.shape}")
         # ---- samples: the latest valid one per sensor; the accelerometer's mean
         c = self._counters
-        latest: dict[int, tuple] = {}  # sensor -> (value, t_s, sample)
+        kinds = self._kinds
+        imu = self.imu
+        att = baro_alt = gyro = gnss_xy = gnss_sample = None
+        att_t = baro_t = gyro_t = gnss_t = -math.inf
         fx = fy = fz = 0.0
         n_accel = 0
         accel_last_t = -math.inf
         for s in samples:
-            intake = self._intake.get(type(s))
-            if intake is None:
+            slot = kinds.get(type(s))
+            if slot is None:
                 continue
-            slot, convert, imu_only = intake
             k = c[slot]
             k.received += 1
-            if imu_only and not self.imu:
+            if slot >= _GYRO and not imu:  # gyro and accelerometer: 'imu' only
                 continue
-            if s.t_s <= k.last_t_s:
+            st = s.t_s
+            if st <= k.last_t_s:
                 k.stale += 1
                 continue
-            if slot in latest and s.t_s < latest[slot][1]:  # an older sample of this period: superseded
-                continue
-            value = convert(s)
+            # An older sample of this period than the latest kept one is superseded
+            # (before its conversion); the accelerometer's samples are all averaged.
+            if slot == _ATT:
+                if st < att_t:
+                    continue
+                value = attitude_measurement(s)
+            elif slot == _ACCEL:
+                value = accel_flu(s)
+            elif slot == _GYRO:
+                if st < gyro_t:
+                    continue
+                value = gyro_rates_flu(s)
+            elif slot == _BARO:
+                if st < baro_t:
+                    continue
+                value = baro_altitude_amsl_m(s, self._sea_level_hpa)
+            else:
+                if st < gnss_t:
+                    continue
+                value = gnss_measurement(s, self.projection)
             if value is None:
                 k.rejected_invalid += 1
                 flags |= _F_REJECTED
                 continue
-            if slot == _ACCEL:
+            if slot == _ATT:
+                att, att_t = value, st
+            elif slot == _ACCEL:
                 fx += value[0]
                 fy += value[1]
                 fz += value[2]
                 n_accel += 1
-                accel_last_t = max(accel_last_t, s.t_s)
+                if st > accel_last_t:
+                    accel_last_t = st
+            elif slot == _GYRO:
+                gyro, gyro_t = value, st
+            elif slot == _BARO:
+                baro_alt, baro_t = value, st
             else:
-                latest[slot] = (value, s.t_s, s)
-        att, att_t, _ = latest.get(_ATT, (None, -math.inf, None))
-        baro_alt, baro_t, _ = latest.get(_BARO, (None, -math.inf, None))
-        gyro, gyro_t, _ = latest.get(_GYRO, (None, -math.inf, None))
-        gnss_xy, gnss_t, gnss_sample = latest.get(_GNSS, (None, -math.inf, None))
+                gnss_xy, gnss_t, gnss_sample = value, st, s
+        cfg = self.config
         gnss_var = 0.0
         if gnss_sample is not None:
             h_acc = gnss_sample.h_acc_m
@@ -1171,75 +1243,77 @@ class KalmanFilter:
             if not aligned[2]:
                 align_att = True
             else:
-                av = self._att_var
-                for k_row, (row, val) in enumerate(((PSI, att[0]), (THETA, att[1]), (PHI, att[2]))):
-                    j = n_rows + k_row
-                    idx[j], zm[j], rv[j], grp[j] = row, val, av[k_row], _ATT
+                j = n_rows
+                idx[j], idx[j + 1], idx[j + 2] = PSI, THETA, PHI
+                zm[j], zm[j + 1], zm[j + 2] = att
+                rv[j], rv[j + 1], rv[j + 2] = self._att_var
+                grp[j] = grp[j + 1] = grp[j + 2] = _ATT
                 n_rows += 3
+        inp = self._inp
         if n_accel:
             inv = 1.0 / n_accel
             inp[_IN_HAVE_ACCEL] = 1.0
             inp[_IN_ACCEL], inp[_IN_ACCEL + 1], inp[_IN_ACCEL + 2] = fx * inv, fy * inv, fz * inv
-            c[_ACCEL].used += n_accel
-            c[_ACCEL].last_t_s = accel_last_t
+            ka = c[_ACCEL]
+            ka.used += n_accel
+            ka.last_t_s = accel_last_t
             flags |= _F_ACCEL_USED
-        else:
+        elif imu:
             inp[_IN_HAVE_ACCEL] = 0.0
         if gyro is not None:
             inp[_IN_HAVE_GYRO] = 1.0
             inp[_IN_GYRO], inp[_IN_GYRO + 1], inp[_IN_GYRO + 2] = gyro
-        else:
+        elif imu:
             inp[_IN_HAVE_GYRO] = 0.0
         # ---- the compiled period
-        code = _step_kernel(self._a, self._a_nnz, self._a_cols, self._b, self._q, self._cap, self._x, self._p,
-                            inp, n_predict, n_rows, idx, zm, rv, grp, self._gate, self._grp_status,
-                            self._grp_nis, self._w, self._vec)
+        result = _step_kernel(self._a, self._a_nnz, self._a_cols, self._b, self._q, self._cap, self._x, self._p,
+                              du, inp, n_predict, n_rows, idx, zm, rv, grp, self._gate, self._grp_status,
+                              self._grp_nis, self._w, self._vec, self._x_good, self._last_meas, self._out)
+        code = result & 3
+        if result & 4:
+            self._rejected_inputs += 1
+        changed = False  # whether x changed after the kernel (alignment, realignment, reset)
         # ---- bookkeeping of the gated sensors
-        status = self._grp_status.tolist()  # Python ints: cheaper to test than numpy scalars
-        if n_rows or gyro is not None:
-            nis = self._grp_nis
+        present = result >> 3
+        if present:
+            status = self._grp_status.tolist()  # Python numbers: cheaper to test than numpy scalars
+            nis = self._grp_nis.tolist()
             times = (gnss_t, baro_t, att_t, gyro_t)
-            for g in range(_GATED):
-                st = status[g]
-                if st == 0:
-                    continue
+            for g in _GROUPS_OF_MASK[present]:
                 k = c[g]
-                k.last_nis = float(nis[g])
+                k.last_nis = nis[g]
                 k.last_t_s = times[g]
-                if st == 1:
+                if status[g] == 1:
                     k.used += 1
                     k.last_accepted_t_s = times[g]
                     flags |= _UPDATED_FLAG[g]
                 else:
                     k.rejected_gate += 1
                     flags |= _F_REJECTED
-                    if code == _OK and times[g] - k.last_accepted_t_s > cfg.realign_after_s:
+                    if code == _OK and times[g] - k.last_accepted_t_s > self._realign_after_s:
                         self._realign(g)
                         flags |= _F_REALIGNED | _UPDATED_FLAG[g]
-            last = self._last_meas
-            if status[_GNSS] == 1:
-                last[X], last[Y] = gnss_xy
-            if status[_BARO] == 1:
-                last[Z] = z_m
-            if status[_ATT] == 1:
-                last[PSI], last[THETA], last[PHI] = att
+                        changed = True
         # ---- alignments after the kernel, so that they are exact at t_s
         if align_gnss:
             self._align((X, Y), gnss_xy, (gnss_var, gnss_var))
             aligned[0] = True
             self._mark_used(_GNSS, gnss_t)
             flags |= _F_GNSS_UPDATED
+            changed = True
         if align_baro:
             self._align((Z,), (z_m,), (self._baro_var,))
             aligned[1] = True
             self._mark_used(_BARO, baro_t)
             flags |= _F_BARO_UPDATED
+            changed = True
         if align_att:
             self._align((PSI, THETA, PHI), att, self._att_var)
             aligned[2] = True
             self._mark_used(_ATT, att_t)
             flags |= _F_ATTITUDE_UPDATED
-        # ---- health
+            changed = True
+        # ---- health (the kernel has kept x as the last healthy estimate if it is)
         if code != _OK:
             fresh = []
             if gnss_xy is not None:
@@ -1250,8 +1324,11 @@ class KalmanFilter:
                 fresh.append((_ATT, att_t, ((PSI, att[0]), (THETA, att[1]), (PHI, att[2]))))
             self._reset(_REASON_OF_CODE[code], t_s, fresh)
             flags |= _F_RESET
-        else:
+            changed = True
+        elif changed:
             self._x_good[:] = self._x
+        if changed:
+            _fill_output(self._x, self._p, self._out)
         if aligned[0]:
             flags |= _F_HORIZONTAL_ALIGNED
         if aligned[1]:
@@ -1261,12 +1338,11 @@ class KalmanFilter:
         flag = self._flag_cache.get(flags)
         if flag is None:
             flag = self._flag_cache[flags] = EstimateFlag(flags)
-        x = self._x
-        state = x[:N_STATES].copy()
-        state.flags.writeable = False
-        var = self._p.diagonal()[:N_STATES].copy()
-        var.flags.writeable = False
-        bias = (float(x[_BIAS]), float(x[_BIAS + 1]), float(x[_BIAS + 2])) if self.imu else None
+        # Read-only copies: arrays over one bytes object are cheaper than two copies made read-only.
+        data = self._out.tobytes()
+        state = np.frombuffer(data, count=N_STATES)
+        var = np.frombuffer(data, offset=N_STATES * 8)
+        bias = tuple(self._x[_BIAS:].tolist()) if imu else None
         self.estimate = Estimate(t_s, state, var, flag, bias)
         return self.estimate
 
