@@ -446,3 +446,28 @@ def test_a_late_step_predicts_the_missed_periods():
 def test_bad_configuration_is_refused(overrides):
     with pytest.raises(ParameterError):
         KalmanConfig(**overrides)
+
+
+def test_an_estimate_is_read_only_and_outlives_the_next_step():
+    kf = KalmanFilter(VEHICLE, initial_state=[0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0])
+    first = kf.step(0.01, np.zeros(4))
+    kept_state, kept_var = first.state.copy(), first.variance_diag.copy()
+    kf.step(0.02, np.zeros(4))
+    np.testing.assert_array_equal(first.state, kept_state)
+    np.testing.assert_array_equal(first.variance_diag, kept_var)
+    assert first.state.shape == first.variance_diag.shape == (12,)
+    for array in (first.state, first.variance_diag):
+        with pytest.raises(ValueError):
+            array[0] = 1.0
+
+
+@pytest.mark.parametrize("du", [[0.2, 0.0, 0.01, 0], (0.2, 0.0, 0.01, 0), np.array([0.2, 0.0, 0.01, 0.0])[::1]])
+def test_du_may_be_any_sequence_of_four_numbers(du):
+    reference = KalmanFilter(VEHICLE).step(0.01, np.array([0.2, 0.0, 0.01, 0.0]))
+    est = KalmanFilter(VEHICLE).step(0.01, du)
+    np.testing.assert_array_equal(est.state, reference.state)
+
+
+def test_du_of_another_length_is_refused():
+    with pytest.raises(ValueError):
+        KalmanFilter(VEHICLE).step(0.01, np.zeros(3))

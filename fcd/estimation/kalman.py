@@ -136,14 +136,15 @@ Timing
 Cost
     The numerics (prediction, gating, update, health check) are one compiled
     numba kernel on preallocated arrays, exploiting the sparsity of A_k (the
-    model is four small decoupled blocks); the Python side converts the
-    samples and builds the :class:`Estimate`.  Measured on the development VM
-    with a typical 100 Hz stream (4 accel, 2 gyro, 1 attitude, a baro every
-    10th and a GNSS fix every 100th period): a step's median is about 14 us
-    ('thesis') and 20 us ('imu'), a GNSS step about 30 us (the PROJ call),
-    p99 40-60 us (interpreter and VM jitter); the kernel alone is about 6 us,
-    where the same numerics in generic numpy cost about 40 us.  Compiled on
-    first use (cached on disk by numba).
+    model is four small decoupled blocks); it also checks ``du``, keeps the last
+    healthy state and accepted measurements, and fills the buffer behind the
+    Estimate's arrays.  The Python side reads and converts the samples, counts,
+    and builds the :class:`Estimate`.  Measured on the development VM with the
+    'thesis-phone' stream at 100 Hz (4 accel, 2 gyro, 1 attitude, a baro every
+    10th and a GNSS fix every 100th period): a step's median is about 11.5 us
+    ('thesis') and 18 us ('imu'), p99 25-60 us (interpreter and VM jitter); the
+    kernel alone is about 5 us, where the same numerics in generic numpy cost
+    about 40 us.  Compiled on first use (cached on disk by numba).
 """
 
 from __future__ import annotations
