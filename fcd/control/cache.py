@@ -88,7 +88,7 @@ def _load(path: Path) -> ControllerDesign | None:
             return ControllerDesign(
                 mode=meta["mode"], controller=meta["controller"],
                 a_c=data["a_c"], b_c=data["b_c"], c_c=data["c_c"], d_c=data["d_c"], f_c=data["f_c"],
-                integration_band=data["integration_band"],
+                integration_band=data["integration_band"], reference_lead_s=data["reference_lead_s"],
                 sample_time_s=meta["sample_time_s"], state_names=tuple(meta["state_names"]),
                 output_names=tuple(meta["output_names"]), report=meta["report"])
     except (OSError, KeyError, ValueError, zipfile.BadZipFile, json.JSONDecodeError):

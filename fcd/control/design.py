@@ -14,6 +14,10 @@ integral of e, eq. 4.20-4.24); an H-infinity controller uses only e (Fig. 4.3).
 An optional reference feedforward ``F_c`` adds F_c x_ref, where x_ref is the
 reference *state* (the outputs' references and, where the reference moves, their
 rates): it shapes the response to references without moving a closed-loop pole.
+An optional reference lead ``tau`` (one per output) makes the controller follow
+r + tau r' instead of r, where r' is the rate entry of x_ref ("d" + the output's
+name): a first-order prediction of where a moving reference will be, from the
+reference's own rate, so that a step of r (or of the estimate) gets no lead.
 
 A design is accepted only if the loop it closes around the mode's discrete model
 has every pole strictly inside the unit circle (:func:`closed_loop_poles`).
@@ -61,6 +65,9 @@ class ControllerDesign:
     integration_band : ndarray, optional
         Per output (n_y): the controller state advances with an error entry only
         while its size is below the band (integral separation); infinite when absent.
+    reference_lead_s : ndarray, optional
+        Per output (n_y): tau [s]; the controller sees e = r + tau r' - y (module
+        docstring); zero when absent.
     """
 
     mode: str
@@ -75,12 +82,15 @@ class ControllerDesign:
     report: dict = field(default_factory=dict)
     f_c: np.ndarray | None = None
     integration_band: np.ndarray | None = None
+    reference_lead_s: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.f_c is None:
             object.__setattr__(self, "f_c", np.zeros((self.d_c.shape[0], len(self.state_names))))
         if self.integration_band is None:
             object.__setattr__(self, "integration_band", np.full(len(self.output_names), np.inf))
+        if self.reference_lead_s is None:
+            object.__setattr__(self, "reference_lead_s", np.zeros(len(self.output_names)))
 
     @property
     def order(self) -> int:
@@ -89,7 +99,7 @@ class ControllerDesign:
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {"a_c": self.a_c, "b_c": self.b_c, "c_c": self.c_c, "d_c": self.d_c, "f_c": self.f_c,
-                "integration_band": self.integration_band}
+                "integration_band": self.integration_band, "reference_lead_s": self.reference_lead_s}
 
 
 def closed_loop_matrix(design: ControllerDesign, model: ModeModel) -> np.ndarray:
@@ -118,7 +128,7 @@ def check_design(design: ControllerDesign, model: ModeModel, margin: float = 1e-
     n_x, n_y = model.n_states, len(model.output_names)
     n_c = design.a_c.shape[0]
     shapes = {"a_c": (n_c, n_c), "b_c": (n_c, n_y + n_x), "c_c": (4, n_c), "d_c": (4, n_y + n_x),
-              "f_c": (4, n_x)}
+              "f_c": (4, n_x), "reference_lead_s": (n_y,)}
     for name, shape in shapes.items():
         matrix = getattr(design, name)
         if matrix.shape != shape:

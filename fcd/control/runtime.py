@@ -1,6 +1,7 @@
 """The runtime controller: one class runs any :class:`ControllerDesign`.
 
-Per period: e = r - y_hat, v = [e; x_hat], du = C_c x_c + D_c v + F_c x_ref, then
+Per period: e = r + tau r' - y_hat (tau the design's reference lead, r' the
+reference's rate; tau = 0 unless the design leads), v = [e; x_hat], du = C_c x_c + D_c v + F_c x_ref, then
 x_c <- A_c x_c + B_c v, where x_ref is the reference state (the mode's states in
 eq. 2.30 order; r is its outputs' entries).  The caller adds u_bar, compensates
 the thrust and mixes.
@@ -84,6 +85,9 @@ class LinearController:
         self._yaw_output = design.output_names.index("psi") if "psi" in design.output_names else -1
         self._v = np.zeros(self.n_y + self.n_x)
         self._band = np.asarray(design.integration_band, dtype=float)
+        self._lead = np.asarray(design.reference_lead_s, dtype=float)
+        self._rate_index = np.array([design.state_names.index("d" + n) if "d" + n in design.state_names else -1
+                                     for n in design.output_names], dtype=np.int64)
         self.state = np.zeros(design.order)
         self._next_state = np.zeros(design.order)
         self.saturated_periods = 0
@@ -95,7 +99,8 @@ class LinearController:
 
     def _run(self, reference: np.ndarray, estimate: np.ndarray, advance: bool) -> np.ndarray:
         du = np.empty(4)
-        _step(self._a, self._b, self._c, self._d, self._f, self._band, self._output_index, self._yaw_output,
+        _step(self._a, self._b, self._c, self._d, self._f, self._band, self._lead, self._rate_index,
+              self._output_index, self._yaw_output,
               self.state, self._next_state, np.asarray(reference, dtype=float), np.asarray(estimate, dtype=float),
               self._v, du, advance)
         if advance:
@@ -134,12 +139,15 @@ class LinearController:
 
 
 @njit(cache=True)
-def _step(a, b, c, d, f, band, output_index, yaw_output, state, next_state, reference, estimate, v, du, advance):
+def _step(a, b, c, d, f, band, lead, rate_index, output_index, yaw_output, state, next_state, reference, estimate, v,
+          du, advance):
     """One period of the common form, compiled: it runs every control period."""
     n_y = output_index.size
     n_x = estimate.size
     for i in range(n_y):
         e = reference[output_index[i]] - estimate[output_index[i]]
+        if lead[i] != 0.0 and rate_index[i] >= 0:
+            e += lead[i] * reference[rate_index[i]]  # follow r + tau r'
         if i == yaw_output:
             e = (e + np.pi) % (2.0 * np.pi) - np.pi  # heading error the short way round
         v[i] = e
