@@ -155,10 +155,8 @@ def test_linear_althold_step_has_no_overshoot_to_speak_of_and_a_gentle_thrust(de
     assert np.abs(inputs[:, 0]).max() < 5.0
 
 
-@pytest.mark.xfail(strict=True, reason="measured 4.5 rad of tilt for a 1 m jump of the x estimate: the 2-DOF "
-                                       "controller cannot tell it from a 1 m step of the reference, which its "
-                                       "full-lead x model answers hard (fcd.control.hinf, known limits)")
 def test_tuned_gnss_hinf_meets_the_position_jump_limit_of_the_tuned_lqi(designs):
+    """0.11 rad for a 1 m jump: x and y lead by the reference's rate, not by a lead in their models."""
     model = reduced_model("gnss")
     assert _tilt_per_position_jump(LinearLoop(designs["gnss"], model), model) <= MAX_TILT_PER_METRE_RAD
 

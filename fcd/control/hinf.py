@@ -153,15 +153,31 @@ W_s's pole is 1e-3 rad/s, not the thesis's 2.2e-6 or 1e-4 rad/s: with W_s(0) =
 frequency (0.053 against 0.047; 0.56 against 0.115).  The weights themselves come
 from :func:`fcd.control.tuning.tune_hinf`.
 
-Known limits of the tuned design: in the GNSS modes the controller cannot tell a
-jump of the position estimate from a step of the reference (both are a jump of e),
-and the x and y reference models have full lead (no lag on the square's ramps, but
-43 % overshoot on a position step): a 1 m jump of the x estimate tilts the vehicle
-4.5 rad in the linear loop, a 0.5 m/s step of the velocity estimate 0.38 rad (the
-tuned LQI: 0.13 rad each).  On the true state gnss-square flies with 0.044 m mean
-error; with the Kalman filter in the loop it flips at about 7 s.  Limited to
-0.15 rad per metre, as the tuned LQI is, the best square error of this structure
-was about 0.45 m on the true state.
+Rate lead (GNSS modes).  The controller cannot tell a jump of the position estimate
+from a step of the reference (both are a jump of e).  Reference models with full
+lead (M = (1 + q s / w_m) / (1 + s / w_m)^q, no lag on a ramp) therefore answered
+every estimate jump with the derivative kick meant for a reference: 4.5 rad of tilt
+per metre in the linear loop, and with ``thesis-phone`` or ``gnss-module`` noise the
+vehicle flipped within 0.12 s of entry, where the leash shows the controller 1 m of
+the GNSS offset (with ideal sensors a 0.3 m reference offset on the true state flips
+it as fast; the noisier filter settings alone, with exact sensors, do not: 0.036 m).
+The lead now comes from the reference's own rate: x and y get third-order models
+without lead (2 rad/s) and the controller follows r + tau r', tau = q / w_m = 1.5 s
+(``rate_lead``, ``ControllerDesign.reference_lead_s``): on the square's ramps the
+response is the full-lead one, while a step of r or of the estimate, which has no
+rate, gets none (0.11 rad per metre, within the tuned LQI's 0.15).
+
+Known limits of the tuned design: the feedback part still answers a 0.5 m/s jump of
+the velocity estimate with 0.65 rad of tilt (the tuned LQI: 0.13 rad).  The
+controller measures outputs only, and with 0.7 rad of noise on theta and phi it
+closes the attitude loop mostly through x and y; smaller theta and phi noise levels
+(0.02-0.1 rad), with W_k's zero lowered to 3-10 rad/s or torque disturbances up to
+1 N m, leave a modulus margin of 0.03-0.24 at tau_theta (phase margin near 4 deg),
+and larger x and y noise levels raise gamma to 3-12 with the same loss.  With the
+phone's GNSS (fixes that move the estimate ~1 m and its velocity ~0.3 m/s at once)
+the vehicle loses control at 10.6 s; with ``gnss-module`` it flies (1.6 m from the
+truth, 0.22 m from the estimate).  Measuring the Kalman filter's rates, as the LQI
+does, is the structural next step.
 """
 
 from __future__ import annotations
@@ -673,7 +689,7 @@ def _split_truncate(k: control.StateSpace, order: int, slow_rads: float) -> cont
 
 
 def _pack_two_dof(k: control.StateSpace, model: ModeModel, active: list[int], weighted: list[int],
-                  relative: list[int], leak_rads: float) -> ControllerDesign:
+                  relative: list[int], leak_rads: float, lead_s: np.ndarray | None = None) -> ControllerDesign:
     """K(r_w, y) into the common form, in the mode's coordinates (module docstring, step T5).
 
     r_w = e_w + y_w; the absolute y of the relative outputs is replaced by xi, with
@@ -715,8 +731,17 @@ def _pack_two_dof(k: control.StateSpace, model: ModeModel, active: list[int], we
         a_c=np.asarray(k_d.A, dtype=float).reshape(n_c, n_c),
         b_c=np.asarray(k_d.B, dtype=float).reshape(n_c, n_y + n_x),
         c_c=c_full, d_c=d_full, sample_time_s=model.sample_time_s,
-        state_names=names, output_names=outputs,
+        state_names=names, output_names=outputs, reference_lead_s=lead_s,
     )
+
+
+def _rate_lead_s(weights: TwoDofHinfWeights, model: ModeModel, weighted: list[int]) -> np.ndarray:
+    """Per output, the reference lead tau = (1 - kappa) q / omega_m of the outputs that lead (else 0)."""
+    lead = np.zeros(len(model.output_names))
+    for i, j in enumerate(weighted):
+        if weights.rate_lead is not None and weights.rate_lead[i]:
+            lead[j] = (1.0 - weights.reference_lead[i]) * weights.reference_order[i] / weights.reference_rads[i]
+    return lead
 
 
 def input_loop_margins(design: ControllerDesign, model: ModeModel, points: int = 600) -> dict[str, list]:
@@ -804,6 +829,10 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
         wind[model.state_names.index("dx"), 0] = wind[model.state_names.index("dy"), 1] = inverse_mass
         b_dist = np.hstack([b_dist, weights.wind_force_n * wind])
     n_meas, n_con = len(weighted) + n_y, len(active)
+    lead_s = _rate_lead_s(weights, model, weighted)
+    if np.any(lead_s > 0) and not all("d" + model.output_names[j] in model.state_names
+                                      for j in np.flatnonzero(lead_s)):
+        raise fail("a rate lead needs the output's rate among the mode's states")
 
     plant = two_dof_plant(a, b[:, active], c, weights, weighted, b_dist)
     with _single_threaded_blas():
@@ -821,7 +850,7 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
         order_hsv, hsv, n_slow = _split_hankel(k_full, weights.hsv_tolerance, SLOW_MODE_RADS)
         for order in range(order_hsv, n_full + 1):
             k_reduced = k_full if order == n_full else _split_truncate(k_full, order, SLOW_MODE_RADS)
-            design = _pack_two_dof(k_reduced, model, active, weighted, relative, weights.rate_leak_rads)
+            design = _pack_two_dof(k_reduced, model, active, weighted, relative, weights.rate_leak_rads, lead_s)
             if np.abs(closed_loop_poles(design, model)).max() < 1.0 - 1e-9:
                 break
     poles = check_design(design, model)
@@ -854,6 +883,7 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
         "weighted_outputs": list(weighted_names),
         "relative_outputs": [model.output_names[j] for j in relative],
         "rate_leak_rads": weights.rate_leak_rads,
+        "reference_lead_s": lead_s.tolist(),
         "input_modulus_margin": margins["modulus_margin"],
         "input_gain_margin_db": margins["gain_margin_db"],
         "input_phase_margin_deg": margins["phase_margin_deg"],

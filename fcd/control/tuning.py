@@ -30,9 +30,10 @@ The H-infinity designs are tuned the same way by :func:`tune_hinf`: a small grid
 two-degree-of-freedom problem of :mod:`fcd.control.hinf`, judged on the linear loop
 by the scenario each mode flies, with stability margins, effort and disturbance
 rejection as hard limits (the table in :func:`tune_hinf`); the winners are stored in
-:data:`fcd.control.weights.TUNED_HINF`.  The GNSS-mode H-infinity design does not
-meet the position-jump limit above (it reports the figure; see
-:mod:`fcd.control.hinf`, "Known limits of the tuned design").
+:data:`fcd.control.weights.TUNED_HINF`.  The GNSS-mode H-infinity candidates must
+meet the position-jump limit above as well, which they do by leading with the
+reference's rate (:mod:`fcd.control.hinf`, "Rate lead"); the tilt per velocity
+jump is reported, not limited (see "Known limits of the tuned design" there).
 """
 
 from __future__ import annotations
@@ -233,7 +234,7 @@ DISTURBANCE_STEADY_STATE_LIMIT = 1e-3
 HINF_CANDIDATES: dict[str, list[tuple]] = {
     "stabilize": list(itertools.product((4.0, 8.0), (0.1, 0.2), (10.0, 12.0))),
     "althold": list(itertools.product((2.0, 4.0, 8.0), (1.0, 3.0), ((0.05, 0.01), (0.15, 0.03)))),
-    "gnss": list(itertools.product((4.0, 8.0), (0.7, 1.0), (8.0, 10.0))),
+    "gnss": list(itertools.product((4.0, 8.0), (0.05, 0.01), (2.0, 3.0))),
 }
 
 
@@ -250,11 +251,13 @@ def hinf_candidate_weights(mode: str, *params) -> TwoDofHinfWeights:
     althold (w_b, d_T, (n_z, n_a))
         w_b; the thrust disturbance d_T [N]; the noise levels on z [m] and on the
         angles [rad]; theta and phi reference models of 10 rad/s.
-    gnss (w_b, n, omega)
-        w_b; the noise level n on theta and phi [rad] (0.1 m on x and y, 0.05 m on
-        z, 0.01 rad on psi); omega_m of x and y, whose models are fifth-order with
-        full lead (no lag on a ramp); 1 N of thrust and of horizontal force
-        disturbance.
+    gnss (w_b, d_a, omega)
+        w_b; the torque disturbance d_a on each axis [N m]; omega_m of x and y,
+        whose models are third-order without lead: x and y lead by the
+        reference's own rate instead (``rate_lead``, :mod:`fcd.control.hinf`), so
+        the jump of a position estimate gets no lead; noise levels 0.1 m on x and
+        y, 0.05 m on z, 0.01 rad on psi, 0.7 rad on theta and phi; 1 N of thrust
+        and of horizontal force disturbance.
 
     Examples
     --------
@@ -278,12 +281,12 @@ def hinf_candidate_weights(mode: str, *params) -> TwoDofHinfWeights:
             matching_weight=_RHO, disturbance_scale=(thrust, torque, torque, torque), wind_force_n=0.0,
             noise_scale=(noise_z, noise_angle, noise_angle, noise_angle))
     if mode == "gnss":
-        w_b, noise, omega = params
+        w_b, torque, omega = params
         return TwoDofHinfWeights(
             sensitivity=HinfWeights(ws_rads=_WS_RADS, ms=_WS_RADS / w_b, ck=1e4, mk=20.0, wk_rads=30.0),
-            reference_rads=(omega, omega, 3.0, 7.5), reference_order=(5, 5, 3, 3), reference_lead=(1.0, 1.0, 0.0, 0.0),
+            reference_rads=(omega, omega, 3.0, 7.5), reference_order=(3, 3, 3, 3), reference_lead=(0.0, 0.0, 0.0, 0.0),
             matching_weight=_RHO, disturbance_scale=(1.0, torque, torque, torque), wind_force_n=1.0,
-            noise_scale=(0.1, 0.1, 0.05, 0.01, noise, noise))
+            noise_scale=(0.1, 0.1, 0.05, 0.01, 0.7, 0.7), rate_lead=(True, True, False, False))
     raise ValueError(f"unknown mode {mode!r}")
 
 
@@ -390,13 +393,14 @@ def _judge_hinf(mode: str, design: ControllerDesign, model: ModeModel,
     t_s = np.arange(1, gust.shape[0] + 1) * t_k
     recovery = _recovery_time(t_s, np.linalg.norm(gust[:, [0, 2, 4]], axis=1), 0.05)
     figures["gust_recovery_s"] = recovery
-    # Reported, not limited (fcd.control.hinf, "Known limits of the tuned design").
     figures["tilt_per_position_jump_rad"] = _tilt_per_position_jump(loop, model)
+    # Reported, not limited (fcd.control.hinf, "Known limits of the tuned design").
     velocity_jump = np.zeros((int(5.0 / t_k), model.n_states))
     velocity_jump[:, model.state_names.index("dx")] = 0.5
     jumped, _ = loop.run(np.zeros_like(velocity_jump), velocity_jump)
     figures["tilt_per_half_mps_velocity_jump_rad"] = float(np.abs(jumped[:, model.state_names.index("theta")]).max())
-    if recovery is None or recovery > 2.8:
+    if (recovery is None or recovery > 2.8
+            or figures["tilt_per_position_jump_rad"] > MAX_TILT_PER_METRE_RAD):
         return None, figures
     moving = slice(int(5.0 / t_k), None)
     error = float(np.hypot(states[moving, 0] - square[moving, 0], states[moving, 2] - square[moving, 2]).mean())
@@ -429,7 +433,8 @@ def tune_hinf(mode: str, vehicle: VehicleParameters | None = None) -> HinfTuning
               (within 5 cm)
     gnss      mean horizontal error on the       z step: overshoot <= 5 %, |dT| <= 5 N; square:
               gnss-square reference              |tau_theta|, |tau_phi| <= 1 N m; a 2 N, 1 s
-                                                 half-sine gust recovered (5 cm) in <= 2.8 s
+                                                 half-sine gust recovered (5 cm) in <= 2.8 s;
+                                                 a 1 m jump of the x estimate tilts <= 0.15 rad
     ========= ================================== ===============================================
     """
     from fcd.control.hinf import two_dof_from_model

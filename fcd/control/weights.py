@@ -110,6 +110,12 @@ class TwoDofHinfWeights:
     hsv_tolerance : float
         Balanced truncation of the controller's modes faster than
         :data:`fcd.control.hinf.SLOW_MODE_RADS` keeps 2 * sum(dropped HSVs) <= this * the largest.
+    rate_lead : tuple of bool, optional
+        Per weighted output: whether the controller follows r + tau r', r' the
+        reference's own rate and tau = (1 - kappa) q / omega_m the lag of its
+        reference model on a ramp (:mod:`fcd.control.hinf`, "rate lead"); the model
+        then needs no lead of its own, so a step of r or of the estimate gets none.
+        ``None``: no output leads.
     """
 
     sensitivity: HinfWeights
@@ -123,9 +129,13 @@ class TwoDofHinfWeights:
     noise_corner_rads: float = 1.0
     rate_leak_rads: float = 1e-2
     hsv_tolerance: float = 1e-3
+    rate_lead: tuple[bool, ...] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.reference_rads)
+        if self.rate_lead is not None and (len(self.rate_lead) != n
+                                           or not all(isinstance(v, bool) for v in self.rate_lead)):
+            raise ParameterError("hinf.rate_lead", self.rate_lead, "one bool per weighted output")
         if not (len(self.reference_order) == len(self.reference_lead) == n) or n == 0:
             raise ParameterError("hinf.reference", (self.reference_rads, self.reference_order, self.reference_lead),
                                  "three tuples of the same length, one entry per weighted output")
@@ -200,7 +210,7 @@ TUNED_HINF: dict[str, TwoDofHinfWeights] = {
         noise_scale=(0.15, 0.03, 0.03, 0.03)),
     "gnss": TwoDofHinfWeights(
         sensitivity=HinfWeights(ws_rads=1e-3, ms=1e-3 / 8.0, ck=1e4, mk=20.0, wk_rads=30.0),
-        reference_rads=(10.0, 10.0, 3.0, 7.5), reference_order=(5, 5, 3, 3), reference_lead=(1.0, 1.0, 0.0, 0.0),
-        matching_weight=10.0, disturbance_scale=(1.0, 0.05, 0.05, 0.05), wind_force_n=1.0,
-        noise_scale=(0.1, 0.1, 0.05, 0.01, 0.7, 0.7)),
+        reference_rads=(2.0, 2.0, 3.0, 7.5), reference_order=(3, 3, 3, 3), reference_lead=(0.0, 0.0, 0.0, 0.0),
+        matching_weight=10.0, disturbance_scale=(1.0, 0.01, 0.01, 0.01), wind_force_n=1.0,
+        noise_scale=(0.1, 0.1, 0.05, 0.01, 0.7, 0.7), rate_lead=(True, True, False, False)),
 }
