@@ -4,7 +4,8 @@ Only values that differ from their defaults are written, so a new release's
 better default reaches every vehicle that never changed it.  A write goes to a
 temporary file in the same directory, is flushed and fsynced, renamed over the
 store (atomic on POSIX) and the directory is fsynced: a crash or a power loss
-leaves either the old store or the new one, never a torn file.  A store that
+leaves either the old store or the new one, never a torn file (and at most a
+temporary file, removed at the next load).  A store that
 cannot be read (bad JSON, wrong shape, a value out of range) is moved aside to
 ``<store>.corrupt-<UTC time>`` and reported; the daemon then flies on the
 defaults, and a value that is merely out of range or unknown is reported and
@@ -96,6 +97,8 @@ def load_parameters(path: Path | str, params: ParameterSet) -> LoadReport:
     """
     path = Path(path)
     report = LoadReport()
+    for stale in path.parent.glob(f".{path.name}.*.tmp"):  # a write that a crash interrupted
+        stale.unlink(missing_ok=True)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -1,0 +1,72 @@
+"""``fcd run``'s configuration: defaults, overrides, and a one-line refusal naming the bad key."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from fcd.daemon.config import DEFAULTS, SITL_LINKS, ConfigError, format_config, load_config
+
+
+def _fcd(*args, **kwargs):
+    return subprocess.run([sys.executable, "-m", "fcd", *args], capture_output=True, text=True, timeout=120, **kwargs)
+
+
+def test_print_config_shows_every_default_and_reads_back_unchanged(tmp_path):
+    result = _fcd("run", "--sitl", "--print-config")
+    assert result.returncode == 0
+    for section in DEFAULTS:
+        assert f"[{section}]" in result.stdout
+    path = tmp_path / "effective.toml"
+    path.write_text(result.stdout)
+    assert load_config(path) == load_config(None, sitl=True)
+    assert load_config(None, sitl=True)["links"]["mavlink"] == SITL_LINKS
+
+
+def test_a_file_overrides_the_defaults(tmp_path):
+    path = tmp_path / "fcd.toml"
+    path.write_text('[links]\nmavlink = ["udpin:0.0.0.0:14551"]\n[home]\nlat_deg = 45\n[vehicle]\nframe = "+"\n')
+    config = load_config(path, sitl=True)
+    assert config["links"]["mavlink"] == ["udpin:0.0.0.0:14551"]
+    assert config["home"]["lat_deg"] == 45.0 and config["vehicle"]["frame"] == "+"
+    assert "lat_deg = 45.0" in format_config(config)
+
+
+@pytest.mark.parametrize("text, key", [
+    ("[links]\nmavlnk = []\n", "links.mavlnk: unknown key"),
+    ("[radio]\nx = 1\n", "radio: unknown section"),
+    ("[gateway]\nbaud = \"fast\"\n", "gateway.baud: 'fast' must be of type int"),
+    ("[gateway]\nbaud = 12345\n", "gateway.baud: 12345 is not one of"),
+    ("[home]\nlat_deg = 91.0\n", "home.lat_deg: 91.0 must be a number in -90..90"),
+    ("[links]\nmavlink = [\"udpout:localhost\"]\n", "links.mavlink[0]: 'udpout:localhost' is not udpout:HOST:PORT"),
+    ("[links]\nmavlink = [\"carrier-pigeon:1\"]\n", "links.mavlink[0]"),
+    ("[vehicle]\nframe = \"H\"\n", "vehicle.frame"),
+    ("[sitl]\nnoise = \"loud\"\n", "sitl.noise: 'loud': one of"),
+    ("[logs]\nmax_files = true\n", "logs.max_files"),
+    ("not toml at all", "file: "),
+])
+def test_a_bad_config_is_refused_naming_the_key(tmp_path, text, key):
+    path = tmp_path / "fcd.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as refused:
+        load_config(path)
+    assert key in str(refused.value) and "\n" not in str(refused.value)
+
+
+@pytest.mark.parametrize("text, key", [("[links]\nmavlnk = []\n", "config: links.mavlnk: unknown key"),
+                                       ("[home]\nlat_deg = 91.0\n", "config: home.lat_deg")])
+def test_fcd_run_exits_2_with_one_line_for_a_bad_config(tmp_path, text, key):
+    path = tmp_path / "fcd.toml"
+    path.write_text(text)
+    result = _fcd("run", "--sitl", "--config", str(path))
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and len(lines) == 1 and key in lines[0], result.stderr
+
+
+def test_bad_command_lines_exit_2():
+    assert _fcd("run", "--sitl", "--speedup", "-3").returncode == 2
+    assert _fcd("run", "--lockstep").returncode == 2  # lockstep is for SITL only
+    missing = _fcd("run", "--sitl", "--config", "/nonexistent/fcd.toml")
+    assert missing.returncode == 2 and "cannot read" in missing.stderr

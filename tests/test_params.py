@@ -1,0 +1,116 @@
+"""The parameter table, the store on disk and its atomic replacement."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from fcd.errors import ParameterError
+from fcd.params.registry import NAME_MAX_CHARS, ParameterSet, declared
+from fcd.params.store import STORE_FORMAT, load_parameters, save_parameters
+
+
+def test_every_parameter_is_declared_with_a_short_name_unit_range_and_description():
+    table = declared()
+    assert len(table) > 90
+    for name, p in table.items():
+        assert len(name) <= NAME_MAX_CHARS and name.isupper() or "_" in name
+        assert p.minimum <= p.default <= p.maximum and p.description
+    for required in ("LOOP_RATE_HZ", "RTL_ALT", "WP_SPEED", "FS_GCS_TIMEOUT", "VEH_MASS", "VEH_JXX", "VEH_ARM",
+                     "VEH_KM", "THR_A", "WLQ_G_Q1", "WLQ_S_R4", "WHI_A_WS", "FRAME", "CTL_TYPE"):
+        assert required in table
+
+
+@pytest.mark.parametrize("name, value, words", [
+    ("RTL_ALT", -1.0, "RTL_ALT = -1.0 is invalid: allowed a number in 0..300 m"),
+    ("LOOP_RATE_HZ", 401, "LOOP_RATE_HZ = 401 is invalid: allowed an integer in 50..400 Hz"),
+    ("LOOP_RATE_HZ", 100.5, "an integer"),
+    ("WP_SPEED", float("nan"), "WP_SPEED = nan"),
+    ("CTL_TYPE", True, "CTL_TYPE"),
+    ("NO_SUCH_PARAM", 1.0, "a declared parameter name"),
+])
+def test_a_bad_value_is_refused_naming_the_parameter_and_nothing_changes(name, value, words):
+    params = ParameterSet()
+    before = params.values()
+    with pytest.raises(ParameterError, match=words.replace("(", r"\(").replace(".", r"\.")):
+        params.set(name, value)
+    assert params.values() == before
+
+
+def test_the_store_keeps_only_changes_and_reads_them_back(tmp_path):
+    params = ParameterSet()
+    params.set("RTL_ALT", 25.0)
+    params.set("LOOP_RATE_HZ", 200)
+    store = tmp_path / "params.json"
+    save_parameters(params, store)
+    assert json.loads(store.read_text()) == {"format": STORE_FORMAT, "values": {"LOOP_RATE_HZ": 200, "RTL_ALT": 25.0}}
+    fresh = ParameterSet()
+    report = load_parameters(store, fresh)
+    assert report.loaded == 2 and not report.problems
+    assert fresh.values() == params.values()
+
+
+def test_a_corrupt_store_is_moved_aside_and_the_defaults_used(tmp_path):
+    store = tmp_path / "params.json"
+    store.write_text('{"format": "fcd-parameters/1", "values": {"RTL_ALT": 2')
+    params = ParameterSet()
+    report = load_parameters(store, params)
+    assert report.moved_aside_to is not None and report.moved_aside_to.exists()
+    assert "unreadable" in report.problems[0] and not store.exists()
+    assert params.values() == ParameterSet().values()
+
+
+def test_a_bad_value_in_the_store_is_skipped_alone(tmp_path):
+    store = tmp_path / "params.json"
+    store.write_text(json.dumps({"format": STORE_FORMAT, "values": {"RTL_ALT": 9999.0, "WP_SPEED": 3.0,
+                                                                   "GONE_PARAM": 1}}))
+    params = ParameterSet()
+    report = load_parameters(store, params)
+    assert report.loaded == 1 and params["WP_SPEED"] == 3.0 and params["RTL_ALT"] == 15.0
+    assert len(report.problems) == 2 and any("RTL_ALT" in p for p in report.problems)
+
+
+WRITER = textwrap.dedent("""
+    import sys
+    from fcd.params.registry import ParameterSet
+    from fcd.params.store import save_parameters
+    params = ParameterSet()
+    i = 0
+    print("ready", flush=True)
+    while True:
+        i += 1
+        params.set("RTL_ALT", float(i % 300))
+        for n in range(1, 17):  # a store of some size, so that a kill can land mid-write
+            params.set(f"WLQ_G_Q{n}", float(i % 1000) + n)
+        save_parameters(params, sys.argv[1])
+""")
+
+
+def test_the_store_survives_a_kill_during_a_write(tmp_path):
+    """SIGKILL a process that rewrites the store continuously: every read after finds a whole store."""
+    store = tmp_path / "params.json"
+    kills = 0
+    for attempt in range(12):
+        writer = subprocess.Popen([sys.executable, "-c", WRITER, str(store)], stdout=subprocess.PIPE, text=True)
+        assert writer.stdout.readline().strip() == "ready"
+        time.sleep(0.05 + 0.013 * attempt)
+        writer.send_signal(signal.SIGKILL)
+        writer.wait()
+        kills += 1
+        if not store.exists():
+            continue
+        params = ParameterSet()
+        report = load_parameters(store, params)
+        assert report.moved_aside_to is None and not report.problems, report.problems
+        i = params["WLQ_G_Q1"] - 1.0  # every value of one write belongs together
+        assert all(params[f"WLQ_G_Q{n}"] == i + n for n in range(1, 17))
+    assert kills == 12 and store.exists()
+    load_parameters(store, ParameterSet())
+    assert os.listdir(tmp_path) == ["params.json"]  # an interrupted write's temporary file is cleared
