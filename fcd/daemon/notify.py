@@ -24,13 +24,16 @@ class Notifier:
         if address:
             self._address = "\0" + address[1:] if address.startswith("@") else address
             self._socket = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+            # Never block the event loop: a datagram the receiver's full queue
+            # cannot take is dropped, as a missed watchdog feed would be.
+            self._socket.setblocking(False)
 
     @property
     def enabled(self) -> bool:
         return self._socket is not None
 
     def notify(self, state: str) -> None:
-        """Send ``state`` (e.g. ``READY=1``); errors are ignored, as sd_notify does."""
+        """Send ``state`` (e.g. ``READY=1``) without blocking; errors are ignored, as sd_notify does."""
         if self._socket is None:
             return
         try:

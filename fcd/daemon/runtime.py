@@ -43,6 +43,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
+
 from fcd.daemon.core import CoreOutput, FlightCore
 from fcd.daemon.hardware import Hardware
 from fcd.daemon.notify import Notifier, watchdog_interval_s
@@ -170,7 +172,7 @@ class Daemon:
 
     def _stop_motors(self) -> None:
         try:
-            self.hardware.write(_ZEROS, False)
+            self.hardware.write(np.zeros(4), False)
         finally:
             self.hardware.close()
 
@@ -201,12 +203,15 @@ class Daemon:
                     core.set_mode("land", reason)
                 self._land_deadline_s = self.hardware.now_s() + LAND_ON_EXIT_TIMEOUT_S
             else:
-                core.disarm(reason, force=True)
-                self._stop.set()
+                self._disarm_and_stop(reason)
 
         self.call(begin_exit)
 
     _land_deadline_s: float | None = None
+
+    def _disarm_and_stop(self, reason: str) -> None:
+        self.core.disarm(reason, force=True)
+        self._stop.set()
 
     def _check_exit(self) -> None:
         if self._land_deadline_s is None or self._stop.is_set():
@@ -216,7 +221,7 @@ class Daemon:
             self._stop.set()
         elif out is not None and out.t_s > self._land_deadline_s:
             log.error("no landing within %g s after the stop request: disarming", LAND_ON_EXIT_TIMEOUT_S)
-            self.call(lambda: (self.core.disarm("stop timeout", force=True), self._stop.set()))
+            self.call(self._disarm_and_stop, "stop timeout")
 
     async def _drain_outputs(self) -> None:
         while True:
@@ -288,7 +293,3 @@ def _sleep_until(deadline: float) -> None:
     while time.perf_counter() < deadline:
         pass
 
-
-import numpy as _np  # noqa: E402
-
-_ZEROS = _np.zeros(4)

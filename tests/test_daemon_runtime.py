@@ -1,0 +1,128 @@
+"""The runtime shell in process: the control thread, its queue of calls, the watchdog, failure exits."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import threading
+
+import numpy as np
+import pytest
+
+from daemon_helpers import ready_vehicle
+from fcd.daemon.notify import Notifier
+from fcd.daemon.runtime import Daemon, Pacing
+from fcd.daemon.scheduler import TASKS, format_tasks
+
+
+class Faulty:
+    """SITL hardware that hangs or raises on demand."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.hang = threading.Event()
+        self.release = threading.Event()
+        self.explode = False
+        self.writes = []
+        self.closed = False
+
+    def read(self):
+        if self.hang.is_set():
+            self.release.wait(10.0)
+        if self.explode:
+            raise OSError("sensor bus gone")
+        return self.inner.read()
+
+    def write(self, commands, armed):
+        self.writes.append((np.array(commands), armed))
+        self.inner.write(commands, armed)
+
+    def now_s(self):
+        return self.inner.now_s()
+
+    def gateway_heard_s(self):
+        return self.inner.gateway_heard_s()
+
+    def close(self):
+        self.closed = True
+        self.inner.close()
+
+
+def test_the_task_table_lists_every_periodic_task_with_rate_and_budget():
+    text = format_tasks(100)
+    for task in TASKS:
+        assert task.name in text and task.budget_us > 0
+    assert {t.thread for t in TASKS} == {"control", "io"}
+
+
+async def test_calls_run_on_the_control_thread_and_answer_through_futures():
+    core, hw = ready_vehicle()
+    daemon = Daemon(core, hw, Pacing(lockstep=True))
+    runner = asyncio.ensure_future(daemon.run())
+    thread_name = await asyncio.wrap_future(daemon.call(lambda: threading.current_thread().name))
+    assert thread_name == "fcd-control"
+    assert (await asyncio.wrap_future(daemon.call(core.set_mode, "loiter"))).ok
+    assert (await asyncio.wrap_future(daemon.call(core.arm))).ok
+    daemon.request_stop("test")
+    assert await asyncio.wait_for(runner, 30) == 0
+    assert not core.armed and not np.any(hw.commands)
+
+
+async def test_the_watchdog_is_fed_only_while_the_loop_runs(tmp_path, monkeypatch):
+    address = str(tmp_path / "notify.sock")
+    sink = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sink.bind(address)
+    sink.setblocking(False)
+    monkeypatch.setenv("WATCHDOG_USEC", "100000")  # feed every 50 ms
+    core, hw = ready_vehicle()
+    faulty = Faulty(hw)
+    daemon = Daemon(core, faulty, Pacing(speedup=1.0), notifier=Notifier(address))
+    runner = asyncio.ensure_future(daemon.run())
+
+    async def feeds_within(seconds):
+        await asyncio.sleep(seconds)
+        count = 0
+        while True:
+            try:
+                count += sink.recv(4096).count(b"WATCHDOG=1")
+            except BlockingIOError:
+                return count
+
+    assert await feeds_within(1.0) >= 5
+    faulty.hang.set()  # the control thread stops in the middle of a period
+    await feeds_within(0.7)  # the loop counts as healthy for 0.5 s after its last period
+    assert await feeds_within(1.0) == 0
+    faulty.hang.clear()
+    faulty.release.set()
+    assert await feeds_within(1.0) >= 5
+    daemon.request_stop("test")
+    await asyncio.wait_for(runner, 30)
+    sink.close()
+
+
+async def test_a_failing_control_loop_stops_the_motors_and_exits_1():
+    core, hw = ready_vehicle()
+    faulty = Faulty(hw)
+    daemon = Daemon(core, faulty, Pacing(lockstep=True))
+    runner = asyncio.ensure_future(daemon.run())
+    await asyncio.wrap_future(daemon.call(core.set_mode, "guided"))
+    await asyncio.wrap_future(daemon.call(core.arm))
+    await asyncio.wrap_future(daemon.call(core.takeoff, 5.0))
+    await asyncio.sleep(0.5)
+    faulty.explode = True
+    assert await asyncio.wait_for(runner, 30) == 1
+    commands, armed = faulty.writes[-1]
+    assert not armed and not commands.any() and faulty.closed
+
+
+async def test_a_failing_command_is_reported_and_the_loop_keeps_flying():
+    core, hw = ready_vehicle()
+    daemon = Daemon(core, hw, Pacing(lockstep=True))
+    runner = asyncio.ensure_future(daemon.run())
+    with pytest.raises(ZeroDivisionError):
+        await asyncio.wrap_future(daemon.call(lambda: 1 / 0))
+    periods = daemon.stats.periods
+    await asyncio.sleep(0.2)
+    assert daemon.stats.periods > periods
+    daemon.request_stop("test")
+    assert await asyncio.wait_for(runner, 30) == 0
