@@ -10,7 +10,8 @@ whose input ``v = [e; x_hat]`` stacks the tracking error e = r - y (n_y, the mod
 outputs, eq. 4.20) over the mode's state estimate x_hat (n_x, the mode's states in
 eq. 2.30 order), and whose output du is the deviation from the equilibrium input
 u_bar = [m g, 0, 0, 0] (eq. 2.43).  An LQI uses both parts of v (its state is the
-integral of e, eq. 4.20-4.24); an H-infinity controller uses only e (Fig. 4.3).
+integral of e, eq. 4.20-4.24); the thesis's H-infinity controller uses only e
+(Fig. 4.3), our tuned ones also read rates and angles from x_hat.
 An optional reference feedforward ``F_c`` adds F_c x_ref, where x_ref is the
 reference *state* (the outputs' references and, where the reference moves, their
 rates): it shapes the response to references without moving a closed-loop pole.

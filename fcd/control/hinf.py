@@ -104,7 +104,8 @@ control), still one ``SB10AD`` synthesis per design, in the thesis's spirit:
   no lag on a ramp);
 * the controller measures [r; y + W_n n], so K = [K_r K_y]: the feedback K_y is
   shaped by d and n (disturbance rejection, integral action, noise, robustness) and
-  the reference path K_r by M.
+  the reference path K_r by M; in the GNSS modes also the Kalman filter's rates
+  [y' + W_n' n'] and a weight on the input sensitivity ("Measured rates", below).
 
 Why not the 1-DOF four-block problem (the same w, the controller measuring r - y):
 it rejects input disturbances, but with the plant's double integrators and the
@@ -131,8 +132,8 @@ T4. **Reduction**: the controller's modes slower than :data:`SLOW_MODE_RADS` (it
     the others', so the thesis's rule on the whole controller drops states that
     shape the response: in althold it keeps 14 of 32, and the z step then settles
     in 12 s with 7 % overshoot instead of 2.4 s and 0.9 %.  ``gamma_reduced`` is
-    the reduced controller's norm (the GNSS one exceeds 1 by 15 %; the loop is
-    checked for stability and margins as every design is).
+    the reduced controller's norm (the loop is checked for stability and margins
+    as every design is).
 T5. **The common form** (:func:`_pack_two_dof`), with r = e + y.  The controller
     state starts at zero on a mode's entry, so a controller that read the absolute
     position would take the hover point for a step of the reference: flown, althold
@@ -167,17 +168,39 @@ without lead (2 rad/s) and the controller follows r + tau r', tau = q / w_m = 1.
 response is the full-lead one, while a step of r or of the estimate, which has no
 rate, gets none (0.11 rad per metre, within the tuned LQI's 0.15).
 
-Known limits of the tuned design: the feedback part still answers a 0.5 m/s jump of
-the velocity estimate with 0.65 rad of tilt (the tuned LQI: 0.13 rad).  The
-controller measures outputs only, and with 0.7 rad of noise on theta and phi it
-closes the attitude loop mostly through x and y; smaller theta and phi noise levels
-(0.02-0.1 rad), with W_k's zero lowered to 3-10 rad/s or torque disturbances up to
-1 N m, leave a modulus margin of 0.03-0.24 at tau_theta (phase margin near 4 deg),
-and larger x and y noise levels raise gamma to 3-12 with the same loss.  With the
-phone's GNSS (fixes that move the estimate ~1 m and its velocity ~0.3 m/s at once)
-the vehicle loses control at 10.6 s; with ``gnss-module`` it flies (1.6 m from the
-truth, 0.22 m from the estimate).  Measuring the Kalman filter's rates, as the LQI
-does, is the structural next step.
+Measured rates (GNSS modes).  The design above measured the outputs only.  With
+0.7 rad of noise on theta and phi it closed the attitude loop mostly through x and
+y and answered a 0.5 m/s jump of the velocity estimate with 0.65 rad of tilt (the
+tuned LQI: 0.13 rad); the phone's GNSS fixes move the estimate by ~1 m and its
+velocity by ~0.3 m/s at once, and with ``thesis-phone`` noise the vehicle lost
+control at 10.6 s (tilt 5.6 rad).  Smaller theta and phi noise levels left a
+modulus margin of 0.03-0.24 at tau_theta.  Two changes to the generalized plant
+(:func:`two_dof_plant`) fix both:
+
+* **The rates are measured** (``rate_noise_scale``): the controller also reads
+  y' = C_r x_hat, the Kalman filter's estimates of x' y' z' psi' theta' phi' (as
+  the LQI reads all of x_hat), with a flat W_n' per rate (a constant error of a rate
+  estimate is rejected by the integral action, so it bounds nothing at DC).  The
+  measurements become [r; y_m; y'_m] and K = [K_r K_y K_y'];
+  :func:`_pack_two_dof` feeds K_y' from x_hat directly.  Small levels on theta,
+  phi and their rates (0.05 rad, 0.05 rad/s) let the attitude loop be stiff;
+  large ones on x' and y' (1 m/s) and 0.3 m on x and y keep the position and
+  velocity feedback gentle.  A velocity estimate that jumps still reaches the
+  controller mostly through the leaky integral xi of step T5, which it moves
+  like a drift of the position; the x and y noise levels are what bound that.
+* **The input sensitivity is weighted** (``input_sensitivity_weight``): with the
+  attitude measured well, nothing in the problem kept the loop at each torque
+  from becoming lightly damped (its crossover at 20-30 rad/s, where neither W_s
+  nor W_k W_d is large; modulus margin 0.1, also at a 1 ms sample time, so not a
+  discretization effect).  An error output z_i = w_i W_d^-1 (u + W_d d_u), the
+  plant's whole input, makes d_u -> z_i equal to w_i W_d^-1 S_i W_d, whose
+  diagonal entries are the loop-at-a-time sensitivities 1 / (1 + L_j) that
+  :func:`input_loop_margins` measures, so |1 + L_j| >= w_i / gamma.  It also
+  weights u from the other inputs by w_i / W_d, which costs gamma (1.2 -> 3.8
+  with 0.3 on each torque and W_d = 0.1 N m; at 0.01 N m, 3.3, and on tau_psi
+  too, 7.4); the thrust is left out (its margin is 0.56 without it).
+
+The tuned GNSS weights that use them come from :func:`fcd.control.tuning.tune_hinf`.
 """
 
 from __future__ import annotations
@@ -502,17 +525,23 @@ def _reference_model(omega: float, order: int, lead: float) -> tuple[np.ndarray,
 
 def two_dof_plant(a: np.ndarray, b: np.ndarray, c: np.ndarray, weights: TwoDofHinfWeights,
                   weighted_rows: list[int] | tuple[int, ...], b_disturbance: np.ndarray,
-                  scale: float = 1.0) -> control.StateSpace:
+                  scale: float = 1.0, c_rate: np.ndarray | None = None,
+                  input_scale: np.ndarray | None = None, input_weight=None) -> control.StateSpace:
     """The generalized plant of the two-degree-of-freedom signal-based problem.
 
-    Inputs [r (n_w); d (n_d); n (n_y); u (n_u)], outputs [z_s (n_w); z_m (n_w, when
-    rho > 0); z_k (n_u); r (n_w); y_m (n_y)] with
+    Inputs [r (n_w); d (n_d); n (n_y); n_r (n_y, with rates); u (n_u)], outputs
+    [z_s (n_w); z_m (n_w, when rho > 0); z_k (n_u); r (n_w); y_m (n_y); y'_m (n_y,
+    with rates)] with
 
     * r the references of the ``weighted_rows`` of y, y_M = M r their reference models;
     * d the disturbances, entering the plant through ``b_disturbance`` (already scaled by W_d);
     * z_s = W_s (y_M - y_w), z_m = rho (y_M - y_w), z_k = W_k u, all divided by ``scale``;
     * y_m = y + W_n n, W_n = diag(noise_scale) s / (s + noise_corner_rads);
-    * the controller measuring [r; y_m].
+    * with ``weights.rate_noise_scale`` set, the measured rates
+      y'_m = C_r x + diag(rate_noise_scale) n_r, ``c_rate`` (n_y, n_x) picking each
+      output's rate from the plant's state (a flat W_n: a constant error of a rate
+      estimate is rejected by the integral action, so it bounds nothing at DC);
+    * the controller measuring [r; y_m] or [r; y_m; y'_m].
 
     State [x_G; x_M; x_Ws; x_Wk; x_Wn].
 
@@ -534,11 +563,17 @@ def two_dof_plant(a: np.ndarray, b: np.ndarray, c: np.ndarray, weights: TwoDofHi
     if len(w.reference_rads) != n_w or len(w.noise_scale) != n_y:
         raise ValueError(f"the weights have {len(w.reference_rads)} reference models and {len(w.noise_scale)} noise "
                          f"levels; the problem has {n_w} weighted outputs and {n_y} outputs")
+    n_v = 0 if w.rate_noise_scale is None else n_y  # measured rates
+    input_weight = None if input_weight is None else np.asarray(input_weight, dtype=float)
+    if n_v and (c_rate is None or np.shape(c_rate) != (n_y, n_x)):
+        raise ValueError(f"measured rates need c_rate of shape {(n_y, n_x)}, got "
+                         f"{None if c_rate is None else np.shape(c_rate)}")
     models = [_reference_model(*spec) for spec in zip(w.reference_rads, w.reference_order, w.reference_lead)]
     n_m = sum(m[0].shape[0] for m in models)
     i_m, i_s, i_k, i_n = n_x, n_x + n_m, n_x + n_m + n_w, n_x + n_m + n_w + n_u
     n = i_n + n_y
-    i_r, i_d, i_e, n_in = 0, n_w, n_w + n_d, n_w + n_d + n_y
+    i_r, i_d, i_e, i_v = 0, n_w, n_w + n_d, n_w + n_d + n_y
+    n_in = i_v + n_v
     a_p = np.zeros((n, n))
     b_w = np.zeros((n, n_in))
     b_u = np.zeros((n, n_u))
@@ -568,7 +603,7 @@ def two_dof_plant(a: np.ndarray, b: np.ndarray, c: np.ndarray, weights: TwoDofHi
     b_u[i_k:i_n] = np.eye(n_u)
     corner = w.noise_corner_rads
     a_p[i_n:, i_n:] = -corner * np.eye(n_y)
-    b_w[i_n:, i_e:] = np.eye(n_y)
+    b_w[i_n:, i_e:i_v] = np.eye(n_y)
     noise = np.diag(np.asarray(w.noise_scale, dtype=float))
     # performance outputs
     blocks_x = [np.hstack([np.zeros((n_w, i_s)), sens.ws_rads / sens.ms * np.eye(n_w), np.zeros((n_w, n - i_k))])]
@@ -583,6 +618,17 @@ def two_dof_plant(a: np.ndarray, b: np.ndarray, c: np.ndarray, weights: TwoDofHi
     blocks_x.append(zk_x)
     blocks_w.append(np.zeros((n_u, n_in)))
     blocks_u.append(wk_d * np.eye(n_u))
+    if input_weight is not None and np.any(input_weight > 0):
+        # z_i = w_i W_d^-1 (u + W_d d_u): the plant's whole input, so that d_u -> z_i is w_i W_d^-1 S_i W_d
+        if input_scale is None or len(input_scale) != n_u or n_d < n_u:
+            raise ValueError("an input-sensitivity weight needs input_scale, the W_d of the first n_u disturbances")
+        on = np.flatnonzero(input_weight > 0)
+        inverse = input_weight / np.asarray(input_scale, dtype=float)
+        blocks_x.append(np.zeros((on.size, n)))
+        zi_w = np.zeros((n_u, n_in))
+        zi_w[:, i_d:i_d + n_u] = np.diag(input_weight)
+        blocks_w.append(zi_w[on])
+        blocks_u.append(np.diag(inverse)[on])
     c_z, d_zw, d_zu = (np.vstack(bl) / scale for bl in (blocks_x, blocks_w, blocks_u))
     # measurements [r; y + W_n n]
     c_r = np.zeros((n_w, n))
@@ -592,9 +638,18 @@ def two_dof_plant(a: np.ndarray, b: np.ndarray, c: np.ndarray, weights: TwoDofHi
     c_y[:, :n_x] = c
     c_y[:, i_n:] = -corner * noise
     d_yw = np.zeros((n_y, n_in))
-    d_yw[:, i_e:] = noise
-    return control.ss(a_p, np.hstack([b_w, b_u]), np.vstack([c_z, c_r, c_y]),
-                      np.block([[d_zw, d_zu], [d_rw, np.zeros((n_w, n_u))], [d_yw, np.zeros((n_y, n_u))]]))
+    d_yw[:, i_e:i_v] = noise
+    c_m, d_mw = [c_r, c_y], [d_rw, d_yw]
+    if n_v:
+        c_v = np.zeros((n_v, n))
+        c_v[:, :n_x] = c_rate
+        d_vw = np.zeros((n_v, n_in))
+        d_vw[:, i_v:] = np.diag(np.asarray(w.rate_noise_scale, dtype=float))
+        c_m.append(c_v)
+        d_mw.append(d_vw)
+    d_m = np.vstack(d_mw)
+    return control.ss(a_p, np.hstack([b_w, b_u]), np.vstack([c_z, *c_m]),
+                      np.block([[d_zw, d_zu], [d_m, np.zeros((d_m.shape[0], n_u))]]))
 
 
 @functools.lru_cache(maxsize=1)
@@ -689,12 +744,15 @@ def _split_truncate(k: control.StateSpace, order: int, slow_rads: float) -> cont
 
 
 def _pack_two_dof(k: control.StateSpace, model: ModeModel, active: list[int], weighted: list[int],
-                  relative: list[int], leak_rads: float, lead_s: np.ndarray | None = None) -> ControllerDesign:
-    """K(r_w, y) into the common form, in the mode's coordinates (module docstring, step T5).
+                  relative: list[int], leak_rads: float, lead_s: np.ndarray | None = None,
+                  c_rate: np.ndarray | None = None) -> ControllerDesign:
+    """K(r_w, y[, y']) into the common form, in the mode's coordinates (module docstring, step T5).
 
     r_w = e_w + y_w; the absolute y of the relative outputs is replaced by xi, with
     xi' = y' - leak xi (y' the rate in x_hat), so the controller never sees where the
-    vehicle is, only how far from the reference and how it has moved.
+    vehicle is, only how far from the reference and how it has moved.  With
+    ``c_rate`` (n_y, n_x) the controller's last n_y inputs are the rates C_r x_hat,
+    read from x_hat as they are.
     """
     names, outputs = model.state_names, model.output_names
     n_x, n_y, n_w, n_r = model.n_states, len(outputs), len(weighted), len(relative)
@@ -703,7 +761,8 @@ def _pack_two_dof(k: control.StateSpace, model: ModeModel, active: list[int], we
     n_k, n_u = a_k.shape[0], c_k.shape[0]
     pick = np.eye(n_y)[weighted]
     b_e, d_e = b_k[:, :n_w], d_k[:, :n_w]
-    b_y, d_y = b_k[:, :n_w] @ pick + b_k[:, n_w:], d_k[:, :n_w] @ pick + d_k[:, n_w:]
+    b_y = b_k[:, :n_w] @ pick + b_k[:, n_w:n_w + n_y]
+    d_y = d_k[:, :n_w] @ pick + d_k[:, n_w:n_w + n_y]
     absolute = [j for j in range(n_y) if j not in relative]
     a_c = np.zeros((n_k + n_r, n_k + n_r))
     b_c = np.zeros((n_k + n_r, n_y + n_x))
@@ -718,6 +777,9 @@ def _pack_two_dof(k: control.StateSpace, model: ModeModel, active: list[int], we
     c_c[:, n_k:] = d_y[:, relative]
     d_c[:, weighted] = d_e
     d_c[:, n_y:] = d_y[:, absolute] @ c[absolute]
+    if c_rate is not None:
+        b_c[:n_k, n_y:] += b_k[:, n_w + n_y:] @ c_rate
+        d_c[:, n_y:] += d_k[:, n_w + n_y:] @ c_rate
     for i, j in enumerate(relative):
         b_c[n_k + i, n_y + names.index("d" + outputs[j])] = 1.0
     k_d = control.c2d(control.ss(a_c, b_c, c_c, d_c), model.sample_time_s, method=DISCRETIZATION)
@@ -828,13 +890,23 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
         wind = np.zeros((n_x, 2))
         wind[model.state_names.index("dx"), 0] = wind[model.state_names.index("dy"), 1] = inverse_mass
         b_dist = np.hstack([b_dist, weights.wind_force_n * wind])
-    n_meas, n_con = len(weighted) + n_y, len(active)
+    c_rate = None
+    if weights.rate_noise_scale is not None:
+        missing = [name for name in model.output_names if "d" + name not in model.state_names]
+        if missing:
+            raise fail(f"measured rates need the rates of {', '.join(missing)} among the mode's states")
+        c_rate = np.eye(n_x)[[model.state_names.index("d" + name) for name in model.output_names]]
+    n_meas, n_con = len(weighted) + n_y * (1 if c_rate is None else 2), len(active)
     lead_s = _rate_lead_s(weights, model, weighted)
     if np.any(lead_s > 0) and not all("d" + model.output_names[j] in model.state_names
                                       for j in np.flatnonzero(lead_s)):
         raise fail("a rate lead needs the output's rate among the mode's states")
 
-    plant = two_dof_plant(a, b[:, active], c, weights, weighted, b_dist)
+    input_scale = [weights.disturbance_scale[j] for j in active]
+    input_weight = (None if weights.input_sensitivity_weight is None
+                    else [weights.input_sensitivity_weight[j] for j in active])
+    plant = two_dof_plant(a, b[:, active], c, weights, weighted, b_dist, c_rate=c_rate, input_scale=input_scale,
+                          input_weight=input_weight)
     with _single_threaded_blas():
         try:
             gamma_initial = _gamma_optimum(plant, n_meas, n_con)
@@ -842,7 +914,8 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
             raise fail(f"two-degree-of-freedom synthesis failed: {_reason(exc)}") from exc
         divisor = gamma_initial * (1.0 + TWO_DOF_BACKOFF)
         plant_normalized, k_full, gamma_normalized = _normalized_synthesis(
-            lambda scale: two_dof_plant(a, b[:, active], c, weights, weighted, b_dist, scale=scale),
+            lambda scale: two_dof_plant(a, b[:, active], c, weights, weighted, b_dist, scale=scale, c_rate=c_rate,
+                                        input_scale=input_scale, input_weight=input_weight),
             divisor, n_meas, n_con, fail)
 
     n_full = k_full.nstates
@@ -850,7 +923,8 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
         order_hsv, hsv, n_slow = _split_hankel(k_full, weights.hsv_tolerance, SLOW_MODE_RADS)
         for order in range(order_hsv, n_full + 1):
             k_reduced = k_full if order == n_full else _split_truncate(k_full, order, SLOW_MODE_RADS)
-            design = _pack_two_dof(k_reduced, model, active, weighted, relative, weights.rate_leak_rads, lead_s)
+            design = _pack_two_dof(k_reduced, model, active, weighted, relative, weights.rate_leak_rads, lead_s,
+                                   c_rate)
             if np.abs(closed_loop_poles(design, model)).max() < 1.0 - 1e-9:
                 break
     poles = check_design(design, model)
@@ -884,6 +958,8 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
         "relative_outputs": [model.output_names[j] for j in relative],
         "rate_leak_rads": weights.rate_leak_rads,
         "reference_lead_s": lead_s.tolist(),
+        "measured_rates": [] if c_rate is None else ["d" + name for name in model.output_names],
+        "input_sensitivity_weight": input_weight,
         "input_modulus_margin": margins["modulus_margin"],
         "input_gain_margin_db": margins["gain_margin_db"],
         "input_phase_margin_deg": margins["phase_margin_deg"],

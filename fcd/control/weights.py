@@ -116,6 +116,19 @@ class TwoDofHinfWeights:
         reference model on a ramp (:mod:`fcd.control.hinf`, "rate lead"); the model
         then needs no lead of its own, so a step of r or of the estimate gets none.
         ``None``: no output leads.
+    rate_noise_scale : tuple of float, optional
+        Per output, the level of a flat W_n on its rate [m/s or rad/s]: the
+        controller then also measures the Kalman filter's rate estimates (the
+        output's rate among the mode's states, as the LQI does) with this noise, so
+        that the attitude loop can be stiff on an angle and its rate while the
+        position and velocity feedback stays gentle (:mod:`fcd.control.hinf`,
+        "Measured rates").  ``None``: the controller measures the outputs only.
+    input_sensitivity_weight : tuple of float, optional
+        Per input [T, tau_psi, tau_theta, tau_phi], w_i >= 0 on the plant's whole
+        input u + W_d d scaled by 1 / W_d, which bounds the input sensitivity
+        |(S_i)_jj| <= gamma / w_i, hence each input's loop-at-a-time modulus margin
+        (:mod:`fcd.control.hinf`, "Measured rates"); 0 leaves an input out.
+        ``None``: no such weight.
     """
 
     sensitivity: HinfWeights
@@ -130,9 +143,23 @@ class TwoDofHinfWeights:
     rate_leak_rads: float = 1e-2
     hsv_tolerance: float = 1e-3
     rate_lead: tuple[bool, ...] | None = None
+    rate_noise_scale: tuple[float, ...] | None = None
+    input_sensitivity_weight: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.reference_rads)
+        if self.rate_noise_scale is not None:
+            if len(self.rate_noise_scale) != len(self.noise_scale):
+                raise ParameterError("hinf.rate_noise_scale", self.rate_noise_scale,
+                                     "one number > 0 per output, as noise_scale")
+            for i, v in enumerate(self.rate_noise_scale):
+                _positive(f"hinf.rate_noise_scale[{i}]", v)
+        if self.input_sensitivity_weight is not None and (
+                len(self.input_sensitivity_weight) != 4
+                or not all(not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) and v >= 0
+                           for v in self.input_sensitivity_weight)):
+            raise ParameterError("hinf.input_sensitivity_weight", self.input_sensitivity_weight,
+                                 "four finite numbers >= 0 (one per input)")
         if self.rate_lead is not None and (len(self.rate_lead) != n
                                            or not all(isinstance(v, bool) for v in self.rate_lead)):
             raise ParameterError("hinf.rate_lead", self.rate_lead, "one bool per weighted output")
