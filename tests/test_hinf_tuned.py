@@ -4,6 +4,7 @@ The flights close the loop on the plant's true state (``estimator='truth'``): th
 targets are the controller's, not the estimator's.
 """
 
+import dataclasses
 import functools
 import json
 
@@ -13,9 +14,10 @@ import pytest
 from fcd.control.design import check_design
 from fcd.control.hinf import RELATIVE_OUTPUTS, design_hinf, input_loop_margins, two_dof_plant
 from fcd.control.runtime import LinearController
-from fcd.control.tuning import (MAX_TILT_PER_METRE_RAD, MIN_MODULUS_MARGIN, LinearLoop, _tilt_per_position_jump,
-                                tune_hinf)
-from fcd.control.weights import THESIS_HINF, TUNED_HINF, TwoDofHinfWeights
+from fcd.control.lqi import design_lqi
+from fcd.control.tuning import (MAX_TILT_PER_HALF_MPS_RAD, MAX_TILT_PER_METRE_RAD, MIN_MODULUS_MARGIN, LinearLoop,
+                                _tilt_per_position_jump, tilt_per_velocity_jump, tune_hinf)
+from fcd.control.weights import THESIS_HINF, TUNED_HINF, TUNED_LQI, TwoDofHinfWeights
 from fcd.errors import ParameterError
 from fcd.models.reduced import MODES, reduced_model
 from sitl.scenarios import run_scenario
@@ -120,6 +122,10 @@ def test_weights_are_checked():
         TwoDofHinfWeights(THESIS_HINF["althold"], (3.0,), (3, 3), (0.0,), 1.0, (1.0, 1.0, 1.0, 1.0), 0.0, (0.1,))
     with pytest.raises(ParameterError):
         TwoDofHinfWeights(THESIS_HINF["althold"], (3.0,), (3,), (2.0,), 1.0, (1.0, 1.0, 1.0, 1.0), 0.0, (0.1,))
+    with pytest.raises(ParameterError):
+        dataclasses.replace(TUNED_HINF["gnss"], rate_noise_scale=(1.0, 1.0))
+    with pytest.raises(ParameterError):
+        dataclasses.replace(TUNED_HINF["gnss"], input_sensitivity_weight=(0.0, -0.3, 0.3, 0.3))
 
 
 def test_the_generalized_plant_has_the_documented_channels():
@@ -131,6 +137,25 @@ def test_the_generalized_plant_has_the_documented_channels():
     assert (p.ninputs, p.noutputs) == (12, 15)
     # 6 plant states, 3 models of order 3, 3 W_s, 3 W_k, 3 W_n
     assert p.nstates == 6 + 9 + 3 + 3 + 3
+
+
+def test_the_generalized_plant_with_measured_rates_and_input_sensitivity_has_their_channels():
+    m = reduced_model("gnss")
+    g = m.continuous
+    w = TUNED_HINF["gnss"]
+    b = np.asarray(g.B)
+    c_rate = np.eye(12)[[m.state_names.index("d" + name) for name in m.output_names]]
+    plain = two_dof_plant(g.A, b, g.C, dataclasses.replace(w, rate_noise_scale=None, input_sensitivity_weight=None),
+                          [0, 1, 2, 3], b)
+    p = two_dof_plant(g.A, b, g.C, w, [0, 1, 2, 3], b, c_rate=c_rate, input_scale=w.disturbance_scale,
+                      input_weight=w.input_sensitivity_weight)
+    # six more noise inputs n', six more measurements y', three z_i (the thrust's weight is 0); no more states
+    assert (p.ninputs, p.noutputs, p.nstates) == (plain.ninputs + 6, plain.noutputs + 9, plain.nstates)
+    # outputs [z_s (4); z_m (4); z_k (4); z_i (3); ...], inputs [r (4); d_u (4); ...]:
+    # the torques' d_u -> z_i is w_i at infinite frequency (S_i -> I there)
+    assert np.allclose(np.asarray(p.D)[12:15, 5:8], 0.3 * np.eye(3))
+    with pytest.raises(ValueError):
+        two_dof_plant(g.A, b, g.C, w, [0, 1, 2, 3], b)
 
 
 # --- the procedure -----------------------------------------------------------------------------
@@ -156,9 +181,27 @@ def test_linear_althold_step_has_no_overshoot_to_speak_of_and_a_gentle_thrust(de
 
 
 def test_tuned_gnss_hinf_meets_the_position_jump_limit_of_the_tuned_lqi(designs):
-    """0.11 rad for a 1 m jump: x and y lead by the reference's rate, not by a lead in their models."""
+    """0.13 rad for a 1 m jump: x and y lead by the reference's rate, not by a lead in their models."""
     model = reduced_model("gnss")
     assert _tilt_per_position_jump(LinearLoop(designs["gnss"], model), model) <= MAX_TILT_PER_METRE_RAD
+
+
+def test_tuned_gnss_hinf_answers_a_velocity_estimate_jump_about_as_gently_as_the_tuned_lqi(designs):
+    """0.18 rad for 0.5 m/s (the outputs-only design: 0.65 rad; the tuned LQI: 0.13 rad)."""
+    model = reduced_model("gnss")
+    lqi = tilt_per_velocity_jump(LinearLoop(design_lqi("gnss", weights=TUNED_LQI["gnss"]), model), model)
+    hinf = tilt_per_velocity_jump(LinearLoop(designs["gnss"], model), model)
+    assert hinf <= MAX_TILT_PER_HALF_MPS_RAD <= 1.6 * lqi
+
+
+def test_tuned_gnss_hinf_reads_the_kalman_filters_rates(designs):
+    """The rates' columns of x_hat reach the controller (fcd.control.hinf, "Measured rates")."""
+    d, model = designs["gnss"], reduced_model("gnss")
+    n_y = len(model.output_names)
+    rates = [n_y + model.state_names.index("d" + name) for name in model.output_names]
+    assert d.report["measured_rates"] == ["d" + name for name in model.output_names]
+    assert np.all(np.abs(d.d_c[2:, rates]).max(axis=1) > 0)
+    assert designs["althold"].report["measured_rates"] == []
 
 
 # --- the flights (non-linear plant, true state) ------------------------------------------------

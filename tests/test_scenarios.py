@@ -105,15 +105,9 @@ def test_tuned_hinf_stabilize_beats_the_thesis_simulation():
 
 
 PHONE_SCENARIOS = ["stabilize-steps", "althold-step", "gnss-square"]
-HINF_GNSS_FLIPS = pytest.mark.xfail(strict=True, reason=(
-    "measured: with the phone's GNSS the tuned H-infinity GNSS design loses control at 10.6 s (tilt 5.6 rad, "
-    "motors saturated 72 s of 82; with gnss-module it flies, 1.6 m from the truth): the phone's fixes move "
-    "the estimate by ~1 m and its velocity by ~0.3 m/s at once, and the design answers 0.5 m/s of velocity "
-    "estimate jump with 0.65 rad of tilt (the tuned LQI: 0.13 rad; fcd.control.hinf, known limits)"))
 
 
-@pytest.mark.parametrize("controller, name", [("lqi", n) for n in PHONE_SCENARIOS] + [
-    ("hinf", "stabilize-steps"), ("hinf", "althold-step"), pytest.param("hinf", "gnss-square", marks=HINF_GNSS_FLIPS)])
+@pytest.mark.parametrize("controller, name", [(c, n) for c in ("lqi", "hinf") for n in PHONE_SCENARIOS])
 def test_tuned_designs_stay_stable_with_the_phone_noise(controller, name):
     result = flown(name, controller, "tuned", "thesis-phone")
     tilt = np.abs(result.state[:, [8, 10]]).max()

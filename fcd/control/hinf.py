@@ -200,7 +200,16 @@ modulus margin of 0.03-0.24 at tau_theta.  Two changes to the generalized plant
   with 0.3 on each torque and W_d = 0.1 N m; at 0.01 N m, 3.3, and on tau_psi
   too, 7.4); the thrust is left out (its margin is 0.56 without it).
 
-The tuned GNSS weights that use them come from :func:`fcd.control.tuning.tune_hinf`.
+Measured (linear loop; flown with the Kalman filter): modulus margins 0.56 / 0.78
+/ 0.69 / 0.66 at T / tau_psi / tau_theta / tau_phi (before: 0.51 / 0.73 / 0.52 /
+0.51), 0.13 rad per metre of position jump, 0.18 rad per 0.5 m/s of velocity jump
+(:data:`fcd.control.tuning.MAX_TILT_PER_HALF_MPS_RAD` limits it to 0.2), and
+gnss-square at 0.13 m with ideal sensors (before: 0.097 m), 4.5 m from the truth
+and 1.1 m from the estimate with ``thesis-phone`` (tilt at most 0.24 rad), 1.6 m and
+0.26 m with ``gnss-module``.  The full order stays 38 (W_n' and z_i are static);
+the reduction keeps 31 states (4 of them slow), 35 with the rate integrators
+(before: 30).  Stabilize and althold keep the outputs-only problem, whose margins
+and tests already hold.
 """
 
 from __future__ import annotations

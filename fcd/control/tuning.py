@@ -32,8 +32,10 @@ by the scenario each mode flies, with stability margins, effort and disturbance
 rejection as hard limits (the table in :func:`tune_hinf`); the winners are stored in
 :data:`fcd.control.weights.TUNED_HINF`.  The GNSS-mode H-infinity candidates must
 meet the position-jump limit above as well, which they do by leading with the
-reference's rate (:mod:`fcd.control.hinf`, "Rate lead"); the tilt per velocity
-jump is reported, not limited (see "Known limits of the tuned design" there).
+reference's rate (:mod:`fcd.control.hinf`, "Rate lead"), and a limit on the tilt
+per 0.5 m/s jump of the velocity estimate (:data:`MAX_TILT_PER_HALF_MPS_RAD`),
+which they meet by measuring the Kalman filter's rates (:mod:`fcd.control.hinf`,
+"Measured rates").
 """
 
 from __future__ import annotations
@@ -52,7 +54,8 @@ from fcd.models.vehicle import VehicleParameters
 from sitl.metrics import step_metrics
 
 __all__ = ["LinearLoop", "TuningResult", "tune_lqi", "CANDIDATES", "HinfTuningResult", "tune_hinf",
-           "HINF_CANDIDATES", "hinf_candidate_weights", "MIN_MODULUS_MARGIN"]
+           "HINF_CANDIDATES", "hinf_candidate_weights", "MIN_MODULUS_MARGIN", "MAX_TILT_PER_HALF_MPS_RAD",
+           "tilt_per_velocity_jump"]
 
 
 class LinearLoop:
@@ -104,6 +107,19 @@ def _step_figures(loop: LinearLoop, model: ModeModel, name: str, size: float, se
 
 #: Largest tilt [rad] a 1 m jump of the position estimate may cause (GNSS modes).
 MAX_TILT_PER_METRE_RAD = 0.15
+#: Largest tilt [rad] a 0.5 m/s jump of the velocity estimate may cause (GNSS-mode
+#: H-infinity; the tuned LQI: 0.13 rad): the phone's GNSS fixes move the velocity
+#: estimate by ~0.3 m/s at once (:func:`tilt_per_velocity_jump`).
+MAX_TILT_PER_HALF_MPS_RAD = 0.2
+
+
+def tilt_per_velocity_jump(loop: LinearLoop, model: ModeModel, seconds: float = 5.0, jump_mps: float = 0.5) -> float:
+    """Peak |theta| while the x' estimate is off by ``jump_mps`` at rest (a GNSS fix that jumps)."""
+    n = int(seconds / model.sample_time_s)
+    errors = np.zeros((n, model.n_states))
+    errors[:, model.state_names.index("dx")] = jump_mps
+    states, _ = loop.run(np.zeros((n, model.n_states)), errors)
+    return float(np.abs(states[:, model.state_names.index("theta")]).max())
 
 
 def _tilt_per_position_jump(loop: LinearLoop, model: ModeModel, seconds: float = 5.0) -> float:
@@ -234,7 +250,7 @@ DISTURBANCE_STEADY_STATE_LIMIT = 1e-3
 HINF_CANDIDATES: dict[str, list[tuple]] = {
     "stabilize": list(itertools.product((4.0, 8.0), (0.1, 0.2), (10.0, 12.0))),
     "althold": list(itertools.product((2.0, 4.0, 8.0), (1.0, 3.0), ((0.05, 0.01), (0.15, 0.03)))),
-    "gnss": list(itertools.product((4.0, 8.0), (0.05, 0.01), (2.0, 3.0))),
+    "gnss": list(itertools.product((4.0, 8.0), (0.05, 0.1), (0.2, 0.3))),
 }
 
 
@@ -251,13 +267,18 @@ def hinf_candidate_weights(mode: str, *params) -> TwoDofHinfWeights:
     althold (w_b, d_T, (n_z, n_a))
         w_b; the thrust disturbance d_T [N]; the noise levels on z [m] and on the
         angles [rad]; theta and phi reference models of 10 rad/s.
-    gnss (w_b, d_a, omega)
-        w_b; the torque disturbance d_a on each axis [N m]; omega_m of x and y,
-        whose models are third-order without lead: x and y lead by the
-        reference's own rate instead (``rate_lead``, :mod:`fcd.control.hinf`), so
-        the jump of a position estimate gets no lead; noise levels 0.1 m on x and
-        y, 0.05 m on z, 0.01 rad on psi, 0.7 rad on theta and phi; 1 N of thrust
-        and of horizontal force disturbance.
+    gnss (w_b, d_a, n_xy)
+        w_b; the torque disturbance d_a on each axis [N m]; the noise level n_xy
+        on x and y [m].  Fixed: x and y reference models of 2 rad/s, third-order
+        without lead: x and y lead by the reference's own rate instead
+        (``rate_lead``, :mod:`fcd.control.hinf`), so the jump of a position
+        estimate gets no lead; noise levels 0.05 m on z, 0.01 rad on psi, 0.05 rad
+        on theta and phi; the Kalman filter's rates measured with flat noise
+        levels of 1 m/s on x' and y', 0.1 m/s on z', 0.05 rad/s on psi', theta'
+        and phi' (``rate_noise_scale``, :mod:`fcd.control.hinf`, "Measured
+        rates"): stiff on the attitude, gentle on position and velocity; an
+        input-sensitivity weight of 0.3 on each torque; 1 N of thrust and of
+        horizontal force disturbance.
 
     Examples
     --------
@@ -281,12 +302,13 @@ def hinf_candidate_weights(mode: str, *params) -> TwoDofHinfWeights:
             matching_weight=_RHO, disturbance_scale=(thrust, torque, torque, torque), wind_force_n=0.0,
             noise_scale=(noise_z, noise_angle, noise_angle, noise_angle))
     if mode == "gnss":
-        w_b, torque, omega = params
+        w_b, torque, noise_xy = params
         return TwoDofHinfWeights(
             sensitivity=HinfWeights(ws_rads=_WS_RADS, ms=_WS_RADS / w_b, ck=1e4, mk=20.0, wk_rads=30.0),
-            reference_rads=(omega, omega, 3.0, 7.5), reference_order=(3, 3, 3, 3), reference_lead=(0.0, 0.0, 0.0, 0.0),
+            reference_rads=(2.0, 2.0, 3.0, 7.5), reference_order=(3, 3, 3, 3), reference_lead=(0.0, 0.0, 0.0, 0.0),
             matching_weight=_RHO, disturbance_scale=(1.0, torque, torque, torque), wind_force_n=1.0,
-            noise_scale=(0.1, 0.1, 0.05, 0.01, 0.7, 0.7), rate_lead=(True, True, False, False))
+            noise_scale=(noise_xy, noise_xy, 0.05, 0.01, 0.05, 0.05), rate_lead=(True, True, False, False),
+            rate_noise_scale=(1.0, 1.0, 0.1, 0.05, 0.05, 0.05), input_sensitivity_weight=(0.0, 0.3, 0.3, 0.3))
     raise ValueError(f"unknown mode {mode!r}")
 
 
@@ -394,13 +416,10 @@ def _judge_hinf(mode: str, design: ControllerDesign, model: ModeModel,
     recovery = _recovery_time(t_s, np.linalg.norm(gust[:, [0, 2, 4]], axis=1), 0.05)
     figures["gust_recovery_s"] = recovery
     figures["tilt_per_position_jump_rad"] = _tilt_per_position_jump(loop, model)
-    # Reported, not limited (fcd.control.hinf, "Known limits of the tuned design").
-    velocity_jump = np.zeros((int(5.0 / t_k), model.n_states))
-    velocity_jump[:, model.state_names.index("dx")] = 0.5
-    jumped, _ = loop.run(np.zeros_like(velocity_jump), velocity_jump)
-    figures["tilt_per_half_mps_velocity_jump_rad"] = float(np.abs(jumped[:, model.state_names.index("theta")]).max())
+    figures["tilt_per_half_mps_velocity_jump_rad"] = tilt_per_velocity_jump(loop, model)
     if (recovery is None or recovery > 2.8
-            or figures["tilt_per_position_jump_rad"] > MAX_TILT_PER_METRE_RAD):
+            or figures["tilt_per_position_jump_rad"] > MAX_TILT_PER_METRE_RAD
+            or figures["tilt_per_half_mps_velocity_jump_rad"] > MAX_TILT_PER_HALF_MPS_RAD):
         return None, figures
     moving = slice(int(5.0 / t_k), None)
     error = float(np.hypot(states[moving, 0] - square[moving, 0], states[moving, 2] - square[moving, 2]).mean())
@@ -434,7 +453,8 @@ def tune_hinf(mode: str, vehicle: VehicleParameters | None = None) -> HinfTuning
     gnss      mean horizontal error on the       z step: overshoot <= 5 %, |dT| <= 5 N; square:
               gnss-square reference              |tau_theta|, |tau_phi| <= 1 N m; a 2 N, 1 s
                                                  half-sine gust recovered (5 cm) in <= 2.8 s;
-                                                 a 1 m jump of the x estimate tilts <= 0.15 rad
+                                                 a 1 m jump of the x estimate tilts <= 0.15 rad,
+                                                 a 0.5 m/s jump of the x' estimate <= 0.2 rad
     ========= ================================== ===============================================
     """
     from fcd.control.hinf import two_dof_from_model

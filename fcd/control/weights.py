@@ -224,6 +224,8 @@ TUNED_LQI: dict[str, LqiWeights] = {
 #: :func:`fcd.control.tuning.tune_hinf` picks (a grid of 8, 12 and 8 candidates judged on
 #: the linear loop; tests/test_hinf_tuned.py re-runs it and checks it still picks these).
 #: W_k is the thesis's per mode; W_s keeps the thesis's form with its pole at 1e-3 rad/s.
+#: The GNSS design also measures the Kalman filter's rates (``rate_noise_scale``) and
+#: weights the input sensitivity of the torques (``input_sensitivity_weight``).
 TUNED_HINF: dict[str, TwoDofHinfWeights] = {
     "stabilize": TwoDofHinfWeights(
         sensitivity=HinfWeights(ws_rads=1e-3, ms=1e-3 / 4.0, ck=1e3, mk=20.0, wk_rads=50.0),
@@ -236,8 +238,9 @@ TUNED_HINF: dict[str, TwoDofHinfWeights] = {
         matching_weight=10.0, disturbance_scale=(3.0, 0.05, 0.05, 0.05), wind_force_n=0.0,
         noise_scale=(0.15, 0.03, 0.03, 0.03)),
     "gnss": TwoDofHinfWeights(
-        sensitivity=HinfWeights(ws_rads=1e-3, ms=1e-3 / 8.0, ck=1e4, mk=20.0, wk_rads=30.0),
+        sensitivity=HinfWeights(ws_rads=1e-3, ms=1e-3 / 4.0, ck=1e4, mk=20.0, wk_rads=30.0),
         reference_rads=(2.0, 2.0, 3.0, 7.5), reference_order=(3, 3, 3, 3), reference_lead=(0.0, 0.0, 0.0, 0.0),
-        matching_weight=10.0, disturbance_scale=(1.0, 0.01, 0.01, 0.01), wind_force_n=1.0,
-        noise_scale=(0.1, 0.1, 0.05, 0.01, 0.7, 0.7), rate_lead=(True, True, False, False)),
+        matching_weight=10.0, disturbance_scale=(1.0, 0.1, 0.1, 0.1), wind_force_n=1.0,
+        noise_scale=(0.3, 0.3, 0.05, 0.01, 0.05, 0.05), rate_lead=(True, True, False, False),
+        rate_noise_scale=(1.0, 1.0, 0.1, 0.05, 0.05, 0.05), input_sensitivity_weight=(0.0, 0.3, 0.3, 0.3)),
 }
