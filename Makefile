@@ -18,12 +18,14 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/fcd sim gnss-square --plot out/gnss-square.png
 
-## test: set up, then run the whole test suite
-test: $(STAMP)
+## test: set up, then run the whole test suite (needs root on a fresh machine, for apt-get)
+test: $(STAMP) toolchain
+	$(MAKE) firmware
 	$(BIN)/python -m pytest -q
 
 ## bench: every benchmark, as a table
-bench: $(STAMP)
+bench: $(STAMP) toolchain
+	$(MAKE) firmware
 	$(BIN)/fcd bench --all
 
 ## thesis-comparison: regenerate docs/thesis-comparison.md and its plots
@@ -32,3 +34,7 @@ thesis-comparison: $(STAMP)
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
+
+# toolchain (apt-get, only what is missing) and firmware (the sketch, the simavr
+# harness and the host C tests, into build/)
+include firmware/arduino/firmware.mk
