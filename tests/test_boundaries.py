@@ -34,3 +34,8 @@ def test_fcd_does_not_import_the_plant():
     for path in (ROOT / "fcd").rglob("*.py"):
         if str(path.relative_to(ROOT)) not in MAY_IMPORT_SITL:
             assert "sitl" not in imported_modules(path), path
+
+
+def test_the_gateway_codec_is_pure():
+    """The codec is shared by the daemon's I/O thread, the SITL emulator and the tests: no I/O in it."""
+    assert not imported_modules(ROOT / "fcd/gateway/codec.py") & FORBIDDEN
