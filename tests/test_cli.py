@@ -107,3 +107,14 @@ def test_control_benchmarks_report_figures_with_units(capsys, tmp_path, monkeypa
             assert design[f"{mode}_{kind}_cold_s"] > 0
     assert {"worst_p99_us", "target_p99_us", "met"} <= set(step)
     assert design["cached_total_ms"] > 0 and isinstance(design["met"], bool)
+
+
+def test_the_gateway_benchmark_reports_codec_round_trip_size_and_simavr_speed(capsys):
+    assert main(["bench", "gateway", "--json", "--seconds", "0.2"]) == 0
+    figures = json.loads(capsys.readouterr().out)["gateway"]
+    for name in ("encode_motor", "decode_telemetry"):
+        assert figures[f"{name}_p99_us"] >= figures[f"{name}_p50_us"] > 0
+    assert figures["round_trip_p99_ms"] >= figures["round_trip_p50_ms"] > 1.0  # 19 bytes at 115200 baud
+    assert figures["round_trip_lost"] == 0
+    assert 1000 < figures["flash_bytes"] < 64 * 1024 and 0 < figures["ram_bytes"] < 8192
+    assert figures["simavr_rtf"] > 0 and isinstance(figures["met"], bool)

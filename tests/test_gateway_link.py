@@ -163,8 +163,10 @@ def test_the_link_flies_the_simulated_sketch_over_its_pty_in_real_time(firmware)
         assert abs(armed.battery_mv - 4 * 2900) <= 25
         # The host stops (as a killed daemon would): the gateway's failsafe, in its own time.
         stopped = mcu.wait_for(lambda s: s.pulse_us == (1000,) * 4 and s.t_us > flying.t_us, timeout_s=1.0)
-        # 100..104 ms on the gateway, plus the pty, the harness's 250 us steps and its stdout.
-        assert 0.09 <= stopped.wall_s - last_sent_s <= 0.12 + 0.05
+        # 100..104 ms of simulated time on the gateway (the 120 ms bound is tested in simulated
+        # time, in test_gateway_firmware.py); here the wall clock adds the pty, the harness's
+        # 250 us steps, its stdout, and whatever else the machine is running.
+        assert 0.09 <= stopped.wall_s - last_sent_s <= 0.3
         time.sleep(0.12)
         link.poll()
         assert link.last_telemetry.flags & StatusFlags.FAILSAFE

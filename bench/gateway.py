@@ -1,0 +1,116 @@
+"""Benchmark ``gateway``: the codec's cost, the pty round trip to the simulated sketch, the sketch's size, simavr's speed."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+
+import numpy as np
+
+from bench.registry import benchmark, percentile_us
+
+#: The codec runs in the daemon's I/O thread beside a 10 ms control period.
+TARGET_ENCODE_P99_US = 50.0
+TARGET_DECODE_P99_US = 100.0
+#: A ping and its acknowledgement are 19 bytes, 1.65 ms of line time at 115200 baud.
+TARGET_ROUND_TRIP_P99_MS = 10.0
+#: pty mode paces the simulation to real time, so simavr must at least keep up.
+TARGET_SIMAVR_RTF = 1.0
+#: ATmega2560: 256 KiB of flash less the 8 KiB bootloader; 8 KiB of SRAM, half kept for the stack.
+FLASH_AVAILABLE_BYTES = 256 * 1024 - 8 * 1024
+TARGET_RAM_BYTES = 4 * 1024
+
+
+def _codec_costs(samples: int) -> dict:
+    from fcd.gateway.codec import MotorCommand, StatusFlags, StreamDecoder, Telemetry, encode
+
+    clock = time.perf_counter
+    encode_s = np.empty(samples)
+    for k in range(samples):
+        t0 = clock()
+        encode(MotorCommand(k % 256, (1000 + k % 1001, 1500, 1500, 2000)))  # made and encoded, as each period
+        encode_s[k] = clock() - t0
+    wire = encode(Telemetry(9, 123456, 12000, 614, StatusFlags.ARMED, 7, 0, 0, 0, 0, 0, (1500,) * 4))
+    decoder = StreamDecoder()
+    decode_s = np.empty(samples)
+    for k in range(samples):
+        t0 = clock()
+        decoder.feed(wire)
+        decode_s[k] = clock() - t0
+    return {"encode_motor_p50_us": percentile_us(encode_s, 50), "encode_motor_p99_us": percentile_us(encode_s, 99),
+            "decode_telemetry_p50_us": percentile_us(decode_s, 50),
+            "decode_telemetry_p99_us": percentile_us(decode_s, 99)}
+
+
+def _sizes(elf) -> dict:
+    out = subprocess.run(["avr-size", str(elf)], capture_output=True, text=True, check=True).stdout
+    text, data, bss = (int(v) for v in out.splitlines()[1].split()[:3])
+    return {"flash_bytes": text + data, "ram_bytes": data + bss,
+            "flash_percent": 100.0 * (text + data) / FLASH_AVAILABLE_BYTES}
+
+
+def _round_trip(build, pings: int) -> dict:
+    """Ping to acknowledgement through fcd.gateway.link and a pty to the sketch on simavr in real time."""
+    from fcd.gateway.codec import Ack, FrameType
+    from fcd.gateway.link import GatewayLink
+    from sitl.gateway_mcu import PtyMcu
+
+    with PtyMcu(build.elf, build.harness) as mcu, GatewayLink(mcu.device) as link:
+        time.sleep(0.1)  # past setup() and the first telemetry
+        link.poll()
+        trips = []
+        for _ in range(pings):
+            sequence = link.ping()
+            t0 = time.perf_counter()
+            deadline = t0 + 0.5
+            while time.perf_counter() < deadline:
+                if any(isinstance(f, Ack) and f.acked_type == FrameType.PING and f.acked_sequence == sequence
+                       for f in link.poll()):
+                    trips.append(time.perf_counter() - t0)
+                    break
+                time.sleep(0.0001)
+            time.sleep(0.002)
+    trips_s = np.asarray(trips)
+    return {"round_trip_p50_ms": percentile_us(trips_s, 50) / 1e3,
+            "round_trip_p99_ms": percentile_us(trips_s, 99) / 1e3,
+            "round_trip_lost": pings - len(trips)}
+
+
+def _simavr_rtf(build, sim_s: float) -> float:
+    """Armed, a motor frame every 10 ms and telemetry at 20 Hz: the sketch's flying workload."""
+    from fcd.gateway.codec import Arm, MotorCommand, encode
+    from sitl.gateway_mcu import ScriptedMcu
+
+    with ScriptedMcu(build.elf, build.harness) as mcu:
+        mcu.run_us(1000)
+        mcu.send(encode(Arm(0)))
+        periods = int(sim_s * 100)
+        t0 = time.perf_counter()
+        for k in range(periods):
+            mcu.send(encode(MotorCommand((k + 1) % 256, (1500,) * 4)))
+            mcu.run_us(10_000)
+            mcu.received()
+        return periods * 0.01 / (time.perf_counter() - t0)
+
+
+@benchmark("gateway", "ESC gateway: codec cost, pty round trip to the simulated sketch, flash and RAM, simavr speed")
+def run(seconds: float | None = None) -> dict:
+    from sitl.gateway_mcu import build_firmware
+
+    scale = 1.0 if seconds is None else max(seconds / 10.0, 0.02)
+    build = build_firmware()
+    figures = _codec_costs(int(20000 * scale))
+    figures.update(_round_trip(build, max(int(300 * scale), 10)))
+    figures["round_trip_peer"] = "simulated sketch (gwsim --pty, real time)"
+    figures.update(_sizes(build.elf))
+    figures["simavr_rtf"] = _simavr_rtf(build, max(5.0 * scale, 0.2))
+    figures.update(target_encode_p99_us=TARGET_ENCODE_P99_US, target_decode_p99_us=TARGET_DECODE_P99_US,
+                   target_round_trip_p99_ms=TARGET_ROUND_TRIP_P99_MS, target_simavr_rtf=TARGET_SIMAVR_RTF,
+                   target_ram_bytes=TARGET_RAM_BYTES)
+    figures["met"] = bool(figures["encode_motor_p99_us"] <= TARGET_ENCODE_P99_US
+                          and figures["decode_telemetry_p99_us"] <= TARGET_DECODE_P99_US
+                          and figures["round_trip_p99_ms"] <= TARGET_ROUND_TRIP_P99_MS
+                          and figures["round_trip_lost"] == 0
+                          and figures["simavr_rtf"] >= TARGET_SIMAVR_RTF
+                          and figures["ram_bytes"] <= TARGET_RAM_BYTES)
+    return figures
