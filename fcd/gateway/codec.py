@@ -105,7 +105,21 @@ def _check_pulses(name: str, pulses: tuple[int, ...], low: int, high: int) -> No
 
 
 @dataclass(frozen=True, slots=True)
-class MotorCommand:
+class _Sequenced:
+    """What every frame has: its sender's sequence, 0..255; subclasses check the rest in ``_check``."""
+
+    sequence: int
+
+    def __post_init__(self) -> None:
+        _check_int("sequence", self.sequence, 0, 255)
+        self._check()
+
+    def _check(self) -> None:
+        pass
+
+
+@dataclass(frozen=True, slots=True)
+class MotorCommand(_Sequenced):
     """Host to gateway: the four ESC pulse widths, sent every control period.
 
     Parameters
@@ -116,17 +130,15 @@ class MotorCommand:
         Pulse width of M1..M4 [us], each 1000..2000. Applied only while armed.
     """
 
-    sequence: int
     pulse_us: tuple[int, int, int, int]
 
-    def __post_init__(self) -> None:
-        _check_int("sequence", self.sequence, 0, 255)
+    def _check(self) -> None:
         object.__setattr__(self, "pulse_us", tuple(self.pulse_us))
         _check_pulses("pulse_us", self.pulse_us, PULSE_MIN_US, PULSE_MAX_US)
 
 
 @dataclass(frozen=True, slots=True)
-class Arm:
+class Arm(_Sequenced):
     """Host to gateway: arm the outputs (they stay at the minimum until the next motor frame).
 
     Parameters
@@ -135,14 +147,9 @@ class Arm:
         Host frame counter, 0..255.
     """
 
-    sequence: int
-
-    def __post_init__(self) -> None:
-        _check_int("sequence", self.sequence, 0, 255)
-
 
 @dataclass(frozen=True, slots=True)
-class Disarm:
+class Disarm(_Sequenced):
     """Host to gateway: every output back to the minimum pulse.
 
     Parameters
@@ -151,14 +158,9 @@ class Disarm:
         Host frame counter, 0..255.
     """
 
-    sequence: int
-
-    def __post_init__(self) -> None:
-        _check_int("sequence", self.sequence, 0, 255)
-
 
 @dataclass(frozen=True, slots=True)
-class Led:
+class Led(_Sequenced):
     """Host to gateway: the LED on pin 13 on or off (the thesis's communication test).
 
     Parameters
@@ -169,16 +171,14 @@ class Led:
         True lights the LED.
     """
 
-    sequence: int
     on: bool
 
-    def __post_init__(self) -> None:
-        _check_int("sequence", self.sequence, 0, 255)
+    def _check(self) -> None:
         object.__setattr__(self, "on", bool(self.on))
 
 
 @dataclass(frozen=True, slots=True)
-class Ping:
+class Ping(_Sequenced):
     """Host to gateway: ask for an acknowledgement, to measure the round trip.
 
     Parameters
@@ -187,14 +187,9 @@ class Ping:
         Host frame counter, 0..255; the acknowledgement echoes it.
     """
 
-    sequence: int
-
-    def __post_init__(self) -> None:
-        _check_int("sequence", self.sequence, 0, 255)
-
 
 @dataclass(frozen=True, slots=True)
-class Telemetry:
+class Telemetry(_Sequenced):
     """Gateway to host, at 20 Hz: battery, status, link counters and the outputs in effect.
 
     Parameters
@@ -221,7 +216,6 @@ class Telemetry:
         this firmware).
     """
 
-    sequence: int
     uptime_ms: int
     battery_mv: int
     battery_adc: int
@@ -234,8 +228,8 @@ class Telemetry:
     rx_overruns: int
     pulse_us: tuple[int, int, int, int]
 
-    def __post_init__(self) -> None:
-        for name, high in (("sequence", 255), ("uptime_ms", 2**32 - 1), ("battery_mv", 65535),
+    def _check(self) -> None:
+        for name, high in (("uptime_ms", 2**32 - 1), ("battery_mv", 65535),
                            ("battery_adc", 65535), ("last_sequence", 255), ("crc_errors", 65535),
                            ("header_errors", 65535), ("rejected_frames", 65535),
                            ("dropped_frames", 65535), ("rx_overruns", 65535)):
@@ -247,7 +241,7 @@ class Telemetry:
 
 
 @dataclass(frozen=True, slots=True)
-class Ack:
+class Ack(_Sequenced):
     """Gateway to host: an arm, disarm, LED or ping frame was taken.
 
     Parameters
@@ -262,13 +256,11 @@ class Ack:
         The gateway's status after the frame took effect.
     """
 
-    sequence: int
     acked_type: int
     acked_sequence: int
     flags: StatusFlags
 
-    def __post_init__(self) -> None:
-        _check_int("sequence", self.sequence, 0, 255)
+    def _check(self) -> None:
         _check_int("acked_type", int(self.acked_type), 0, 255)
         _check_int("acked_sequence", self.acked_sequence, 0, 255)
         _check_int("flags", int(self.flags), 0, 255)
