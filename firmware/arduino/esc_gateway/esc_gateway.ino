@@ -133,6 +133,12 @@ static void write_outputs(const uint16_t pulse_us[GW_MOTORS])
 
 static void setup_outputs(const uint16_t pulse_us[GW_MOTORS])
 {
+    /* Stopped and in normal mode, the compare registers take a write at once (the
+     * Arduino core's init() leaves these timers running in a buffered PWM mode). */
+    TCCR4B = 0;
+    TCCR3B = 0;
+    TCCR4A = 0;
+    TCCR3A = 0;
     write_outputs(pulse_us);
     /* Mode 14, fast PWM with TOP = ICRn, clear on compare match, clock / 8. */
     ICR4 = PWM_TOP;
