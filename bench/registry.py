@@ -33,10 +33,11 @@ def benchmark(name: str, description: str) -> Callable[[Callable[..., dict]], Ca
 
 
 def registry() -> dict[str, Benchmark]:
-    """Every benchmark, by name, in registration order."""
+    """Every benchmark, by name, in the order of BENCHMARK_MODULES, whatever imported them first."""
     for module in BENCHMARK_MODULES:
         importlib.import_module(module)
-    return dict(_REGISTRY)
+    rank = {module: i for i, module in enumerate(BENCHMARK_MODULES)}
+    return dict(sorted(_REGISTRY.items(), key=lambda item: rank.get(item[1].run.__module__, len(rank))))
 
 
 def percentile_us(samples_s, q: float) -> float:
