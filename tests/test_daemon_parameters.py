@@ -1,0 +1,95 @@
+"""Parameters changed in flight: re-designed off the control path, swapped only when the design passes, stored."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+import numpy as np
+
+from daemon_helpers import airborne, truth_position
+from fcd.daemon.commands import CommandResult
+from fcd.daemon.parameters import ParameterService
+from fcd.daemon.runtime import Daemon, Pacing
+
+
+async def _flying_daemon(tmp_path):
+    core, hardware = airborne(altitude_m=5.0)
+    daemon = Daemon(core, hardware, Pacing(lockstep=True))
+    runner = asyncio.ensure_future(daemon.run())
+    service = ParameterService(daemon, tmp_path / "params.json")
+    return core, hardware, daemon, runner, service
+
+
+async def _stop(daemon, runner, service):
+    service.close()
+    daemon.request_stop("test")
+    daemon.request_stop("test")  # the second request exits without landing
+    assert await asyncio.wait_for(runner, 60) == 0
+
+
+async def test_a_physical_change_redesigns_while_flying_and_swaps_in_bumplessly(tmp_path):
+    core, hardware, daemon, runner, service = await _flying_daemon(tmp_path)
+    try:
+        hold = truth_position(hardware).copy()
+        bank = core.bank
+        periods = daemon.stats.periods
+        mass = core.params["VEH_MASS"] * 1.1
+        outcome = await service.set("VEH_MASS", mass)
+        assert outcome.result == CommandResult.ACCEPTED, outcome.reason
+        assert daemon.stats.periods > periods + 100  # the loop flew on while the design ran
+        assert core.bank is not bank and core.params["VEH_MASS"] == mass
+        stored = json.loads((tmp_path / "params.json").read_text())
+        assert stored["values"] == {"VEH_MASS": mass}
+        t_end = hardware.now_s() + 3.0
+        worst = 0.0
+        while hardware.now_s() < t_end:
+            worst = max(worst, float(np.linalg.norm(truth_position(hardware) - hold)))
+            await asyncio.sleep(0.01)
+        assert worst < 0.5, f"the swap moved the vehicle {worst:.2f} m"
+        assert core.armed and not core.land_detector.landed
+    finally:
+        await _stop(daemon, runner, service)
+
+
+async def test_a_design_that_fails_its_checks_is_refused_with_its_reason_and_changes_nothing(tmp_path):
+    core, hardware, daemon, runner, service = await _flying_daemon(tmp_path)
+    try:
+        bank, before = core.bank, core.params["WHI_A_MK"]
+        outcome = await service.set("WHI_A_MK", 1e-9)  # in range, but no admissible gamma
+        assert outcome.result == CommandResult.DENIED
+        assert "WHI_A_MK" in outcome.reason and "althold" in outcome.reason and "hinf" in outcome.reason
+        assert core.bank is bank and core.params["WHI_A_MK"] == before
+        assert not (tmp_path / "params.json").exists()
+        assert core.armed
+    finally:
+        await _stop(daemon, runner, service)
+
+
+async def test_out_of_range_and_wrong_type_values_are_refused_before_any_design(tmp_path):
+    core, hardware, daemon, runner, service = await _flying_daemon(tmp_path)
+    try:
+        too_heavy = await service.set("VEH_MASS", 1000.0)
+        assert too_heavy.result == CommandResult.DENIED and "VEH_MASS" in too_heavy.reason
+        wrong_type = await service.set("LOOP_RATE_HZ", "fast")
+        assert wrong_type.result == CommandResult.DENIED and "LOOP_RATE_HZ" in wrong_type.reason
+        unknown = await service.set("NO_SUCH_PARAM", 1.0)
+        assert unknown.result == CommandResult.DENIED and "NO_SUCH_PARAM" in unknown.reason
+        assert core.params.changed_from_defaults() == {}
+        assert not (tmp_path / "params.json").exists()
+    finally:
+        await _stop(daemon, runner, service)
+
+
+async def test_a_runtime_parameter_takes_effect_without_a_redesign_and_is_stored(tmp_path):
+    core, hardware, daemon, runner, service = await _flying_daemon(tmp_path)
+    try:
+        bank = core.bank
+        outcome = await service.set("RTL_ALT", 25.0)
+        assert outcome.result == CommandResult.ACCEPTED
+        assert core.bank is bank and core.params["RTL_ALT"] == 25.0
+        assert json.loads((tmp_path / "params.json").read_text())["values"] == {"RTL_ALT": 25.0}
+        restart = await service.set("LOOP_RATE_HZ", 200)  # kept for the next start, not applied in flight
+        assert restart.result == CommandResult.ACCEPTED and core.period_s == 0.01
+    finally:
+        await _stop(daemon, runner, service)
