@@ -26,8 +26,9 @@ def test_the_control_core_imports_no_io(path):
     assert not imported_modules(path) & FORBIDDEN
 
 
-#: The command line offers ``fcd sim``; the tuning procedure reads the scenarios' references, offline.
-MAY_IMPORT_SITL = {"fcd/cli.py", "fcd/control/tuning.py"}
+#: The command line offers ``fcd sim``; ``fcd run --sitl`` puts the plant behind the hardware interface
+#: (the daemon's composition root, whose config checks the [sitl] section's noise profile); the tuning procedure reads the scenarios' references, offline.
+MAY_IMPORT_SITL = {"fcd/cli.py", "fcd/daemon/cli.py", "fcd/daemon/config.py", "fcd/control/tuning.py"}
 
 
 def test_fcd_does_not_import_the_plant():

@@ -39,6 +39,7 @@ def _setup_logging(level: str) -> None:
 
 
 def add_parser(sub) -> None:
+    """Register ``fcd run`` on the ``fcd`` command's subparsers."""
     p = sub.add_parser("run", help="run the flight controller daemon",
                        description="Run the flight controller: the control loop, the flight modes, the links.")
     p.add_argument("--config", metavar="FILE", help="TOML config (defaults for every key)")
@@ -57,6 +58,7 @@ def _fail(message: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``fcd run``: check the config and options (exit 2 naming the problem), then fly until stopped."""
     from fcd.daemon.config import ConfigError, format_config, load_config
 
     try:
@@ -80,6 +82,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.daemon.core import FlightCore
     from fcd.daemon.parameters import ParameterService
     from fcd.daemon.runtime import Daemon, Pacing
+    from fcd.daemon.scheduler import format_loop_statistics
     from fcd.geodesy.projection import HomeLocation
     from fcd.mavlink.endpoint import VehicleEndpoint
     from fcd.mavlink.tlog import FlightLog
@@ -124,6 +127,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         flight_log.close()
         daemon.parameters.close()
     out = daemon.latest
+    log.info("loop statistics: %s", format_loop_statistics(daemon.stats.summary()))
     log.info("exit (%s): %s, mode %s, motors stopped", daemon.exit_reason or "stopped",
              "armed" if out and out.armed else "disarmed", out.mode if out else "-")
     return status

@@ -96,12 +96,15 @@ def weights_from_params(params: ParameterSet, model: str, kind: str):
 
 
 def controller_kind(params: ParameterSet) -> str:
+    """``lqi`` or ``hinf``, as ``CTL_TYPE`` selects."""
     return CONTROLLER_KINDS[params["CTL_TYPE"]]
 
 
 def design_name(params: ParameterSet) -> str:
+    """``thesis`` or ``tuned``, as ``CTL_DESIGN`` selects."""
     return DESIGN_NAMES[params["CTL_DESIGN"]]
 
 
 def loop_period_s(params: ParameterSet) -> float:
+    """The control period [s] for ``LOOP_RATE_HZ``."""
     return 1.0 / params["LOOP_RATE_HZ"]
