@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Task", "TASKS", "format_tasks", "PeriodStats"]
+__all__ = ["Task", "TASKS", "format_tasks", "PeriodStats", "format_loop_statistics", "parse_loop_statistics"]
 
 
 @dataclass(frozen=True)
@@ -93,3 +93,17 @@ class PeriodStats:
             "compute_p50_us": float(np.percentile(compute, 50)), "compute_p99_us": float(np.percentile(compute, 99)),
             "compute_max_us": float(compute.max()),
         }
+
+
+def format_loop_statistics(summary: dict) -> str:
+    """:meth:`PeriodStats.summary` as ``key=value`` words, as ``fcd run`` logs it at exit."""
+    return " ".join(f"{key}={value:.0f}" for key, value in summary.items())
+
+
+def parse_loop_statistics(text: str) -> dict[str, float]:
+    """The last ``loop statistics:`` line in a daemon's log, as a dict (empty if there is none)."""
+    lines = [line for line in text.splitlines() if "loop statistics: " in line]
+    if not lines:
+        return {}
+    words = lines[-1].split("loop statistics: ", 1)[1].split()
+    return {key: float(value) for key, value in (word.split("=", 1) for word in words)}
