@@ -116,7 +116,7 @@ def test_a_failed_design_writes_nothing_and_a_corrupt_entry_is_replaced():
     assert not again.report["cached"]
     np.testing.assert_array_equal(again.c_c, design.c_c)
     assert design_controller("stabilize", "lqi", design="thesis").report["cached"]
-    assert not [p for p in cache_dir().iterdir() if p.name.startswith(".tmp-")]
+    assert not [p for p in cache_dir().iterdir() if p.name.endswith(".tmp")]
 
 
 def test_the_key_covers_every_input():

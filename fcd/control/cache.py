@@ -20,7 +20,6 @@ import hashlib
 import importlib.util
 import json
 import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Callable
@@ -29,6 +28,7 @@ import control
 import numpy as np
 import scipy
 
+from fcd.atomic_file import atomic_write
 from fcd.control.design import ControllerDesign
 
 __all__ = ["DESIGN_VERSION", "cache_dir", "design_key", "cached_design"]
@@ -102,22 +102,7 @@ def _store(path: Path, design: ControllerDesign) -> None:
         "state_names": list(design.state_names), "output_names": list(design.output_names),
         "report": design.report,
     }
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            np.savez(handle, meta=np.array(json.dumps(meta)), **design.arrays())
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
+    atomic_write(path, lambda handle: np.savez(handle, meta=np.array(json.dumps(meta)), **design.arrays()))
 
 
 def cached_design(key: str, compute: Callable[[], ControllerDesign], use_cache: bool = True) -> tuple[ControllerDesign, bool]:

@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
-from fcd.modes.base import DZ, PHI, PSI, THETA, Z, FlightMode, HeadingHold, ModeInputs, PilotInput, Setpoint
-from fcd.modes.stabilize import stick_attitude_rad
+from fcd.modes.base import DZ, PSI, Z, FlightMode, HeadingHold, ModeInputs, PilotInput, Setpoint
+from fcd.modes.stabilize import pilot_attitude_reference
 from fcd.params.registry import ParameterSet, declare
 
 __all__ = ["AltHold", "climb_rate_mps", "TAKEOFF_THROTTLE"]
@@ -70,9 +68,7 @@ class AltHold(FlightMode):
 
     def update(self, inputs: ModeInputs) -> Setpoint:
         pilot = inputs.pilot
-        r = np.zeros(12)
-        r[THETA], r[PHI] = stick_attitude_rad(pilot, inputs.params)
-        r[PSI] = self.heading.update(pilot.yaw, math.radians(inputs.params["PILOT_YAW_RATE"]), inputs.dt_s)
+        r = pilot_attitude_reference(pilot, self.heading, inputs.params, inputs.dt_s)
         r[Z], r[DZ], airborne = self.altitude.update(pilot, inputs.params, inputs.dt_s, inputs.landed,
                                                      float(inputs.estimate[Z]))
         return Setpoint("althold", r, wants_airborne=airborne)

@@ -18,8 +18,8 @@ import numpy as np
 
 from fcd.params.registry import ParameterSet
 
-__all__ = ["PilotInput", "ModeInputs", "Setpoint", "FlightMode", "ModeRequest", "X", "DX", "Y", "DY", "Z", "DZ",
-           "PSI", "THETA", "PHI"]
+__all__ = ["PilotInput", "ModeInputs", "Setpoint", "FlightMode", "PositionMode", "ModeRequest",
+           "X", "DX", "Y", "DY", "Z", "DZ", "PSI", "THETA", "PHI"]
 
 # Indices of the eq. 2.30 state vector.
 X, DX, Y, DY, Z, DZ, PSI, DPSI, THETA, DTHETA, PHI, DPHI = range(12)
@@ -157,6 +157,29 @@ class FlightMode:
         """The mode's pending request to the manager, cleared as it is taken."""
         request, self.request = self.request, None
         return request
+
+
+class PositionMode(FlightMode):
+    """A mode that flies a :class:`PositionTarget` with a heading, from the position and heading at entry.
+
+    Brake, Guided, RTL and Land share this start and state only what they add.
+    """
+
+    requires_position = True
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.target = PositionTarget()
+        self.psi_rad = 0.0
+
+    def hold_here(self, x) -> None:
+        """Hold the estimate's position and heading, braking from its velocity."""
+        self.target.hold_state(x)
+        self.psi_rad = float(x[PSI])
+
+    def enter(self, inputs: ModeInputs) -> str | None:
+        self.hold_here(inputs.estimate)
+        return None
 
 
 @dataclass

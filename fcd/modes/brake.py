@@ -4,31 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from fcd.modes.base import PSI, X, Y, Z, FlightMode, ModeInputs, PositionTarget, Setpoint, gnss_setpoint
+from fcd.modes.base import PositionMode, ModeInputs, Setpoint, gnss_setpoint
 
 __all__ = ["Brake"]
 
 
-class Brake(FlightMode):
+class Brake(PositionMode):
     """Hold the position at entry with a zero velocity reference; the leash bounds the error."""
 
-    name, number, requires_position = "brake", 17, True
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.target = PositionTarget()
-        self.psi_rad = 0.0
-
-    def enter(self, inputs: ModeInputs) -> str | None:
-        x = inputs.estimate
-        self.target.hold_state(x)
-        self.psi_rad = float(x[PSI])
-        return None
+    name, number = "brake", 17
 
     def update(self, inputs: ModeInputs) -> Setpoint:
         if inputs.landed:
-            x = inputs.estimate
-            self.target.hold_state(x)
+            self.target.hold_state(inputs.estimate)
         setpoint = gnss_setpoint(self.target, np.zeros(3), self.psi_rad)
         setpoint.wants_airborne = not inputs.landed
         return setpoint

@@ -4,27 +4,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from fcd.modes.base import PSI, X, Y, Z, FlightMode, ModeInputs, PositionTarget, Setpoint, gnss_setpoint
+from fcd.modes.base import PositionMode, ModeInputs, Setpoint, gnss_setpoint
 
 __all__ = ["Guided"]
 
 
-class Guided(FlightMode):
+class Guided(PositionMode):
     """Hold on entry; :meth:`takeoff` and :meth:`go_to` move the target at ``WP_SPEED``."""
 
-    name, number, requires_position = "guided", 4, True
+    name, number = "guided", 4
 
     def __init__(self) -> None:
         super().__init__()
-        self.target = PositionTarget()
-        self.psi_rad = 0.0
         self.speed_mps: float | None = None
         self._airborne_requested = False
 
     def enter(self, inputs: ModeInputs) -> str | None:
-        x = inputs.estimate
-        self.target.hold_state(x)
-        self.psi_rad = float(x[PSI])
+        self.hold_here(inputs.estimate)
         self._airborne_requested = not inputs.landed
         return None
 

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from fcd.modes.base import PSI, X, Y, Z, FlightMode, ModeInputs, PositionTarget, Setpoint, gnss_setpoint
+from fcd.modes.base import Z, ModeInputs, PositionMode, PositionTarget, Setpoint, gnss_setpoint
 from fcd.params.registry import declare
 
 __all__ = ["Land", "DESCENT_LEAD_M", "descent_setpoint"]
@@ -30,21 +28,10 @@ def descent_setpoint(target: PositionTarget, psi_rad: float, inputs: ModeInputs)
     return setpoint
 
 
-class Land(FlightMode):
+class Land(PositionMode):
     """Descend where the vehicle is; without a position, level in Altitude Hold's model."""
 
-    name, number = "land", 9
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.target = PositionTarget()
-        self.psi_rad = 0.0
-
-    def enter(self, inputs: ModeInputs) -> str | None:
-        x = inputs.estimate
-        self.target.hold_state(x)
-        self.psi_rad = float(x[PSI])
-        return None
+    name, number, requires_position = "land", 9, False
 
     def update(self, inputs: ModeInputs) -> Setpoint:
         setpoint = descent_setpoint(self.target, self.psi_rad, inputs)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from fcd.modes.althold import AltitudeReference
-from fcd.modes.base import DZ, PSI, X, Y, Z, FlightMode, HeadingHold, ModeInputs, PositionTarget, Setpoint, gnss_setpoint
+from fcd.modes.base import DZ, PSI, Z, FlightMode, HeadingHold, ModeInputs, PositionTarget, Setpoint, gnss_setpoint
 from fcd.params.registry import declare
 
 __all__ = ["Loiter"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fcd.modes.base import PSI, X, Y, Z, FlightMode, ModeInputs, PositionTarget, Setpoint, gnss_setpoint
+from fcd.modes.base import X, Y, Z, PositionMode, ModeInputs, Setpoint, gnss_setpoint
 from fcd.modes.land import descent_setpoint
 from fcd.params.registry import declare
 
@@ -15,16 +15,14 @@ declare("RTL_SPEED", float, 0.0, "m/s", 0.0, 20.0, "Horizontal speed of RTL; 0 u
 declare("RTL_LOIT_TIME", float, 2.0, "s", 0.0, 300.0, "Hold over home before the descent.")
 
 
-class ReturnToLaunch(FlightMode):
+class ReturnToLaunch(PositionMode):
     """Phases climb -> return -> loiter -> descend; the descent ends at touchdown, disarmed."""
 
-    name, number, requires_position = "rtl", 6, True
+    name, number = "rtl", 6
     PHASES = ("climb", "return", "loiter", "descend")
 
     def __init__(self) -> None:
         super().__init__()
-        self.target = PositionTarget()
-        self.psi_rad = 0.0
         self.phase = "climb"
         self._loiter_since_s = 0.0
 
@@ -32,8 +30,7 @@ class ReturnToLaunch(FlightMode):
         x = inputs.estimate
         if inputs.landed:
             return "already landed"
-        self.target.hold_state(x)
-        self.psi_rad = float(x[PSI])
+        self.hold_here(x)
         altitude = max(float(x[Z]), inputs.home_enu_m[2] + inputs.params["RTL_ALT"])
         self.target.goal_m[2] = altitude
         self.phase = "climb"

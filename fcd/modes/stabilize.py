@@ -9,7 +9,7 @@ import numpy as np
 from fcd.modes.base import PHI, PSI, THETA, FlightMode, HeadingHold, ModeInputs, PilotInput, Setpoint
 from fcd.params.registry import ParameterSet, declare
 
-__all__ = ["Stabilize", "stick_attitude_rad", "pilot_thrust_n"]
+__all__ = ["Stabilize", "stick_attitude_rad", "pilot_attitude_reference", "pilot_thrust_n"]
 
 declare("ANGLE_MAX", float, 20.0, "deg", 5.0, 45.0, "Tilt at full roll or pitch stick.")
 declare("PILOT_YAW_RATE", float, 60.0, "deg/s", 5.0, 360.0, "Heading rate at full yaw stick.")
@@ -19,6 +19,15 @@ def stick_attitude_rad(pilot: PilotInput, params: ParameterSet) -> tuple[float, 
     """(theta, phi) for the sticks: +pitch tilts the thrust forward, +roll to the right (phi < 0)."""
     angle_max = math.radians(params["ANGLE_MAX"])
     return pilot.pitch * angle_max, -pilot.roll * angle_max
+
+
+def pilot_attitude_reference(pilot: PilotInput, heading: HeadingHold, params: ParameterSet,
+                             dt_s: float) -> np.ndarray:
+    """A reference state (eq. 2.30 order) with the sticks' theta and phi and ``heading``'s psi."""
+    r = np.zeros(12)
+    r[THETA], r[PHI] = stick_attitude_rad(pilot, params)
+    r[PSI] = heading.update(pilot.yaw, math.radians(params["PILOT_YAW_RATE"]), dt_s)
+    return r
 
 
 def pilot_thrust_n(pilot: PilotInput, hover_thrust_n: float) -> float:
@@ -42,8 +51,6 @@ class Stabilize(FlightMode):
 
     def update(self, inputs: ModeInputs) -> Setpoint:
         pilot = inputs.pilot
-        r = np.zeros(12)
-        r[THETA], r[PHI] = stick_attitude_rad(pilot, inputs.params)
-        r[PSI] = self.heading.update(pilot.yaw, math.radians(inputs.params["PILOT_YAW_RATE"]), inputs.dt_s)
+        r = pilot_attitude_reference(pilot, self.heading, inputs.params, inputs.dt_s)
         thrust = pilot_thrust_n(pilot, self.hover_thrust_n)
         return Setpoint("stabilize", r, thrust_n=thrust, wants_airborne=pilot.throttle > 0.05)

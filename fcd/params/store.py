@@ -2,10 +2,9 @@
 
 Only values that differ from their defaults are written, so a new release's
 better default reaches every vehicle that never changed it.  A write goes to a
-temporary file in the same directory, is flushed and fsynced, renamed over the
-store (atomic on POSIX) and the directory is fsynced: a crash or a power loss
-leaves either the old store or the new one, never a torn file (and at most a
-temporary file, removed at the next load).  A store that
+temporary file, renamed over the store and fsynced (:mod:`fcd.atomic_file`): a
+crash or a power loss leaves either the old store or the new one, never a torn
+file (and at most a temporary file, removed at the next load).  A store that
 cannot be read (bad JSON, wrong shape, a value out of range) is moved aside to
 ``<store>.corrupt-<UTC time>`` and reported; the daemon then flies on the
 defaults, and a value that is merely out of range or unknown is reported and
@@ -16,15 +15,15 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from fcd.atomic_file import atomic_write_text, stale_temporaries
 from fcd.errors import ParameterError
 from fcd.params.registry import ParameterSet
 
-__all__ = ["LoadReport", "atomic_write_text", "load_parameters", "save_parameters", "STORE_FORMAT"]
+__all__ = ["LoadReport", "load_parameters", "save_parameters", "STORE_FORMAT"]
 
 STORE_FORMAT = "fcd-parameters/1"
 
@@ -48,36 +47,6 @@ class LoadReport:
     moved_aside_to: Path | None = None
 
 
-def atomic_write_text(path: Path | str, text: str) -> None:
-    """Replace ``path`` with ``text`` so that readers see the old or the new file, never a mix."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with _ignore_missing():
-            os.unlink(tmp)
-        raise
-    directory = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(directory)
-    finally:
-        os.close(directory)
-
-
-class _ignore_missing:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, kind, value, traceback):
-        return kind is FileNotFoundError
-
-
 def save_parameters(params: ParameterSet, path: Path | str) -> None:
     """Write the values that differ from their defaults, atomically."""
     document = {"format": STORE_FORMAT, "values": params.changed_from_defaults()}
@@ -97,7 +66,7 @@ def load_parameters(path: Path | str, params: ParameterSet) -> LoadReport:
     """
     path = Path(path)
     report = LoadReport()
-    for stale in path.parent.glob(f".{path.name}.*.tmp"):  # a write that a crash interrupted
+    for stale in stale_temporaries(path):  # a write that a crash interrupted
         stale.unlink(missing_ok=True)
     try:
         text = path.read_text(encoding="utf-8")
