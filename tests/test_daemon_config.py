@@ -45,6 +45,7 @@ def test_a_file_overrides_the_defaults(tmp_path):
     ("[vehicle]\nframe = \"H\"\n", "vehicle.frame"),
     ("[sitl]\nnoise = \"loud\"\n", "sitl.noise: 'loud': one of"),
     ("[logs]\nmax_files = true\n", "logs.max_files"),
+    ("[loop]\nrt_priority = 100\n", "loop.rt_priority: 100 must be an integer in 0..99"),
     ("not toml at all", "file: "),
 ])
 def test_a_bad_config_is_refused_naming_the_key(tmp_path, text, key):

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+import os
 import socket
+import subprocess
+import sys
 import threading
 
 import numpy as np
@@ -126,3 +129,43 @@ async def test_a_failing_command_is_reported_and_the_loop_keeps_flying():
     assert daemon.stats.periods > periods
     daemon.request_stop("test")
     assert await asyncio.wait_for(runner, 30) == 0
+
+
+async def _control_thread_policy(pacing) -> int:
+    core, hw = ready_vehicle()
+    daemon = Daemon(core, hw, pacing)
+    runner = asyncio.ensure_future(daemon.run())
+    policy = await asyncio.wrap_future(daemon.call(lambda: os.sched_getscheduler(0)))
+    daemon.request_stop("test")
+    assert await asyncio.wait_for(runner, 30) == 0
+    return policy
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root or CAP_SYS_NICE")
+async def test_the_control_thread_runs_sched_fifo_in_real_time_and_never_in_lockstep():
+    assert await _control_thread_policy(Pacing(speedup=1.0, rt_priority=10)) == os.SCHED_FIFO
+    assert await _control_thread_policy(Pacing(lockstep=True, rt_priority=10)) == os.SCHED_OTHER
+    assert await _control_thread_policy(Pacing(speedup=1.0, rt_priority=0)) == os.SCHED_OTHER
+
+
+_WARM_UP = """
+import numpy as np
+from daemon_helpers import ready_vehicle
+from fcd.control.runtime import _step
+from fcd.mixing.mixer import _mix
+core, _ = ready_vehicle()  # on the ground, disarmed: no controller or mixer period ran yet
+assert not _step.signatures and not _mix.signatures
+states = {key: c.state.copy() for key, c in core.bank.items()}
+core.warm_up()
+assert _step.signatures and _mix.signatures
+assert all(np.array_equal(core.bank[key].state, state) for key, state in states.items())
+assert not core.armed
+"""
+
+
+def test_warming_up_loads_the_flight_only_kernels_and_changes_nothing():
+    # a fresh interpreter: in this one, earlier tests have loaded the kernels already
+    tests = os.path.dirname(os.path.abspath(__file__))
+    result = subprocess.run([sys.executable, "-c", _WARM_UP], capture_output=True, text=True, cwd=tests,
+                            env={**os.environ, "PYTHONPATH": tests})
+    assert result.returncode == 0, result.stderr[-2000:]

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from fcd.daemon.config import DEFAULTS
 from fcd.daemon.runtime import LAND_ON_EXIT_TIMEOUT_S
 
 UNIT = Path(__file__).resolve().parents[1] / "systemd" / "fcd.service"
@@ -38,6 +39,8 @@ def test_the_unit_waits_for_the_loop_watches_it_and_restarts_only_what_a_restart
     # a stop in flight lands first: systemd must not SIGKILL a landing vehicle
     assert service["KillSignal"] == "SIGTERM"
     assert _seconds(service["TimeoutStopSec"]) > LAND_ON_EXIT_TIMEOUT_S
+    # the fcd user may give the control thread the default real-time priority
+    assert int(service["LimitRTPRIO"]) >= DEFAULTS["loop"]["rt_priority"]
 
 
 @pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze is not installed")

@@ -116,7 +116,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
             flight_log.close()
         flight_log.record(item)
 
-    daemon = Daemon(core, hardware, Pacing(args.speedup, args.lockstep), on_output)
+    daemon = Daemon(core, hardware, Pacing(args.speedup, args.lockstep, config["loop"]["rt_priority"]), on_output)
     daemon.parameters = ParameterService(daemon, store)
     endpoint = VehicleEndpoint(daemon, config["links"]["mavlink"], config["links"]["sysid"])
     log.info("fcd running: SITL, %s, links %s", "lockstep" if args.lockstep else f"{args.speedup:g}x real time",

@@ -16,6 +16,9 @@ Sections and keys (defaults in :data:`DEFAULTS`):
 ``[params]`` ``path``: the parameter store.
 ``[home]`` ``lat_deg``, ``lon_deg``, ``alt_amsl_m``: origin of the local frame (and SITL's start).
 ``[vehicle]`` ``frame``: ``X`` or ``+`` (sets ``FRAME`` at start).
+``[loop]`` ``rt_priority``: SCHED_FIFO priority of the control thread (1..99; 0: an
+ordinary thread); refused by the kernel without CAP_SYS_NICE or ``LimitRTPRIO=``,
+which the daemon reports and flies on.
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ DEFAULTS: dict[str, dict] = {
     "params": {"path": os.path.join(_state_dir(), "params.json")},
     "home": {"lat_deg": THESIS_HOME.lat_deg, "lon_deg": THESIS_HOME.lon_deg, "alt_amsl_m": THESIS_HOME.alt_amsl_m},
     "vehicle": {"frame": "X"},
+    "loop": {"rt_priority": 20},
 }
 
 
@@ -100,6 +104,7 @@ def _validate(config: dict) -> None:
     if config["sitl"]["noise"] not in PROFILES:
         raise ConfigError("sitl.noise", f"{config['sitl']['noise']!r}: one of {', '.join(PROFILES)}")
     number("sitl.seed", config["sitl"]["seed"], 0, 2**32 - 1, integer=True)
+    number("loop.rt_priority", config["loop"]["rt_priority"], 0, 99, integer=True)
     if config["logs"]["level"] not in LOG_LEVELS:
         raise ConfigError("logs.level", f"{config['logs']['level']!r}: one of {', '.join(LOG_LEVELS)}")
     number("logs.max_files", config["logs"]["max_files"], 1, 10000, integer=True)

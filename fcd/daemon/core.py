@@ -522,6 +522,18 @@ class FlightCore:
             - self.u_bar[0]
         return mix.motor_command, u
 
+    def warm_up(self) -> None:
+        """Run once what only flight reaches (each controller's period, the mixer); changes nothing.
+
+        numba loads a compiled kernel on its first call, which costs tens of
+        milliseconds: done here, before the loop starts, and not in the first
+        period in the air.
+        """
+        for controller in self.bank.values():
+            zeros = np.zeros(len(controller.design.state_names))
+            controller.output(zeros, zeros)
+        self.mixer.mix(hover_input(self.vehicle))
+
     def swap_bank(self, bank: ControllerBank) -> None:
         """Use newly designed controllers from the next period, bumplessly."""
         self.bank = bank

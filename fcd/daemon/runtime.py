@@ -18,6 +18,14 @@ Threads and queues
     returns a future: the control thread runs queued calls at the start of a
     period (at most :data:`MAX_CALLS_PER_PERIOD`).  Each period's output goes
     the other way through a queue to the flight log and telemetry.
+Start
+    Before the loop starts, the flight core runs once what only flight reaches
+    (:meth:`~fcd.daemon.core.FlightCore.warm_up`: numba loads a kernel on its first
+    call, tens of milliseconds), and the objects start-up made are frozen out of the
+    garbage collector's scans (``gc.freeze``); the control thread then takes
+    SCHED_FIFO when :attr:`Pacing.rt_priority` asks for it.  Its first period has
+    no deadline (it loads the estimator's and the hardware's kernels); the clock
+    starts when it ends.
 Time
     Real time paces periods by absolute deadlines on the monotonic clock (sleep,
     then a short spin); ``speedup`` divides the wall period; ``lockstep`` runs
@@ -34,7 +42,9 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import gc
 import logging
+import os
 import queue
 import signal
 import sys
@@ -69,10 +79,18 @@ _HEALTHY_PERIODS = 20
 
 @dataclass(frozen=True)
 class Pacing:
-    """How periods are paced: ``speedup`` x real time, or ``lockstep`` (as fast as possible)."""
+    """How periods are paced: ``speedup`` x real time, or ``lockstep`` (as fast as possible).
+
+    ``rt_priority`` > 0 runs the control thread under SCHED_FIFO at that priority
+    in real time (``speedup`` 1), so that no ordinary process on the machine
+    delays its wake-up; never in lockstep or sped up, where the thread would be
+    busy most of the time and would take a core for itself.  0 leaves it an
+    ordinary thread.
+    """
 
     speedup: float = 1.0
     lockstep: bool = False
+    rt_priority: int = 0
 
     def wall_period_s(self, period_s: float) -> float:
         return 0.0 if self.lockstep else period_s / self.speedup
@@ -143,10 +161,14 @@ class Daemon:
     def _control_loop(self) -> None:
         period = self.core.period_s
         wall_period = self.pacing.wall_period_s(period)
-        deadline = time.perf_counter()
+        if self.pacing.rt_priority > 0 and not self.pacing.lockstep and self.pacing.speedup == 1.0:
+            _make_realtime(self.pacing.rt_priority)
+        # The first period has no deadline: it loads the kernels the estimator and the
+        # hardware compiled (tens of ms, once); the clock starts when it ends.
+        deadline: float | None = None
         try:
             while not self._stop.is_set():
-                if wall_period > 0:
+                if wall_period > 0 and deadline is not None:
                     _sleep_until(deadline)
                 start = time.perf_counter()
                 self._run_calls()
@@ -157,9 +179,14 @@ class Daemon:
                 self.latest = out
                 end = time.perf_counter()
                 self._last_period_end = end
-                self.stats.record(start - deadline if wall_period > 0 else 0.0, end - start, wall_period)
+                overruns = self.stats.overruns
+                paced = wall_period > 0 and deadline is not None
+                self.stats.record(start - deadline if paced else 0.0, end - start, wall_period if paced else 0.0)
+                if self.stats.overruns > overruns:
+                    log.debug("period %d overran: started %.0f us late, took %.0f us (mode %s)",
+                              self.stats.periods, (start - deadline) * 1e6, (end - start) * 1e6, out.mode)
                 if wall_period > 0:
-                    deadline += wall_period
+                    deadline = end if deadline is None else deadline + wall_period
                     if end - deadline > wall_period:  # more than a period behind: skip ahead, do not burst
                         self.stats.skipped += 1
                         deadline = end
@@ -247,6 +274,11 @@ class Daemon:
                 loop.add_signal_handler(sig, self.request_stop, signal.Signals(sig).name)
                 installed.append(sig)
         log.info("periodic tasks:\n%s", format_tasks(1.0 / self.core.period_s))
+        self.core.warm_up()
+        # What start-up built (modules, designs, numba's caches) is moved out of the
+        # collector's reach, so that a full collection during a period stays short.
+        gc.collect()
+        gc.freeze()
         self._thread = threading.Thread(target=self._control_loop, name="fcd-control", daemon=True)
         self._thread.start()
         extra = [asyncio.ensure_future(task(self)) for task in tasks]
@@ -284,6 +316,16 @@ class Daemon:
                 loop.remove_signal_handler(sig)
             sys.setswitchinterval(previous_interval)
         return 1 if self._failure is not None else 0
+
+
+def _make_realtime(priority: int) -> None:
+    """SCHED_FIFO at ``priority`` for the calling thread (on Linux, pid 0 is the thread), or a warning."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        log.info("control thread: SCHED_FIFO priority %d", priority)
+    except (OSError, AttributeError) as error:  # no CAP_SYS_NICE or RLIMIT_RTPRIO, or not Linux
+        log.warning("control thread stays an ordinary thread (SCHED_FIFO %d refused: %s); "
+                    "allow it with LimitRTPRIO= or CAP_SYS_NICE", priority, error)
 
 
 def _sleep_until(deadline: float) -> None:
