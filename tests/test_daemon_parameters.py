@@ -8,7 +8,9 @@ import json
 import numpy as np
 
 from daemon_helpers import airborne, truth_position
+from fcd.daemon import parameters
 from fcd.daemon.commands import CommandResult
+from fcd.daemon.core import design_bank
 from fcd.daemon.parameters import ParameterService
 from fcd.daemon.runtime import Daemon, Pacing
 
@@ -28,16 +30,24 @@ async def _stop(daemon, runner, service):
     assert await asyncio.wait_for(runner, 60) == 0
 
 
-async def test_a_physical_change_redesigns_while_flying_and_swaps_in_bumplessly(tmp_path):
+async def test_a_physical_change_redesigns_while_flying_and_swaps_in_bumplessly(tmp_path, monkeypatch):
     core, hardware, daemon, runner, service = await _flying_daemon(tmp_path)
+    periods_during_design = []
+
+    def design_uncached(params):  # the real design, from scratch, with the loop's progress around it
+        before = daemon.stats.periods
+        bank = design_bank(params, use_cache=False)
+        periods_during_design.append(daemon.stats.periods - before)
+        return bank
+
+    monkeypatch.setattr(parameters, "design_bank", design_uncached)
     try:
         hold = truth_position(hardware).copy()
         bank = core.bank
-        periods = daemon.stats.periods
         mass = core.params["VEH_MASS"] * 1.1
         outcome = await service.set("VEH_MASS", mass)
         assert outcome.result == CommandResult.ACCEPTED, outcome.reason
-        assert daemon.stats.periods > periods + 100  # the loop flew on while the design ran
+        assert periods_during_design[0] > 20  # the loop flew on while the design ran
         assert core.bank is not bank and core.params["VEH_MASS"] == mass
         stored = json.loads((tmp_path / "params.json").read_text())
         assert stored["values"] == {"VEH_MASS": mass}
