@@ -227,50 +227,104 @@ class PtyMcu:
         The ``gwsim`` executable.
     battery_pin_mv : int
         Voltage on A0 [mV], 0..5000, from the start.
+    record_path : pathlib.Path, optional
+        Write the harness's reports to this file instead of a pipe, and follow
+        it there. The record outlives this process: a parent killed with SIGKILL
+        leaves the harness running (for ``ORPHAN_LINGER_S``, 5 s, after its stdin
+        closes) and the file still tells what the board did after the host died.
 
     Attributes
     ----------
     device : str
         The pty's slave path (``/dev/pts/N``), for a serial driver to open.
+    history : list of McuState
+        Every change of the outputs reported so far.
+    latest : McuState or None
+        The newest of them.
+    rx_us : list of float
+        Simulated time [us] of each arrival of host bytes.
 
     Notes
     -----
     The harness keeps the slave open itself, so the device survives a client
     that closes it or is killed; each instance has its own pty, so tests can run
-    in parallel.
+    in parallel.  :meth:`from_command` runs another program with the same
+    interface (``python -m sitl.gateway_emulator --pty``).
     """
 
-    def __init__(self, elf: pathlib.Path, harness: pathlib.Path, battery_pin_mv: int = 0) -> None:
-        self._process = subprocess.Popen([str(harness), "--pty", str(elf)], stdin=subprocess.PIPE,
-                                         stdout=subprocess.PIPE, text=True, bufsize=1)
-        assert self._process.stdout is not None
-        first = self._process.stdout.readline().split()
+    def __init__(self, elf: pathlib.Path, harness: pathlib.Path, battery_pin_mv: int = 0,
+                 record_path: pathlib.Path | None = None) -> None:
+        self._start([str(harness), "--pty", str(elf)], battery_pin_mv, record_path)
+
+    @classmethod
+    def from_command(cls, argv: list[str], battery_pin_mv: int = 0,
+                     record_path: pathlib.Path | None = None) -> "PtyMcu":
+        """Run ``argv`` instead of ``gwsim --pty``: any program that speaks its stdin and stdout lines."""
+        self = cls.__new__(cls)
+        self._start(argv, battery_pin_mv, record_path)
+        return self
+
+    def _start(self, argv: list[str], battery_pin_mv: int, record_path: pathlib.Path | None) -> None:
+        self._record = open(record_path, "w") if record_path is not None else None
+        self._process = subprocess.Popen(argv, stdin=subprocess.PIPE,
+                                         stdout=self._record if self._record else subprocess.PIPE,
+                                         text=True, bufsize=1)
+        self._lines = self._follow(record_path) if record_path is not None else iter(self._process.stdout)
+        first = next(self._lines, "").split()
         if len(first) != 2 or first[0] != "pty":
             self.close()
-            raise RuntimeError(f"gwsim --pty did not name its pty: {first!r}")
+            raise RuntimeError(f"{argv[0]} --pty did not name its pty: {first!r}")
         self.device = first[1]
         self._states: queue.Queue[McuState] = queue.Queue()
         self.history: list[McuState] = []
+        self.latest: McuState | None = None
+        self.rx_us: list[float] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
         if battery_pin_mv:
             self.set_battery_pin_mv(battery_pin_mv)
 
+    def _follow(self, path: pathlib.Path):
+        """The lines of a file another process is writing, as they come, until that process ends."""
+        with open(path) as record:
+            partial = ""
+            while True:
+                chunk = record.readline()
+                if chunk:
+                    partial += chunk
+                    if partial.endswith("\n"):
+                        yield partial
+                        partial = ""
+                elif self._process.poll() is not None:
+                    return
+                else:
+                    time.sleep(0.0005)
+
     def _read(self) -> None:
-        assert self._process.stdout is not None
-        for line in self._process.stdout:
+        for line in self._lines:
             match = _STATE.match(line)
             if match:
                 state = McuState(float(match[1]), tuple(int(v) for v in match[2].split(",")),
                                  int(match[3]), time.monotonic())
                 self.history.append(state)
+                self.latest = state
                 self._states.put(state)
+            elif line.startswith("rx t_us="):
+                self.rx_us.append(float(line.split()[1][5:]))
 
     def set_battery_pin_mv(self, mv: int) -> None:
         """Voltage on A0 [mV], 0..5000."""
         assert self._process.stdin is not None
-        self._process.stdin.write(f"adc {int(mv)}\n")
-        self._process.stdin.flush()
+        try:
+            self._process.stdin.write(f"adc {int(mv)}\n")
+            self._process.stdin.flush()
+        except (BrokenPipeError, ValueError):
+            pass  # the harness has gone; the caller sees it in its outputs
+
+    @property
+    def pid(self) -> int:
+        """The harness's process id."""
+        return self._process.pid
 
     def wait_for(self, predicate, timeout_s: float = 5.0) -> McuState:
         """Wait for a reported state that satisfies ``predicate(state)``.
@@ -311,7 +365,7 @@ class PtyMcu:
             except subprocess.TimeoutExpired:
                 self._process.kill()
                 self._process.wait()
-        for stream in (self._process.stdin, self._process.stdout):
+        for stream in (self._process.stdin, self._process.stdout, self._record):
             if stream is not None:
                 try:
                     stream.close()

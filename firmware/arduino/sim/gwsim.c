@@ -10,8 +10,10 @@
  *                                 simulated time only moves on "run"
  *   gwsim --pty FIRMWARE.elf      UART0 on a fresh pseudo-terminal, real time;
  *                                 prints "pty /dev/pts/N", then a line each
- *                                 time an output or the LED changes; still
- *                                 reads "adc", "pulses", "pin", "quit" on stdin
+ *                                 time an output or the LED changes ("state")
+ *                                 and each time host bytes arrive ("rx"); still
+ *                                 reads "adc", "pulses", "pin", "quit" on stdin,
+ *                                 and exits ORPHAN_LINGER_S after stdin closes
  */
 #define _DEFAULT_SOURCE
 #include <errno.h>
@@ -328,6 +330,9 @@ static int scripted(void)
     return 0;
 }
 
+/* Seconds the board keeps running after its parent closed stdin (sitl/gateway_emulator.py: the same). */
+#define ORPHAN_LINGER_S 5.0
+
 static double wall_s(void)
 {
     struct timespec ts;
@@ -381,9 +386,20 @@ static int pty_mode(void)
     char line[4096];
     size_t line_len = 0;
     int stdin_open = 1;
+    double orphaned_at = -1.0;
     for (;;) {
+        /* A parent that died (stdin closed) leaves the board running, as a killed
+         * host leaves the real one, for long enough to watch its failsafe. */
+        if (orphaned_at >= 0.0 && wall_s() - orphaned_at > ORPHAN_LINGER_S) {
+            return 0;
+        }
         uint8_t buf[512];
         ssize_t n = read(master, buf, sizeof buf);
+        if (n > 0) {
+            /* When host bytes reached the board, in its time: what a failsafe bound is measured from. */
+            printf("rx t_us=%.0f n=%zd\n", us_of(avr->cycle), n);
+            fflush(stdout);
+        }
         for (ssize_t i = 0; i < n; i++) {
             size_t next = (rx_head + 1) % sizeof rx_queue;
             if (next != rx_tail) {
@@ -406,6 +422,7 @@ static int pty_mode(void)
             ssize_t r = read(STDIN_FILENO, &c, 1);
             if (r == 0) {
                 stdin_open = 0;
+                orphaned_at = wall_s();
                 break;
             }
             if (r < 0) {
