@@ -1,12 +1,16 @@
 """A simulated vehicle for the daemon: plant, sensors and battery behind the hardware interface.
 
-:func:`make_sitl_vehicle` builds what ``fcd run --sitl`` flies and what the
-daemon's tests fly in simulated time; :func:`fly` runs the daemon's own period
-(:func:`fcd.daemon.period.run_period`) in lockstep until a condition holds.
+:func:`make_sitl_vehicle` builds the in-process vehicle the daemon's tests fly in
+simulated time (the motors take the core's commands directly);
+:func:`make_sitl_gateway_vehicle` builds what ``fcd run --sitl`` flies: the
+same plant and sensors, with the motors and the battery behind the real gateway
+driver and a simulated gateway on a pty (:data:`GATEWAYS`).  :func:`fly` runs the
+daemon's own period (:func:`fcd.daemon.period.run_period`) until a condition holds.
 """
 
 from __future__ import annotations
 
+import pathlib
 from typing import Callable
 
 from fcd.daemon.core import CoreOutput, FlightCore
@@ -19,7 +23,16 @@ from sitl.plant import Plant, PlantConfig
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
 
-__all__ = ["make_sitl_vehicle", "fly"]
+__all__ = ["GATEWAYS", "REAL_TIME_GATEWAYS", "make_sitl_vehicle", "make_sitl_gateway_vehicle", "fly"]
+
+#: The simulated gateways ``fcd run --sitl`` can fly behind (config ``sitl.gateway``):
+#: ``emulated`` the Python emulator in the daemon's process on a pty, in simulated time;
+#: ``simavr`` the real sketch on a simulated ATmega2560 (``gwsim --pty``), in real time;
+#: ``emulator-process`` the Python emulator in its own process on a pty, in real time;
+#: ``in-process`` no gateway and no serial link (the daemon's tests' vehicle).
+GATEWAYS = ("emulated", "simavr", "emulator-process", "in-process")
+#: The gateways that run in their own process on the wall clock: the daemon must run in real time.
+REAL_TIME_GATEWAYS = ("simavr", "emulator-process")
 
 
 def make_sitl_vehicle(vehicle: VehicleParameters, period_s: float, noise: str = "ideal", seed: int = 0,
@@ -28,6 +41,56 @@ def make_sitl_vehicle(vehicle: VehicleParameters, period_s: float, noise: str = 
     """The simulated hardware for ``vehicle``, on the ground at ``home`` unless ``initial_state`` says otherwise."""
     plant = Plant(vehicle, PlantConfig(disturbances=disturbances or Disturbances()), initial_state)
     return SitlHardware(Simulation(plant, SensorSuite(noise, home=home, seed=seed)), period_s)
+
+
+def make_sitl_gateway_vehicle(vehicle: VehicleParameters, period_s: float, gateway: str = "emulated",
+                              lockstep: bool = False, record_path: pathlib.Path | None = None,
+                              noise: str = "ideal", seed: int = 0, home: HomeLocation = THESIS_HOME,
+                              disturbances: Disturbances | None = None, initial_state=None, baudrate: int = 115200):
+    """The simulated vehicle with its motors and battery behind a simulated gateway and the real driver.
+
+    Parameters
+    ----------
+    vehicle : VehicleParameters
+    period_s : float
+        The control period [s].
+    gateway : str
+        One of :data:`GATEWAYS`.
+    lockstep : bool
+        The daemon runs periods back to back (``emulated`` waits for the pty's bytes in flight).
+    record_path : pathlib.Path, optional
+        For the process gateways: where their reports go (``state``, ``rx`` lines), a file
+        that outlives the daemon.
+
+    Returns
+    -------
+    fcd.gateway.driver.GatewayHardware or SitlHardware
+        The latter for ``in-process``.
+    """
+    from fcd.gateway.driver import GatewayDriver, GatewayHardware
+    from sitl.gateway_plant import EmulatedGatewayPlant, GatewayProcessPlant
+
+    if gateway not in GATEWAYS:
+        raise ValueError(f"gateway = {gateway!r} is invalid: one of {', '.join(GATEWAYS)}")
+    if gateway == "in-process":
+        return make_sitl_vehicle(vehicle, period_s, noise, seed, home, disturbances, initial_state)
+    plant = Plant(vehicle, PlantConfig(disturbances=disturbances or Disturbances()), initial_state)
+    simulation = Simulation(plant, SensorSuite(noise, home=home, seed=seed))
+    if gateway == "emulated":
+        from sitl.gateway_emulator import PtyGateway
+
+        sensors = EmulatedGatewayPlant(simulation, period_s, PtyGateway(), lockstep=lockstep)
+    elif gateway == "simavr":
+        from sitl.gateway_mcu import PtyMcu, build_firmware
+
+        build = build_firmware()
+        sensors = GatewayProcessPlant(simulation, period_s, PtyMcu(build.elf, build.harness, record_path=record_path))
+    else:
+        from sitl.gateway_emulator import emulator_process
+
+        sensors = GatewayProcessPlant(simulation, period_s, emulator_process(record_path=record_path))
+    driver = GatewayDriver(sensors.gateway.device, baudrate, clock=sensors.now_s)
+    return GatewayHardware(sensors, driver)
 
 
 def fly(core: FlightCore, hardware: SitlHardware, seconds: float,

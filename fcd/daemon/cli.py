@@ -72,6 +72,11 @@ def run(args: argparse.Namespace) -> int:
         return _fail("--speedup and --lockstep need --sitl: real hardware runs in real time")
     if not args.sitl:
         return _fail("no hardware drivers are available in this build yet: run with --sitl")
+    from sitl.vehicle import REAL_TIME_GATEWAYS
+
+    if config["sitl"]["gateway"] in REAL_TIME_GATEWAYS and (args.lockstep or args.speedup != 1.0):
+        return _fail(f"sitl.gateway = {config['sitl']['gateway']!r} runs in real time: "
+                     "no --lockstep or --speedup with it")
     _setup_logging(config["logs"]["level"])
     return asyncio.run(_serve(config, args))
 
@@ -85,7 +90,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.mavlink.tlog import FlightLog
     from fcd.params.registry import ParameterSet
     from fcd.params.store import load_parameters
-    from sitl.vehicle import make_sitl_vehicle
+    from sitl.vehicle import REAL_TIME_GATEWAYS, make_sitl_gateway_vehicle
 
     params = ParameterSet()
     store = Path(config["params"]["path"])
@@ -95,8 +100,23 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     params.set("FRAME", 1 if config["vehicle"]["frame"] == "+" else 0)
     home = HomeLocation(**config["home"])
     core = FlightCore(params, home)
-    hardware = make_sitl_vehicle(core.vehicle, core.period_s, noise=config["sitl"]["noise"],
-                                 seed=config["sitl"]["seed"], home=home)
+    gateway = config["sitl"]["gateway"]
+    record = None
+    if gateway in REAL_TIME_GATEWAYS:  # its reports outlive the daemon: what it did after a crash
+        Path(config["logs"]["directory"]).mkdir(parents=True, exist_ok=True)
+        record = Path(config["logs"]["directory"]) / "sitl-gateway.log"
+    try:
+        hardware = make_sitl_gateway_vehicle(core.vehicle, core.period_s, gateway, lockstep=args.lockstep,
+                                             record_path=record, noise=config["sitl"]["noise"],
+                                             seed=config["sitl"]["seed"], home=home,
+                                             baudrate=config["gateway"]["baud"])
+    except (RuntimeError, OSError) as error:
+        log.critical("cannot start the simulated gateway %s: %s", gateway, error)
+        return 1
+    if gateway != "in-process":
+        process = getattr(hardware.sensors.gateway, "pid", None)
+        log.info("simulated gateway %s on %s%s%s", gateway, hardware.driver.device,
+                 f", pid {process}" if process else "", f", record {record}" if record else "")
     flight_log = FlightLog(config["logs"]["directory"], config["logs"]["max_files"], config["logs"]["max_bytes"],
                            config["links"]["sysid"])
     endpoint: VehicleEndpoint | None = None

@@ -11,7 +11,11 @@ Sections and keys (defaults in :data:`DEFAULTS`):
 ``tcpin:HOST:PORT``, ``serial:DEVICE:BAUD``); ``sysid`` (1..255).
 ``[gateway]`` ``port`` (serial device of the ESC gateway), ``baud``.
 ``[sensors]`` ``source``: ``sitl`` (the built-in plant) or a hardware source.
-``[sitl]`` ``noise`` (a profile of :mod:`sitl.noise`), ``seed``.
+``[sitl]`` ``noise`` (a profile of :mod:`sitl.noise`), ``seed``, ``gateway``: the simulated ESC
+gateway the motors go through (:data:`sitl.vehicle.GATEWAYS`: ``emulated``, the default, the
+Python emulator on a pty in simulated time; ``simavr`` the real sketch on a simulated MCU and
+``emulator-process`` the emulator in its own process, both in real time; ``in-process`` no
+serial link at all).  SITL ignores ``[gateway] port``: its gateway makes its own pty.
 ``[logs]`` ``directory``, ``level``, ``max_files`` (flight logs kept), ``max_bytes`` (per log).
 ``[params]`` ``path``: the parameter store.
 ``[home]`` ``lat_deg``, ``lon_deg``, ``alt_amsl_m``: origin of the local frame (and SITL's start).
@@ -48,7 +52,7 @@ DEFAULTS: dict[str, dict] = {
     "links": {"mavlink": [], "sysid": 1},
     "gateway": {"port": "/dev/ttyACM0", "baud": 115200},
     "sensors": {"source": "sitl"},
-    "sitl": {"noise": "ideal", "seed": 0},
+    "sitl": {"noise": "ideal", "seed": 0, "gateway": "emulated"},
     "logs": {"directory": os.path.join(_state_dir(), "logs"), "level": "info", "max_files": 20,
              "max_bytes": 64_000_000},
     "params": {"path": os.path.join(_state_dir(), "params.json")},
@@ -81,6 +85,7 @@ def _check_link(key: str, link: str) -> None:
 
 def _validate(config: dict) -> None:
     from sitl.noise import PROFILES
+    from sitl.vehicle import GATEWAYS
 
     def number(key, value, lo, hi, integer=False):
         kinds = (int,) if integer else (int, float)
@@ -100,6 +105,8 @@ def _validate(config: dict) -> None:
     if config["sitl"]["noise"] not in PROFILES:
         raise ConfigError("sitl.noise", f"{config['sitl']['noise']!r}: one of {', '.join(PROFILES)}")
     number("sitl.seed", config["sitl"]["seed"], 0, 2**32 - 1, integer=True)
+    if config["sitl"]["gateway"] not in GATEWAYS:
+        raise ConfigError("sitl.gateway", f"{config['sitl']['gateway']!r}: one of {', '.join(GATEWAYS)}")
     if config["logs"]["level"] not in LOG_LEVELS:
         raise ConfigError("logs.level", f"{config['logs']['level']!r}: one of {', '.join(LOG_LEVELS)}")
     number("logs.max_files", config["logs"]["max_files"], 1, 10000, integer=True)
