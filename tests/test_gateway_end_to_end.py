@@ -1,0 +1,192 @@
+"""The gateway driver against the real sketch on simavr, and ``fcd run --sitl`` killed in flight.
+
+These run in real time (the simulated board runs on the wall clock), for a few
+seconds each; every safety bound is asserted in the gateway's own time: the
+simulated microseconds the harness reports (``gwsim --pty``), or the
+emulator process's clock.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from fcd.gateway.codec import StatusFlags, Telemetry
+from fcd.gateway.driver import GatewayDriver, LinkState, pulse_us_of_command
+from fcd.gateway.link import GatewayLink
+from sitl.gateway_mcu import PtyMcu, build_firmware
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+#: The failsafe bound checked in the gateway's time [us]: 100 ms and the PWM period, with margin.
+FAILSAFE_BOUND_US = 120_000
+
+
+@pytest.fixture(scope="module")
+def firmware():
+    return build_firmware()
+
+
+def run_periods(driver, seconds, commands, armed, period_s=0.01):
+    """The control loop's share of the driver in real time: poll, then send, every period."""
+    samples = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        samples += driver.poll()
+        if commands is not None:
+            driver.send(np.asarray(commands, dtype=float), armed)
+        time.sleep(period_s)
+    return samples
+
+
+def drop_after_last_rx(mcu_history, rx_us):
+    """(last host bytes before the outputs fell to the minimum, the minimum's report), gateway time [us]."""
+    drop = next(s for s in mcu_history if s.pulse_us == (1000,) * 4 and s.t_us > mcu_history[0].t_us
+                and any(p.pulse_us != (1000,) * 4 for p in mcu_history if p.t_us < s.t_us))
+    last_rx = max(t for t in rx_us if t <= drop.t_us)
+    return last_rx, drop
+
+
+def test_the_driver_flies_the_real_sketch_and_the_sketch_stops_when_the_driver_does(firmware):
+    with PtyMcu(firmware.elf, firmware.harness, battery_pin_mv=2900) as mcu:
+        driver = GatewayDriver(mcu.device)
+        try:
+            samples = run_periods(driver, 0.3, np.zeros(4), False)
+            assert driver.state is LinkState.LINKED
+            assert samples and abs(samples[-1].voltage_v - 4 * 2.9) <= 0.03  # the pin sees a quarter
+            commands = (64.0, 128.0, 192.0, 255.0)
+            expected = tuple(pulse_us_of_command(c) for c in commands)
+            run_periods(driver, 0.3, commands, True)
+            flying = mcu.wait_for(lambda s: s.pulse_us == expected, timeout_s=2.0)
+            assert driver.telemetry.flags & StatusFlags.ARMED
+            # The host hangs (still reading, no longer sending): the sketch's failsafe, in its time.
+            run_periods(driver, 0.4, None, True)
+            last_rx, drop = drop_after_last_rx([s for s in mcu.history if s.t_us >= flying.t_us], mcu.rx_us)
+            assert drop.t_us - last_rx <= FAILSAFE_BOUND_US, (drop, last_rx)
+            assert driver.telemetry.flags & StatusFlags.FAILSAFE and driver.gateway_failsafes == 1
+            # The host comes back: the driver sees the gateway disarmed and re-arms it.
+            run_periods(driver, 0.4, commands, True)
+            mcu.wait_for(lambda s: s.pulse_us == expected and s.t_us > drop.t_us, timeout_s=2.0)
+            assert driver.telemetry.flags & StatusFlags.ARMED
+            run_periods(driver, 0.2, commands, False)
+            mcu.wait_for(lambda s: s.pulse_us == (1000,) * 4 and s.t_us > drop.t_us, timeout_s=2.0)
+            assert driver.counters()["crc_errors"] == 0
+        finally:
+            driver.close()
+
+
+def test_the_driver_reconnects_to_a_new_board_behind_the_same_path(firmware, tmp_path):
+    """The USB device vanishes and a (reset) board comes back: reopened, restart seen, linked again."""
+    path = str(tmp_path / "ttyACM-gw")
+    driver = GatewayDriver(path, reopen_interval_s=0.05)
+    try:
+        with PtyMcu(firmware.elf, firmware.harness, battery_pin_mv=2800) as mcu:
+            os.symlink(mcu.device, path)
+            run_periods(driver, 0.4, np.zeros(4), False)
+            assert driver.state is LinkState.LINKED and driver.connects == 1
+            uptime = driver.telemetry.uptime_ms
+        os.unlink(path)
+        run_periods(driver, 0.2, np.zeros(4), False)
+        assert not driver.connected and driver.disconnects == 1
+        with PtyMcu(firmware.elf, firmware.harness, battery_pin_mv=2800) as mcu:
+            os.symlink(mcu.device, path)
+            run_periods(driver, 0.4, np.zeros(4), False)
+            assert driver.state is LinkState.LINKED and driver.connects == 2
+            assert driver.gateway_restarts == 1  # a new board: its uptime went back
+    finally:
+        driver.close()
+
+
+# -- fcd run --sitl, killed in flight ----------------------------------------------------------------
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _command(client, command, *params, timeout=5.0):
+    params = list(params) + [0.0] * (7 - len(params))
+    client.mav.command_long_send(1, 1, command, 0, *params)
+    ack = client.recv_match(type="COMMAND_ACK", blocking=True, timeout=timeout)
+    return None if ack is None else ack.result
+
+
+def _read_record(path):
+    pty, states, rx = None, [], []
+    for line in path.read_text().splitlines():
+        words = line.split()
+        if words[:1] == ["pty"]:
+            pty = words[1]
+        elif words[:1] == ["state"]:
+            fields = dict(w.split("=") for w in words[1:])
+            states.append((float(fields["t_us"]), tuple(int(v) for v in fields["pulse_us"].split(","))))
+        elif words[:1] == ["rx"]:
+            rx.append(float(words[1][5:]))
+    return pty, states, rx
+
+
+@pytest.mark.parametrize("gateway", ["simavr", "emulator-process"])
+def test_sigkill_in_flight_makes_the_simulated_gateway_stop_every_motor_within_its_bound(tmp_path, gateway,
+                                                                                         firmware):
+    port = _free_udp_port()
+    logs = tmp_path / "logs"
+    config = tmp_path / "fcd.toml"
+    config.write_text(f'[links]\nmavlink = ["udpout:127.0.0.1:{port}"]\n[logs]\ndirectory = "{logs}"\n'
+                      f'[params]\npath = "{tmp_path / "params.json"}"\n[sitl]\ngateway = "{gateway}"\n')
+    client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    daemon = subprocess.Popen([sys.executable, "-m", "fcd", "run", "--sitl", "--config", str(config)],
+                              stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert client.wait_heartbeat(timeout=60) is not None
+        assert _command(client, 176, 1, 4) == 0  # Guided
+        deadline = time.time() + 60
+        while _command(client, 400, 1) != 0:  # arm, once the filter has aligned
+            assert time.time() < deadline, "never ready to arm"
+            time.sleep(0.2)
+        assert _command(client, 22, 0, 0, 0, 0, 0, 0, 3.0) == 0  # take off to 3 m
+        deadline = time.time() + 60
+        while True:
+            m = client.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=1.0)
+            if m is not None and m.relative_alt > 2000:
+                break
+            assert time.time() < deadline, "never climbed"
+        os.kill(daemon.pid, signal.SIGKILL)
+        daemon.wait(timeout=10)
+        time.sleep(0.5)  # the gateway, orphaned, runs on
+        device, states, rx = _read_record(logs / "sitl-gateway.log")
+        flying = [s for s in states if s[1] != (1000,) * 4]
+        assert flying and all(p > 1100 for p in flying[-1][1]), "the gateway never drove the motors up"
+        drop = next(s for s in states if s[0] > flying[-1][0])
+        assert drop[1] == (1000,) * 4
+        last_rx = max(t for t in rx if t <= drop[0])
+        assert drop[0] - last_rx <= FAILSAFE_BOUND_US, (drop, last_rx)
+        # What the board says over its own serial port: the failsafe flag, every output at the minimum.
+        with GatewayLink(device) as link:
+            end = time.monotonic() + 2.0
+            while not isinstance(link.last_telemetry, Telemetry) and time.monotonic() < end:
+                link.poll()
+                time.sleep(0.01)
+        t = link.last_telemetry
+        assert t is not None and t.flags & StatusFlags.FAILSAFE and not t.flags & StatusFlags.ARMED
+        assert t.pulse_us == (1000,) * 4
+        print(f"{gateway}: outputs at the minimum {(drop[0] - last_rx) / 1000:.1f} ms after the last host bytes")
+    finally:
+        if daemon.poll() is None:
+            daemon.kill()
+        daemon.wait()
+        try:
+            os.killpg(daemon.pid, signal.SIGKILL)  # the orphaned gateway, in the daemon's session
+        except ProcessLookupError:
+            pass
+        daemon.stderr.close()
+        client.close()
