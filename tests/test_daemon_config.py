@@ -44,6 +44,7 @@ def test_a_file_overrides_the_defaults(tmp_path):
     ("[links]\nmavlink = [\"carrier-pigeon:1\"]\n", "links.mavlink[0]"),
     ("[vehicle]\nframe = \"H\"\n", "vehicle.frame"),
     ("[sitl]\nnoise = \"loud\"\n", "sitl.noise: 'loud': one of"),
+    ("[sitl]\ngateway = \"arduino\"\n", "sitl.gateway: 'arduino': one of emulated, simavr"),
     ("[logs]\nmax_files = true\n", "logs.max_files"),
     ("not toml at all", "file: "),
 ])
@@ -70,3 +71,12 @@ def test_bad_command_lines_exit_2():
     assert _fcd("run", "--lockstep").returncode == 2  # lockstep is for SITL only
     missing = _fcd("run", "--sitl", "--config", "/nonexistent/fcd.toml")
     assert missing.returncode == 2 and "cannot read" in missing.stderr
+
+
+def test_a_real_time_gateway_refuses_lockstep_and_speedup(tmp_path):
+    path = tmp_path / "fcd.toml"
+    path.write_text('[sitl]\ngateway = "simavr"\n')
+    for pacing in (["--lockstep"], ["--speedup", "5"]):
+        result = _fcd("run", "--sitl", *pacing, "--config", str(path))
+        assert result.returncode == 2 and "runs in real time" in result.stderr, result.stderr
+    assert load_config(None, sitl=True)["sitl"]["gateway"] == "emulated"

@@ -190,3 +190,23 @@ def test_sigkill_in_flight_makes_the_simulated_gateway_stop_every_motor_within_i
             pass
         daemon.stderr.close()
         client.close()
+
+
+def test_fcd_run_sitl_in_lockstep_flies_through_the_driver_and_the_emulator_on_a_pty(tmp_path):
+    """The default SITL gateway: the emulator in the daemon's process, in simulated time."""
+    from test_daemon_process import Vehicle, _take_off
+
+    v = Vehicle(tmp_path)
+    try:
+        _take_off(v, 5.0)
+        v.process.send_signal(signal.SIGTERM)
+        rc, err = v.finish()
+        assert rc == 0, err[-2000:]
+        assert "simulated gateway emulated on /dev/pts/" in err and ": linked" in err
+        assert "failsafe gateway" not in err and "link lost" not in err
+        summary = next(line for line in err.splitlines() if "crc_errors" in line)
+        assert "crc_errors 0" in summary and "disconnects 0" in summary and "gateway_failsafes 0" in summary
+    finally:
+        if v.process.poll() is None:
+            v.process.kill()
+            v.process.wait()

@@ -143,6 +143,9 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     finally:
         flight_log.close()
         daemon.parameters.close()
+    driver = getattr(hardware, "driver", None)
+    if driver is not None:
+        log.info("gateway %s: %s", driver.device, ", ".join(f"{k} {v}" for k, v in driver.counters().items()))
     out = daemon.latest
     log.info("exit (%s): %s, mode %s, motors stopped", daemon.exit_reason or "stopped",
              "armed" if out and out.armed else "disarmed", out.mode if out else "-")
