@@ -20,6 +20,9 @@ Clocking
     ``python -m sitl.gateway_emulator --pty``): the daemon must run in real time
     too (``--speedup 1``), and the plant holds the outputs last reported for each
     control period.
+    :class:`TelemetryFedPlant` is for a real gateway on the bench (an Arduino
+    with its ESCs, propellers off): the plant takes the outputs the board
+    reports in its telemetry, 20 times a second, in real time.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from sitl.battery import Battery
 from sitl.gateway_emulator import PtyGateway, battery_adc_of_volts
 from sitl.simulation import Simulation
 
-__all__ = ["commands_of_pulses", "EmulatedGatewayPlant", "GatewayProcessPlant"]
+__all__ = ["commands_of_pulses", "EmulatedGatewayPlant", "GatewayProcessPlant", "TelemetryFedPlant"]
 
 
 def commands_of_pulses(pulse_us) -> np.ndarray:
@@ -157,3 +160,39 @@ class GatewayProcessPlant(_PlantSource):
 
     def close(self) -> None:
         self.gateway.close()
+
+
+class TelemetryFedPlant(_PlantSource):
+    """The plant fed with the outputs a real gateway reports in its telemetry (hardware in the loop).
+
+    Parameters
+    ----------
+    simulation : Simulation
+    period_s : float
+    battery : Battery, optional
+        Drained by the plant's thrust, but not what the daemon sees: the battery
+        voltage comes from the board's own A0 pin.
+
+    Notes
+    -----
+    Telemetry comes every 50 ms, so the plant sees the outputs up to 50 ms late,
+    held between reports: enough to watch the whole chain work, arming and
+    failsafes included, not a model of the real vehicle's dynamics.  Set
+    :attr:`driver` (the :class:`~fcd.gateway.driver.GatewayDriver` reading the
+    board) before the first :meth:`read`.
+    """
+
+    def __init__(self, simulation: Simulation, period_s: float, battery: Battery | None = None) -> None:
+        super().__init__(simulation, period_s, battery)
+        self.driver = None
+
+    def read(self) -> list[SensorSample]:
+        telemetry = self.driver.telemetry if self.driver is not None else None
+        self._feed(telemetry.pulse_us if telemetry is not None else (PULSE_MIN_US,) * 4)
+        samples = self.simulation.advance(self.period_s if self._started else 0.0)
+        self._started = True
+        self._drain(self.period_s)
+        return self._keep(samples)
+
+    def close(self) -> None:
+        pass

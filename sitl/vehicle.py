@@ -23,16 +23,20 @@ from sitl.plant import Plant, PlantConfig
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
 
-__all__ = ["GATEWAYS", "REAL_TIME_GATEWAYS", "make_sitl_vehicle", "make_sitl_gateway_vehicle", "fly"]
+__all__ = ["GATEWAYS", "REAL_TIME_GATEWAYS", "PROCESS_GATEWAYS", "make_sitl_vehicle", "make_sitl_gateway_vehicle", "fly"]
 
 #: The simulated gateways ``fcd run --sitl`` can fly behind (config ``sitl.gateway``):
 #: ``emulated`` the Python emulator in the daemon's process on a pty, in simulated time;
 #: ``simavr`` the real sketch on a simulated ATmega2560 (``gwsim --pty``), in real time;
 #: ``emulator-process`` the Python emulator in its own process on a pty, in real time;
+#: ``serial`` a real gateway at ``device`` (an Arduino on the bench, propellers off), the plant
+#: fed with the outputs its telemetry reports, in real time;
 #: ``in-process`` no gateway and no serial link (the daemon's tests' vehicle).
-GATEWAYS = ("emulated", "simavr", "emulator-process", "in-process")
-#: The gateways that run in their own process on the wall clock: the daemon must run in real time.
-REAL_TIME_GATEWAYS = ("simavr", "emulator-process")
+GATEWAYS = ("emulated", "simavr", "emulator-process", "serial", "in-process")
+#: The gateways that run on the wall clock: the daemon must run in real time with them.
+REAL_TIME_GATEWAYS = ("simavr", "emulator-process", "serial")
+#: The simulated gateways in a process of their own, which outlives a killed daemon.
+PROCESS_GATEWAYS = ("simavr", "emulator-process")
 
 
 def make_sitl_vehicle(vehicle: VehicleParameters, period_s: float, noise: str = "ideal", seed: int = 0,
@@ -46,7 +50,8 @@ def make_sitl_vehicle(vehicle: VehicleParameters, period_s: float, noise: str = 
 def make_sitl_gateway_vehicle(vehicle: VehicleParameters, period_s: float, gateway: str = "emulated",
                               lockstep: bool = False, record_path: pathlib.Path | None = None,
                               noise: str = "ideal", seed: int = 0, home: HomeLocation = THESIS_HOME,
-                              disturbances: Disturbances | None = None, initial_state=None, baudrate: int = 115200):
+                              disturbances: Disturbances | None = None, initial_state=None, device: str | None = None,
+                              baudrate: int = 115200):
     """The simulated vehicle with its motors and battery behind a simulated gateway and the real driver.
 
     Parameters
@@ -61,6 +66,10 @@ def make_sitl_gateway_vehicle(vehicle: VehicleParameters, period_s: float, gatew
     record_path : pathlib.Path, optional
         For the process gateways: where their reports go (``state``, ``rx`` lines), a file
         that outlives the daemon.
+    device : str, optional
+        For ``serial``: the gateway's serial device (``/dev/ttyACM0``).
+    baudrate : int
+        Line rate of the serial link [baud].
 
     Returns
     -------
@@ -68,7 +77,7 @@ def make_sitl_gateway_vehicle(vehicle: VehicleParameters, period_s: float, gatew
         The latter for ``in-process``.
     """
     from fcd.gateway.driver import GatewayDriver, GatewayHardware
-    from sitl.gateway_plant import EmulatedGatewayPlant, GatewayProcessPlant
+    from sitl.gateway_plant import EmulatedGatewayPlant, GatewayProcessPlant, TelemetryFedPlant
 
     if gateway not in GATEWAYS:
         raise ValueError(f"gateway = {gateway!r} is invalid: one of {', '.join(GATEWAYS)}")
@@ -76,6 +85,12 @@ def make_sitl_gateway_vehicle(vehicle: VehicleParameters, period_s: float, gatew
         return make_sitl_vehicle(vehicle, period_s, noise, seed, home, disturbances, initial_state)
     plant = Plant(vehicle, PlantConfig(disturbances=disturbances or Disturbances()), initial_state)
     simulation = Simulation(plant, SensorSuite(noise, home=home, seed=seed))
+    if gateway == "serial":
+        if not device:
+            raise ValueError("gateway = 'serial' needs the device")
+        sensors = TelemetryFedPlant(simulation, period_s)
+        sensors.driver = GatewayDriver(device, baudrate, clock=sensors.now_s)
+        return GatewayHardware(sensors, sensors.driver)
     if gateway == "emulated":
         from sitl.gateway_emulator import PtyGateway
 

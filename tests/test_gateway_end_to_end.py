@@ -210,3 +210,39 @@ def test_fcd_run_sitl_in_lockstep_flies_through_the_driver_and_the_emulator_on_a
         if v.process.poll() is None:
             v.process.kill()
             v.process.wait()
+
+
+def test_fcd_run_sitl_drives_a_gateway_on_a_serial_port_in_the_loop(tmp_path):
+    """sitl.gateway = "serial": a board on the bench at [gateway] port (here the emulator process
+    stands in for the Arduino); the plant takes the outputs the board reports."""
+    from sitl.gateway_emulator import emulator_process
+
+    port = _free_udp_port()
+    with emulator_process(battery_pin_mv=2900) as board:
+        config = tmp_path / "fcd.toml"
+        config.write_text(f'[links]\nmavlink = ["udpout:127.0.0.1:{port}"]\n[logs]\ndirectory = "{tmp_path}"\n'
+                          f'[params]\npath = "{tmp_path / "params.json"}"\n[sitl]\ngateway = "serial"\n'
+                          f'[gateway]\nport = "{board.device}"\n')
+        client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+        daemon = subprocess.Popen([sys.executable, "-m", "fcd", "run", "--sitl", "--config", str(config)],
+                                  stderr=subprocess.PIPE, text=True)
+        try:
+            assert client.wait_heartbeat(timeout=60) is not None
+            battery = client.recv_match(type="SYS_STATUS", blocking=True, timeout=10)
+            assert battery is not None and abs(battery.voltage_battery - 11600) <= 30
+            assert _command(client, 176, 1, 4) == 0
+            deadline = time.time() + 60
+            while _command(client, 400, 1) != 0:
+                assert time.time() < deadline, "never ready to arm"
+                time.sleep(0.2)
+            board.wait_for(lambda s: min(s.pulse_us) > 1000, timeout_s=5.0)  # armed: the spin-up pulse
+            daemon.send_signal(signal.SIGTERM)
+            _, err = daemon.communicate(timeout=30)
+            assert daemon.returncode == 0, err[-2000:]
+            assert "real gateway serial on" in err
+            board.wait_for(lambda s: s.pulse_us == (1000,) * 4, timeout_s=5.0)
+        finally:
+            if daemon.poll() is None:
+                daemon.kill()
+                daemon.wait()
+            client.close()

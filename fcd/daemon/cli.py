@@ -90,7 +90,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.mavlink.tlog import FlightLog
     from fcd.params.registry import ParameterSet
     from fcd.params.store import load_parameters
-    from sitl.vehicle import REAL_TIME_GATEWAYS, make_sitl_gateway_vehicle
+    from sitl.vehicle import PROCESS_GATEWAYS, make_sitl_gateway_vehicle
 
     params = ParameterSet()
     store = Path(config["params"]["path"])
@@ -102,20 +102,21 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     core = FlightCore(params, home)
     gateway = config["sitl"]["gateway"]
     record = None
-    if gateway in REAL_TIME_GATEWAYS:  # its reports outlive the daemon: what it did after a crash
+    if gateway in PROCESS_GATEWAYS:  # its reports outlive the daemon: what it did after a crash
         Path(config["logs"]["directory"]).mkdir(parents=True, exist_ok=True)
         record = Path(config["logs"]["directory"]) / "sitl-gateway.log"
     try:
         hardware = make_sitl_gateway_vehicle(core.vehicle, core.period_s, gateway, lockstep=args.lockstep,
                                              record_path=record, noise=config["sitl"]["noise"],
                                              seed=config["sitl"]["seed"], home=home,
-                                             baudrate=config["gateway"]["baud"])
-    except (RuntimeError, OSError) as error:
+                                             device=config["gateway"]["port"], baudrate=config["gateway"]["baud"])
+    except (RuntimeError, OSError, ValueError) as error:
         log.critical("cannot start the simulated gateway %s: %s", gateway, error)
         return 1
     if gateway != "in-process":
-        process = getattr(hardware.sensors.gateway, "pid", None)
-        log.info("simulated gateway %s on %s%s%s", gateway, hardware.driver.device,
+        process = getattr(getattr(hardware.sensors, "gateway", None), "pid", None)
+        log.info("%s gateway %s on %s%s%s", "real" if gateway == "serial" else "simulated", gateway,
+                 hardware.driver.device,
                  f", pid {process}" if process else "", f", record {record}" if record else "")
     flight_log = FlightLog(config["logs"]["directory"], config["logs"]["max_files"], config["logs"]["max_bytes"],
                            config["links"]["sysid"])

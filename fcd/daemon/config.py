@@ -14,8 +14,9 @@ Sections and keys (defaults in :data:`DEFAULTS`):
 ``[sitl]`` ``noise`` (a profile of :mod:`sitl.noise`), ``seed``, ``gateway``: the simulated ESC
 gateway the motors go through (:data:`sitl.vehicle.GATEWAYS`: ``emulated``, the default, the
 Python emulator on a pty in simulated time; ``simavr`` the real sketch on a simulated MCU and
-``emulator-process`` the emulator in its own process, both in real time; ``in-process`` no
-serial link at all).  SITL ignores ``[gateway] port``: its gateway makes its own pty.
+``emulator-process`` the emulator in its own process, both in real time; ``serial`` the real
+gateway at ``[gateway] port`` on the bench, in real time; ``in-process`` no serial link at
+all).  Only ``serial`` uses ``[gateway] port``: the simulated gateways make their own pty.
 ``[logs]`` ``directory``, ``level``, ``max_files`` (flight logs kept), ``max_bytes`` (per log).
 ``[params]`` ``path``: the parameter store.
 ``[home]`` ``lat_deg``, ``lon_deg``, ``alt_amsl_m``: origin of the local frame (and SITL's start).
