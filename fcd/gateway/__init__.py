@@ -2,7 +2,9 @@
 
 :mod:`fcd.gateway.codec` is pure and is what ``protocols/esc_gateway.md`` specifies;
 :mod:`fcd.gateway.link` drives a serial port (a USB serial device or a pty) with it,
-without blocking, for the daemon's I/O thread.
+without blocking; :mod:`fcd.gateway.driver` is the daemon's driver on top of it (the host
+state machine, reconnection, battery telemetry) and the :class:`~fcd.daemon.hardware.Hardware`
+that sends the motors through the gateway.
 """
 
 from fcd.gateway.codec import (
