@@ -26,8 +26,10 @@ def test_the_control_core_imports_no_io(path):
     assert not imported_modules(path) & FORBIDDEN
 
 
-#: The command line offers ``fcd sim``; the tuning procedure reads the scenarios' references, offline.
-MAY_IMPORT_SITL = {"fcd/cli.py", "fcd/control/tuning.py"}
+#: The command line offers ``fcd sim``; the tuning procedure reads the scenarios' references, offline;
+#: ``fcd run --sitl`` builds the simulated vehicle, and its config checks the ``[sitl]`` section against
+#: sitl's own tables (the daemon's code below them never imports sitl).
+MAY_IMPORT_SITL = {"fcd/cli.py", "fcd/control/tuning.py", "fcd/daemon/cli.py", "fcd/daemon/config.py"}
 
 
 def test_fcd_does_not_import_the_plant():

@@ -39,6 +39,7 @@ def _setup_logging(level: str) -> None:
 
 
 def add_parser(sub) -> None:
+    """Add ``fcd run`` and its options to the ``fcd`` command line's subparsers ``sub``."""
     p = sub.add_parser("run", help="run the flight controller daemon",
                        description="Run the flight controller: the control loop, the flight modes, the links.")
     p.add_argument("--config", metavar="FILE", help="TOML config (defaults for every key)")
@@ -57,6 +58,7 @@ def _fail(message: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``fcd run``: load the config, then serve until stopped; returns the exit status (module docstring)."""
     from fcd.daemon.config import ConfigError, format_config, load_config
 
     try:

@@ -96,12 +96,15 @@ def weights_from_params(params: ParameterSet, model: str, kind: str):
 
 
 def controller_kind(params: ParameterSet) -> str:
+    """The controller kind ``CTL_TYPE`` selects (one of :data:`CONTROLLER_KINDS`)."""
     return CONTROLLER_KINDS[params["CTL_TYPE"]]
 
 
 def design_name(params: ParameterSet) -> str:
+    """The design ``CTL_DESIGN`` selects (one of :data:`DESIGN_NAMES`)."""
     return DESIGN_NAMES[params["CTL_DESIGN"]]
 
 
 def loop_period_s(params: ParameterSet) -> float:
+    """The control period [s] of ``LOOP_RATE_HZ``."""
     return 1.0 / params["LOOP_RATE_HZ"]
