@@ -1,4 +1,5 @@
-"""Benchmark ``gateway``: the codec's cost, the pty round trip to the simulated sketch, the sketch's size, simavr's speed."""
+"""Benchmark ``gateway``: the codec's cost, the pty round trip to the simulated sketch, the driver's cost per
+control period, the sketch's size, simavr's speed."""
 
 from __future__ import annotations
 
@@ -14,6 +15,9 @@ TARGET_ENCODE_P99_US = 50.0
 TARGET_DECODE_P99_US = 100.0
 #: A ping and its acknowledgement are 19 bytes, 1.65 ms of line time at 115200 baud.
 TARGET_ROUND_TRIP_P99_MS = 10.0
+#: The driver's share of a 10 ms control period (poll, then send) in CPU time: it never waits on the port.
+#: Its wall time is reported too; on a loaded machine the kernel's pty locks and the scheduler add to it.
+TARGET_DRIVER_PERIOD_CPU_P99_US = 500.0
 #: pty mode paces the simulation to real time, so simavr must at least keep up.
 TARGET_SIMAVR_RTF = 1.0
 #: ATmega2560: 256 KiB of flash less the 8 KiB bootloader; 8 KiB of SRAM, half kept for the stack.
@@ -76,6 +80,34 @@ def _round_trip(build, pings: int) -> dict:
             "round_trip_lost": pings - len(trips)}
 
 
+def _driver_period_cost(build, periods: int) -> dict:
+    """fcd.gateway.driver flying the sketch on simavr at 100 Hz: the cost of its poll and send each period."""
+    from fcd.gateway.driver import GatewayDriver
+    from sitl.gateway_mcu import PtyMcu
+
+    commands = np.full(4, 120.0)
+    with PtyMcu(build.elf, build.harness, battery_pin_mv=2900) as mcu:
+        driver = GatewayDriver(mcu.device)
+        try:
+            costs, cpu = np.empty(periods), np.empty(periods)
+            next_s = time.perf_counter()
+            for k in range(periods):
+                t0, c0 = time.perf_counter(), time.thread_time()
+                driver.poll()
+                driver.send(commands, armed=k > 10)
+                costs[k], cpu[k] = time.perf_counter() - t0, time.thread_time() - c0
+                next_s += 0.01
+                time.sleep(max(0.0, next_s - time.perf_counter()))
+            counters = driver.counters()
+        finally:
+            driver.close()
+    return {"driver_period_cpu_p50_us": percentile_us(cpu, 50), "driver_period_cpu_p99_us": percentile_us(cpu, 99),
+            "driver_period_wall_p50_us": percentile_us(costs, 50),
+            "driver_period_wall_p99_us": percentile_us(costs, 99),
+            "driver_motor_frames_dropped": counters["motor_frames_dropped"],
+            "driver_crc_errors": counters["crc_errors"]}
+
+
 def _simavr_rtf(build, sim_s: float) -> float:
     """Armed, a motor frame every 10 ms and telemetry at 20 Hz: the sketch's flying workload."""
     from fcd.gateway.codec import Arm, MotorCommand, encode
@@ -93,7 +125,8 @@ def _simavr_rtf(build, sim_s: float) -> float:
         return periods * 0.01 / (time.perf_counter() - t0)
 
 
-@benchmark("gateway", "ESC gateway: codec cost, pty round trip to the simulated sketch, flash and RAM, simavr speed")
+@benchmark("gateway", "ESC gateway: codec cost, pty round trip to the simulated sketch, driver cost per period, "
+                      "flash and RAM, simavr speed")
 def run(seconds: float | None = None) -> dict:
     from sitl.gateway_mcu import build_firmware
 
@@ -102,15 +135,19 @@ def run(seconds: float | None = None) -> dict:
     figures = _codec_costs(int(20000 * scale))
     figures.update(_round_trip(build, max(int(300 * scale), 10)))
     figures["round_trip_peer"] = "simulated sketch (gwsim --pty, real time)"
+    figures.update(_driver_period_cost(build, max(int(300 * scale), 20)))
     figures.update(_sizes(build.elf))
     figures["simavr_rtf"] = _simavr_rtf(build, max(5.0 * scale, 0.2))
     figures.update(target_encode_p99_us=TARGET_ENCODE_P99_US, target_decode_p99_us=TARGET_DECODE_P99_US,
                    target_round_trip_p99_ms=TARGET_ROUND_TRIP_P99_MS, target_simavr_rtf=TARGET_SIMAVR_RTF,
+                   target_driver_period_cpu_p99_us=TARGET_DRIVER_PERIOD_CPU_P99_US,
                    target_ram_bytes=TARGET_RAM_BYTES)
     figures["met"] = bool(figures["encode_motor_p99_us"] <= TARGET_ENCODE_P99_US
                           and figures["decode_telemetry_p99_us"] <= TARGET_DECODE_P99_US
                           and figures["round_trip_p99_ms"] <= TARGET_ROUND_TRIP_P99_MS
                           and figures["round_trip_lost"] == 0
+                          and figures["driver_period_cpu_p99_us"] <= TARGET_DRIVER_PERIOD_CPU_P99_US
+                          and figures["driver_motor_frames_dropped"] == 0
                           and figures["simavr_rtf"] >= TARGET_SIMAVR_RTF
                           and figures["ram_bytes"] <= TARGET_RAM_BYTES)
     return figures

@@ -115,12 +115,21 @@ def test_motor_frames_arrive_every_period_with_the_core_commands(vehicle):
     emulator = hardware.sensors.gateway.emulator
     assert hardware.driver.state is LinkState.LINKED
     take_off(core, hardware)
-    hardware.sensors.gateway.receive(hardware.sensors.gateway_ms(), wait=True)  # the frame in flight
+    gateway = hardware.sensors.gateway
+
+    def take_frames_in_flight(until_sequence):
+        for _ in range(100):  # the kernel hands pty bytes over when it gets to it: wait for them
+            gateway.receive(hardware.sensors.gateway_ms(), wait=True)
+            if emulator.last_sequence == until_sequence:
+                return
+        raise AssertionError(f"motor frame {until_sequence} never arrived")
+
+    take_frames_in_flight((emulator.last_sequence + 1) % 256)  # the last period's frame
     before = emulator.last_sequence
-    for _ in range(50):
+    for k in range(1, 51):  # one frame a period, each with that period's commands
         out = fly(core, hardware, core.period_s)
         expected = tuple(pulse_us_of_command(c) for c in out.motor_commands)
-        hardware.sensors.gateway.receive(hardware.sensors.gateway_ms(), wait=True)
+        take_frames_in_flight((before + k) % 256)
         assert emulator.pulse_us == expected
     assert (emulator.last_sequence - before) % 256 == 50
     assert emulator.dropped_frames == 0 and emulator.decoder.counters.crc_errors == 0
