@@ -3,7 +3,9 @@
 SITL (:mod:`sitl.hardware`) and the real drivers implement the same interface,
 so the flight core cannot tell them apart (ArduPilot's SITL takes the PWM the
 hardware would).  Commands are the thesis's 0..255 motor units; the gateway
-driver turns them into pulse widths.
+driver turns them into pulse widths: :class:`fcd.gateway.driver.GatewayHardware`
+sends the motors through the ESC gateway and takes the sensors from a source
+(the SITL plant fed by a simulated gateway, in ``fcd run --sitl``).
 """
 
 from __future__ import annotations
