@@ -146,6 +146,11 @@ class GatewayEmulator:
         """When the failsafe trips if no motor frame comes first [ms], or None while not armed."""
         return self._last_motor_ms + self.failsafe_timeout_ms if self.flags & StatusFlags.ARMED else None
 
+    def next_event_ms(self) -> int:
+        """The gateway clock's next instant [ms] at which :meth:`tick` has something to do."""
+        due = self.failsafe_due_ms()
+        return self._next_telemetry_ms if due is None else min(due, self._next_telemetry_ms)
+
     def tick(self, now_ms: int) -> bytes:
         """Advance the gateway's clock to ``now_ms`` [ms]: the failsafe check, then telemetry if due."""
         due = self.failsafe_due_ms()
@@ -302,7 +307,9 @@ def _serve(out: Callable[[str], None]) -> int:
         return int((time.monotonic() - start) * 1e6)
 
     while True:
-        readable, _, _ = select.select([master] + ([sys.stdin.fileno()] if stdin_open else []), [], [], 0.0005)
+        # Sleep until host bytes, a stdin line or the gateway's next event (its clock ticks every 1 ms).
+        wait_s = min(max((gateway.next_event_ms() + 1) / 1000.0 - (time.monotonic() - start), 0.0), 0.01)
+        readable, _, _ = select.select([master] + ([sys.stdin.fileno()] if stdin_open else []), [], [], wait_s)
         t_us = now_us()
         if master in readable:
             try:

@@ -298,7 +298,7 @@ class PtyMcu:
                 elif self._process.poll() is not None:
                     return
                 else:
-                    time.sleep(0.0005)
+                    time.sleep(0.001)  # the plant reads the outputs once a 10 ms period
 
     def _read(self) -> None:
         for line in self._lines:

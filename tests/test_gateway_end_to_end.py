@@ -228,8 +228,11 @@ def test_fcd_run_sitl_drives_a_gateway_on_a_serial_port_in_the_loop(tmp_path):
                                   stderr=subprocess.PIPE, text=True)
         try:
             assert client.wait_heartbeat(timeout=60) is not None
-            battery = client.recv_match(type="SYS_STATUS", blocking=True, timeout=10)
-            assert battery is not None and abs(battery.voltage_battery - 11600) <= 30
+            deadline = time.time() + 10  # the first SYS_STATUS may precede the board's first telemetry
+            while (battery := client.recv_match(type="SYS_STATUS", blocking=True, timeout=1.0)) is None \
+                    or battery.voltage_battery in (0, 65535):
+                assert time.time() < deadline, "no battery voltage from the board"
+            assert abs(battery.voltage_battery - 11600) <= 30
             assert _command(client, 176, 1, 4) == 0
             deadline = time.time() + 60
             while _command(client, 400, 1) != 0:
