@@ -98,7 +98,7 @@ class GatewayEmulator:
         self.dropped_frames = 0
         self._have_sequence = False
         self._last_motor_ms = 0
-        self._next_telemetry_ms = 0
+        self._next_telemetry_ms = telemetry_period_ms  # the sketch's first report: one period after reset
         self._sequence = 0
         #: Gateway clock [ms] of the last valid motor frame applied, and of the last failsafe trip.
         self.last_motor_ms: Optional[int] = None

@@ -16,7 +16,7 @@ import pytest
 
 from daemon_helpers import fly
 from fcd.daemon.core import FlightCore
-from fcd.gateway.codec import (Arm, FrameType, MotorCommand, StatusFlags, StreamDecoder, Telemetry, crc16_ccitt_false,
+from fcd.gateway.codec import (Arm, Disarm, FrameType, MotorCommand, StatusFlags, StreamDecoder, Telemetry, crc16_ccitt_false,
                                encode)
 from fcd.gateway.driver import LINK_TIMEOUT_S, GatewayDriver, LinkState, pulse_us_of_command
 from fcd.params.registry import ParameterSet
@@ -95,7 +95,7 @@ def test_the_emulator_counts_what_it_throws_away_and_reports_it_at_20_hz():
     gw.receive(encode(MotorCommand(0, (1000,) * 4)) + b"\x00\x01" + corrupt + unknown
                + encode(MotorCommand(5, (1000,) * 4)), now_ms=0)
     frames = StreamDecoder().feed(b"".join(gw.tick(t) for t in range(0, 201)))
-    assert [f.uptime_ms for f in frames] == [0, 50, 100, 150, 200]
+    assert [f.uptime_ms for f in frames] == [50, 100, 150, 200]
     t = frames[-1]
     assert (t.crc_errors, t.rejected_frames, t.last_sequence) == (1, 1, 5)
     assert t.dropped_frames == 4  # sequences 1..4 never came
@@ -260,3 +260,69 @@ def test_a_gateway_that_takes_nothing_never_blocks_the_driver(tmp_path):
     finally:
         driver.close()
         gateway.close()
+
+
+# -- the emulator against the real sketch ------------------------------------------------------------
+
+
+def test_the_emulator_behaves_as_the_sketch_on_simavr_through_the_same_script():
+    """One script of host frames through both: the same outputs, flags, counters and acknowledgements.
+
+    Events sit at least 5 ms away from the instants where the two may differ by
+    the UART's time on the wire (1.4 ms a motor frame) and the PWM period (2 ms).
+    """
+    from sitl.gateway_mcu import ScriptedMcu, build_firmware
+
+    good = encode(MotorCommand(7, (1500,) * 4))
+    corrupt = good[:-1] + bytes([good[-1] ^ 0x01])
+    script = [  # (gateway time [ms], bytes)
+        (20, encode(MotorCommand(0, (1500,) * 4))),           # disarmed: counted, not applied
+        (40, encode(Arm(1))),
+        (60, encode(MotorCommand(2, (1100, 1200, 1300, 1400)))),
+        (90, encode(Arm(3))),                                  # armed again: the clock keeps running
+        (180, encode(MotorCommand(4, (1700,) * 4))),          # after the trip at 160: ignored
+        (210, encode(Arm(5))),
+        (230, encode(MotorCommand(6, (1800, 1700, 1600, 1500)))),
+        (260, corrupt + encode(MotorCommand(9, (1800, 1700, 1600, 1500)))),  # a CRC error; 7, 8 dropped
+        (290, encode(Disarm(10))),
+    ]
+    checkpoints_ms = [30, 50, 80, 150, 175, 200, 220, 250, 280, 300, 320]
+    build = build_firmware()
+
+    emulator = GatewayEmulator()
+    emulator.battery_adc = round(2900 * 1023 / 5000)  # what the emulator process makes of "adc 2900"
+    emulated, emulator_frames = {}, b""
+    events = dict(script)
+    for t in range(0, 341):
+        if t in events:
+            emulator_frames += emulator.receive(events[t], t)
+        emulator_frames += emulator.tick(t)
+        if t in checkpoints_ms:
+            emulated[t] = (emulator.pulse_us, emulator.flags)
+
+    sketch, sketch_frames = {}, b""
+    with ScriptedMcu(build.elf, build.harness) as mcu:
+        mcu.set_battery_pin_mv(2900)
+        now = 0
+        for t in sorted(set(events) | set(checkpoints_ms) | {340}):
+            mcu.run_us((t - now) * 1000)
+            now = t
+            sketch_frames += mcu.received()
+            if t in events:
+                mcu.send(events[t])
+            if t in checkpoints_ms:
+                sketch[t] = tuple(round(p) for p in mcu.pulses().high_us)
+    mine = StreamDecoder().feed(emulator_frames)
+    theirs = StreamDecoder().feed(sketch_frames)
+    for t in checkpoints_ms:
+        assert sketch[t] == emulated[t][0], (t, sketch[t], emulated[t])
+    acks = lambda frames: [(f.acked_type, f.acked_sequence, f.flags) for f in frames if not isinstance(f, Telemetry)]
+    assert acks(mine) == acks(theirs)
+    last = lambda frames: [f for f in frames if isinstance(f, Telemetry)][-1]
+    fields = ("flags", "last_sequence", "crc_errors", "header_errors", "rejected_frames", "dropped_frames", "pulse_us")
+    assert {k: getattr(last(mine), k) for k in fields} == {k: getattr(last(theirs), k) for k in fields}
+    assert last(mine).flags == StatusFlags(0) and last(mine).crc_errors == 1 and last(mine).dropped_frames == 2
+    reports = lambda frames: [(f.uptime_ms, f.flags, f.pulse_us, f.last_sequence, f.battery_adc, f.battery_mv)
+                              for f in frames
+                              if isinstance(f, Telemetry)]
+    assert reports(mine) == reports(theirs)  # every telemetry frame, at the same instants of the gateway's clock
