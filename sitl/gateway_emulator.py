@@ -16,8 +16,8 @@ Two shells around it:
   clock** (real time), with the command-line interface of the simavr harness
   ``gwsim --pty``: it prints ``pty /dev/pts/N``, then ``state t_us=...
   pulse_us=a,b,c,d led=L`` on every change of the outputs and ``rx t_us=... n=N``
-  on every read of host bytes, and takes ``adc MV`` (the A0 pin's voltage) on
-  stdin.    :func:`emulator_process` drives it as :class:`sitl.gateway_mcu.PtyMcu`
+  on every read of host bytes, and takes ``adc MV`` (the A0 pin's voltage) and
+  ``inject HEX`` (raw bytes to the host: garbage, corrupt frames) on stdin.    :func:`emulator_process` drives it as :class:`sitl.gateway_mcu.PtyMcu`
   drives the real sketch; it outlives its parent by :data:`ORPHAN_LINGER_S`, as
   a real gateway outlives a killed host, so the failsafe can be watched.
 """
@@ -329,6 +329,8 @@ def _serve(out: Callable[[str], None]) -> int:
                 words = command.decode(errors="replace").split()
                 if words[:1] == ["adc"] and len(words) == 2:
                     gateway.battery_adc = max(0, min(1023, round(int(words[1]) * 1023 / 5000)))
+                elif words[:1] == ["inject"] and len(words) == 2:  # raw bytes to the host: garbage, bad frames
+                    _write_all(master, bytes.fromhex(words[1]))
                 elif words[:1] == ["quit"]:
                     return 0
         _write_all(master, gateway.tick(now_us() // 1000))

@@ -321,6 +321,12 @@ class PtyMcu:
         except (BrokenPipeError, ValueError):
             pass  # the harness has gone; the caller sees it in its outputs
 
+    def command(self, line: str) -> None:
+        """Send one command line to the harness's stdin (``pulses``, ``pin B7``; the emulator's ``inject HEX``)."""
+        assert self._process.stdin is not None
+        self._process.stdin.write(line + "\n")
+        self._process.stdin.flush()
+
     @property
     def pid(self) -> int:
         """The harness's process id."""

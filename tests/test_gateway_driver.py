@@ -196,6 +196,8 @@ def test_corrupt_and_malformed_frames_from_the_gateway_are_counted_ignored_and_t
     assert abs(core.health().battery_v - hardware.sensors.battery.voltage_v) < 0.05  # the 5 V lie never did
     assert abs(altitude(hardware) - 5.0) < 0.3
     assert hardware.driver.state is LinkState.LINKED
+    hardware.close()
+    assert hardware.driver.counters() == counters  # what fcd run logs at exit, after closing
 
 
 def test_the_driver_reconnects_when_the_device_vanishes_and_returns(tmp_path):

@@ -212,9 +212,11 @@ def test_fcd_run_sitl_in_lockstep_flies_through_the_driver_and_the_emulator_on_a
             v.process.wait()
 
 
-def test_fcd_run_sitl_drives_a_gateway_on_a_serial_port_in_the_loop(tmp_path):
+def test_fcd_run_sitl_flies_a_gateway_on_a_serial_port_and_ignores_its_corrupt_frames(tmp_path):
     """sitl.gateway = "serial": a board on the bench at [gateway] port (here the emulator process
-    stands in for the Arduino); the plant takes the outputs the board reports."""
+    stands in for the Arduino; the test owns it); the plant takes the outputs the board reports.
+    Mid-flight the board sends garbage, a corrupt and a malformed frame: counted, ignored, still flying."""
+    from fcd.gateway.codec import crc16_ccitt_false, encode
     from sitl.gateway_emulator import emulator_process
 
     port = _free_udp_port()
@@ -238,11 +240,37 @@ def test_fcd_run_sitl_drives_a_gateway_on_a_serial_port_in_the_loop(tmp_path):
             while _command(client, 400, 1) != 0:
                 assert time.time() < deadline, "never ready to arm"
                 time.sleep(0.2)
-            board.wait_for(lambda s: min(s.pulse_us) > 1000, timeout_s=5.0)  # armed: the spin-up pulse
+            assert _command(client, 22, 0, 0, 0, 0, 0, 0, 3.0) == 0
+            altitude_mm = lambda: client.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=2.0)
+            deadline = time.time() + 60
+            while (m := altitude_mm()) is None or m.relative_alt < 2800:
+                assert time.time() < deadline, "never climbed"
+            lie = Telemetry(99, uptime_ms=1, battery_mv=5000, battery_adc=256, flags=StatusFlags(0), last_sequence=0,
+                            crc_errors=0, header_errors=0, rejected_frames=0, dropped_frames=0, rx_overruns=0,
+                            pulse_us=(1000,) * 4)
+            wire = encode(lie)
+            body = bytes((1, 0x81, 100, 3)) + b"\x00\x00\x00"  # a telemetry type with a 3-byte payload
+            for chunk in (b"\x00garbage\xa5", wire[:-1] + bytes([wire[-1] ^ 1]),
+                          b"\xa5\x5a" + body + crc16_ccitt_false(body).to_bytes(2, "little"),
+                          b"\xa5\x5a\x09\x81\x00\x00\x00\x00"):
+                board.command(f"inject {chunk.hex()}")
+                time.sleep(0.2)
+            end = time.time() + 2.0
+            while time.time() < end:
+                m = altitude_mm()
+                assert m is not None and 2500 < m.relative_alt < 3500, m
+            heartbeat = client.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0)
+            assert heartbeat.base_mode & 128  # still armed
+            battery = client.recv_match(type="SYS_STATUS", blocking=True, timeout=2.0)
+            assert abs(battery.voltage_battery - 11600) <= 30  # the lie's 5 V never reached the daemon
             daemon.send_signal(signal.SIGTERM)
-            _, err = daemon.communicate(timeout=30)
+            _, err = daemon.communicate(timeout=60)
             assert daemon.returncode == 0, err[-2000:]
-            assert "real gateway serial on" in err
+            assert "real gateway serial on" in err and "failsafe gateway" not in err and "link lost" not in err
+            summary = next(line for line in err.splitlines() if "crc_errors" in line)
+            counts = dict(item.rsplit(" ", 1) for item in summary.split(": ", 2)[-1].split(", "))
+            assert int(counts["crc_errors"]) >= 1 and counts["rejected_frames"] == "1"
+            assert int(counts["header_errors"]) >= 1 and int(counts["skipped_bytes"]) > 0
             board.wait_for(lambda s: s.pulse_us == (1000,) * 4, timeout_s=5.0)
         finally:
             if daemon.poll() is None:

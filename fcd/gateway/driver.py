@@ -147,8 +147,7 @@ class GatewayDriver:
         #: Gateway failsafes seen in telemetry (FAILSAFE set anew), and gateway restarts (uptime going back).
         self.gateway_failsafes = 0
         self.gateway_restarts = 0
-        #: Motor frames the port did not take in time (dropped, not delayed).
-        self.motor_frames_dropped = 0
+        self._closed_motor_frames_dropped = 0  # over the links already closed; counters() adds the open one's
 
     # -- the link's life ----------------------------------------------------------------------
 
@@ -178,17 +177,22 @@ class GatewayDriver:
         self.state = LinkState.CONNECTING
         log.info("gateway %s: open, connecting", self.device)
 
-    def _drop(self, error: Exception) -> None:
+    def _retire(self) -> Optional[GatewayLink]:
+        """Close the link, keeping its counts in the driver's totals."""
         link, self._link = self._link, None
-        if link is None:
+        if link is not None:
+            for name, value in link.counters.as_dict().items():
+                self._closed_counters[name] += value
+            self._closed_motor_frames_dropped += link.motor_frames_dropped
+            try:
+                link.close()
+            except (serial.SerialException, OSError):
+                pass
+        return link
+
+    def _drop(self, error: Exception) -> None:
+        if self._retire() is None:
             return
-        for name, value in link.counters.as_dict().items():
-            self._closed_counters[name] += value
-        self.motor_frames_dropped += link.motor_frames_dropped
-        try:
-            link.close()
-        except (serial.SerialException, OSError):
-            pass
         self.disconnects += 1
         self.state = LinkState.CONNECTING
         self._next_open_s = self._now() + self.reopen_interval_s
@@ -297,7 +301,7 @@ class GatewayDriver:
             ``connects``, ``disconnects``, ``gateway_failsafes``, ``gateway_restarts``.
         """
         totals = dict(self._closed_counters)
-        dropped = self.motor_frames_dropped
+        dropped = self._closed_motor_frames_dropped
         if self._link is not None:
             for name, value in self._link.counters.as_dict().items():
                 totals[name] += value
@@ -316,8 +320,7 @@ class GatewayDriver:
                 link.poll()  # flushes what the port did not take at once
             except (serial.SerialException, OSError):
                 pass
-            link.close()
-            self._link = None
+            self._retire()
 
 
 class SensorSource(Protocol):
