@@ -263,7 +263,9 @@ def test_fcd_run_sitl_flies_a_gateway_on_a_serial_port_and_ignores_its_corrupt_f
             assert heartbeat.base_mode & 128  # still armed
             battery = client.recv_match(type="SYS_STATUS", blocking=True, timeout=2.0)
             assert abs(battery.voltage_battery - 11600) <= 30  # the lie's 5 V never reached the daemon
-            daemon.send_signal(signal.SIGTERM)
+            daemon.send_signal(signal.SIGTERM)  # lands ...
+            time.sleep(0.5)
+            daemon.send_signal(signal.SIGINT)  # ... no: a second signal exits at once, motors stopped
             _, err = daemon.communicate(timeout=60)
             assert daemon.returncode == 0, err[-2000:]
             assert "real gateway serial on" in err and "failsafe gateway" not in err and "link lost" not in err
