@@ -39,7 +39,7 @@ def _setup_logging(level: str) -> None:
 
 
 def add_parser(sub) -> None:
-    """Register ``fcd run`` on the ``fcd`` command's subparsers."""
+    """Add ``fcd run`` and its options to the ``fcd`` command line's subparsers ``sub``."""
     p = sub.add_parser("run", help="run the flight controller daemon",
                        description="Run the flight controller: the control loop, the flight modes, the links.")
     p.add_argument("--config", metavar="FILE", help="TOML config (defaults for every key)")
@@ -58,7 +58,7 @@ def _fail(message: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    """``fcd run``: check the config and options (exit 2 naming the problem), then fly until stopped."""
+    """``fcd run``: load the config, then serve until stopped; returns the exit status (module docstring)."""
     from fcd.daemon.config import ConfigError, format_config, load_config
 
     try:
@@ -74,6 +74,11 @@ def run(args: argparse.Namespace) -> int:
         return _fail("--speedup and --lockstep need --sitl: real hardware runs in real time")
     if not args.sitl:
         return _fail("no hardware drivers are available in this build yet: run with --sitl")
+    from sitl.vehicle import REAL_TIME_GATEWAYS
+
+    if config["sitl"]["gateway"] in REAL_TIME_GATEWAYS and (args.lockstep or args.speedup != 1.0):
+        return _fail(f"sitl.gateway = {config['sitl']['gateway']!r} runs in real time: "
+                     "no --lockstep or --speedup with it")
     _setup_logging(config["logs"]["level"])
     return asyncio.run(_serve(config, args))
 
@@ -88,7 +93,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.mavlink.tlog import FlightLog
     from fcd.params.registry import ParameterSet
     from fcd.params.store import load_parameters
-    from sitl.vehicle import make_sitl_vehicle
+    from sitl.vehicle import PROCESS_GATEWAYS, make_sitl_gateway_vehicle
 
     params = ParameterSet()
     store = Path(config["params"]["path"])
@@ -98,8 +103,24 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     params.set("FRAME", 1 if config["vehicle"]["frame"] == "+" else 0)
     home = HomeLocation(**config["home"])
     core = FlightCore(params, home)
-    hardware = make_sitl_vehicle(core.vehicle, core.period_s, noise=config["sitl"]["noise"],
-                                 seed=config["sitl"]["seed"], home=home)
+    gateway = config["sitl"]["gateway"]
+    record = None
+    if gateway in PROCESS_GATEWAYS:  # its reports outlive the daemon: what it did after a crash
+        Path(config["logs"]["directory"]).mkdir(parents=True, exist_ok=True)
+        record = Path(config["logs"]["directory"]) / "sitl-gateway.log"
+    try:
+        hardware = make_sitl_gateway_vehicle(core.vehicle, core.period_s, gateway, lockstep=args.lockstep,
+                                             record_path=record, noise=config["sitl"]["noise"],
+                                             seed=config["sitl"]["seed"], home=home,
+                                             device=config["gateway"]["port"], baudrate=config["gateway"]["baud"])
+    except (RuntimeError, OSError, ValueError) as error:
+        log.critical("cannot start the simulated gateway %s: %s", gateway, error)
+        return 1
+    if gateway != "in-process":
+        process = getattr(getattr(hardware.sensors, "gateway", None), "pid", None)
+        log.info("%s gateway %s on %s%s%s", "real" if gateway == "serial" else "simulated", gateway,
+                 hardware.driver.device,
+                 f", pid {process}" if process else "", f", record {record}" if record else "")
     flight_log = FlightLog(config["logs"]["directory"], config["logs"]["max_files"], config["logs"]["max_bytes"],
                            config["links"]["sysid"])
     endpoint: VehicleEndpoint | None = None
@@ -126,6 +147,9 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     finally:
         flight_log.close()
         daemon.parameters.close()
+    driver = getattr(hardware, "driver", None)
+    if driver is not None:
+        log.info("gateway %s: %s", driver.device, ", ".join(f"{k} {v}" for k, v in driver.counters().items()))
     out = daemon.latest
     log.info("loop statistics: %s", format_loop_statistics(daemon.stats.summary()))
     log.info("exit (%s): %s, mode %s, motors stopped", daemon.exit_reason or "stopped",

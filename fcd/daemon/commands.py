@@ -13,7 +13,7 @@ __all__ = ["CommandResult", "Outcome", "Severity"]
 
 
 class CommandResult(IntEnum):
-    """A command's result, numbered as MAVLink's MAV_RESULT so that the endpoint sends it as it is."""
+    """A command's result, numbered as MAVLink's MAV_RESULT (what COMMAND_ACK carries)."""
 
     ACCEPTED = 0
     TEMPORARILY_REJECTED = 1
