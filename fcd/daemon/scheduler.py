@@ -35,7 +35,8 @@ TASKS = (
     Task("mode", "control", None, 60.0, "the flight mode's setpoint"),
     Task("controller", "control", None, 40.0, "LQI or H-infinity period, leash, bumpless transfer"),
     Task("mixer", "control", None, 20.0, "thrust compensation (eq. 2.49) and mixing to 0..255"),
-    Task("actuators", "control", None, 50.0, "motor commands to the ESC gateway (or SITL)"),
+    Task("actuators", "control", None, 400.0, "motor frame to the ESC gateway and its telemetry read, both without "
+         "waiting (fcd.gateway.driver; measured p99 0.39 ms of CPU)"),
     Task("flight-log", "io", 20.0, 2000.0, "queued periods written to the .tlog"),
     Task("mavlink", "io", None, 2000.0, "links read and written (telemetry streams at their own rates)"),
     Task("watchdog", "io", 2.0, 100.0, "systemd watchdog, fed only while the control loop is healthy"),
