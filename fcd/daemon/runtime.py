@@ -65,8 +65,9 @@ __all__ = ["Daemon", "Pacing", "SWITCH_INTERVAL_S", "MAX_CALLS_PER_PERIOD", "LAN
 
 log = logging.getLogger(__name__)
 
-#: The interpreter's thread switch interval while the daemon runs [s] (CPython's default is 5 ms).
-SWITCH_INTERVAL_S = 0.0005
+#: The interpreter's thread switch interval while the daemon runs [s] (CPython's default is 5 ms; at
+#: 0.5 ms a flooded I/O thread doubled the control thread's p99 wake-up delay in fcd bench loop-jitter).
+SWITCH_INTERVAL_S = 0.0001
 #: Queued calls run at the start of one period, at most.
 MAX_CALLS_PER_PERIOD = 32
 #: Longest wait for a landing after SIGTERM in the air [s of hardware time].
