@@ -5,9 +5,10 @@ For each loop rate (100 Hz, the thesis's, and 400 Hz, ``LOOP_RATE_HZ``'s top),
 A pymavlink client takes off in Guided and hovers at 3 m; then a second process
 (:mod:`bench.mavlink_flood`) sends :data:`FLOOD_RATE_HZ` datagrams a second of
 mixed valid and invalid frames to the same port for the measured duration.  The
-daemon's own period statistics (logged at exit, :mod:`fcd.daemon.scheduler`)
-cover the whole run, start and takeoff included; its memory is read from /proc
-at the end of the flood.  The same run without the flood (``quiet_`` figures)
+daemon runs as systemd/fcd.service runs it (Nice=-10 where allowed, the control
+thread under SCHED_FIFO 20).  Its own period statistics (logged at exit,
+:mod:`fcd.daemon.scheduler`) cover the whole run, start and takeoff included;
+its memory is read from /proc at the end of the flood.  The same run without the flood (``quiet_`` figures)
 tells what the flood adds.
 """
 
@@ -32,6 +33,8 @@ TARGET_RSS_MB = 150.0
 FLOOD_RATE_HZ = 2000.0
 RATES_HZ = (100, 400)
 HOVER_ALTITUDE_M = 3.0
+#: As systemd/fcd.service runs the daemon (Nice=-10; the control thread takes SCHED_FIFO by itself).
+UNIT_NICE = -10
 ARM, TAKEOFF, SET_MODE, FORCE = 400, 22, 176, 21196.0
 
 
@@ -60,6 +63,14 @@ def _memory_mb(pid: int) -> dict[str, float]:
     rollup = read(f"/proc/{pid}/smaps_rollup", ("Pss", "Anonymous"))
     return {"rss_mb": status["VmRSS"], "peak_rss_mb": status["VmHWM"], "pss_mb": rollup["Pss"],
             "anonymous_mb": rollup["Anonymous"]}
+
+
+def _as_the_unit_runs() -> None:
+    """In the daemon's child process: the nice value systemd/fcd.service gives it, where allowed."""
+    try:
+        os.nice(UNIT_NICE)
+    except OSError:  # not root: the daemon runs at the caller's nice value, which the figures report
+        pass
 
 
 def _command(client, command: int, *params: float) -> int | None:
@@ -101,7 +112,7 @@ def _one_rate(rate_hz: int, seconds: float, workdir: Path, flood_rate_hz: float)
                       f'[logs]\ndirectory = "{workdir / "logs"}"\n'
                       f'[params]\npath = "{workdir / f"params-{rate_hz}.json"}"\n')
     daemon = subprocess.Popen([sys.executable, "-m", "fcd", "run", "--sitl", "--config", str(config)],
-                              stderr=subprocess.PIPE, text=True)
+                              stderr=subprocess.PIPE, text=True, preexec_fn=_as_the_unit_runs)
     client = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
     try:
         deadline = time.monotonic() + 120.0
@@ -118,6 +129,7 @@ def _one_rate(rate_hz: int, seconds: float, workdir: Path, flood_rate_hz: float)
             time.sleep(seconds)
             flooded = 0
         memory = _memory_mb(daemon.pid)
+        nice = os.getpriority(os.PRIO_PROCESS, daemon.pid)
         airborne = _command(client, ARM, 0, FORCE) == 0  # still answering after the flood
         daemon.send_signal(signal.SIGTERM)
         _, log_text = daemon.communicate(timeout=60)
@@ -131,7 +143,7 @@ def _one_rate(rate_hz: int, seconds: float, workdir: Path, flood_rate_hz: float)
         raise RuntimeError(f"no loop statistics in the daemon's log:\n{log_text[-2000:]}")
     figures = {key: stats[key] for key in ("jitter_p50_us", "jitter_p99_us", "jitter_max_us", "compute_p99_us")}
     figures.update({key: int(stats[key]) for key in ("periods", "overruns", "skipped")})
-    figures.update(memory, flood_frames=flooded, answered_after_flood=airborne)
+    figures.update(memory, flood_frames=flooded, answered_after_flood=airborne, nice=nice)
     return {f"{key}_{rate_hz}hz": value for key, value in figures.items()}
 
 
