@@ -8,7 +8,7 @@ Kalman filter, the mode's LQI or H-infinity controller, mixer
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -25,7 +25,7 @@ from sitl.scenario_library import SCENARIO_SPECS, ScenarioSpec
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
 
-__all__ = ["ScenarioResult", "SCENARIOS", "run_scenario", "format_table", "plot_result"]
+__all__ = ["ScenarioResult", "SCENARIOS", "run_scenario", "shortened", "format_table", "plot_result"]
 
 
 @dataclass
@@ -79,10 +79,12 @@ DEFAULT_ESTIMATOR = {"thesis": "kalman", "tuned": "kalman-imu"}
 
 
 def _fly(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, seed: int, estimator: str,
-         disturbances: Disturbances, model: str) -> ClosedLoopLog:
+         disturbances: Disturbances, model: str, plant_vehicle: VehicleParameters,
+         motor_time_constant_s: float) -> ClosedLoopLog:
     x0 = np.zeros(12)
     x0[0], x0[2], x0[4] = spec.hover_m
-    plant = Plant(vehicle, PlantConfig(model=model, disturbances=disturbances), x0)
+    plant = Plant(plant_vehicle, PlantConfig(model=model, disturbances=disturbances,
+                                             motor_time_constant_s=motor_time_constant_s), x0)
     plant.set_motor_commands([vehicle.thrust.command_fit(vehicle.hover_thrust_n / 4.0)] * 4)
     simulation = Simulation(plant, SensorSuite(noise, seed=seed))
     if estimator == "truth":
@@ -113,9 +115,28 @@ def _recovery_s(spec: ScenarioSpec, disturbed: ClosedLoopLog, calm: ClosedLoopLo
     return worst
 
 
+def shortened(spec: ScenarioSpec, duration_s: float) -> ScenarioSpec:
+    """The scenario cut to its first ``duration_s``: steps and disturbance starts after the cut dropped.
+
+    Examples
+    --------
+    >>> short = shortened(SCENARIO_SPECS["stabilize-steps"], 12.0)
+    >>> short.duration_s, [s.variable for s in short.steps], short.disturbance_starts_s
+    (12.0, ['psi'], ())
+    """
+    if not (np.isfinite(duration_s) and duration_s > 0.0):
+        raise ParameterError("duration_s", duration_s, "> 0 s")
+    duration_s = min(duration_s, spec.duration_s)
+    return replace(spec, duration_s=duration_s,
+                   steps=tuple(s for s in spec.steps if s.start_s < duration_s),
+                   disturbance_starts_s=tuple(t for t in spec.disturbance_starts_s if t < duration_s))
+
+
 def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", noise: str = "ideal",
                  seed: int = 0, estimator: str | None = None, vehicle: VehicleParameters | None = None,
-                 model: str = "newton-euler") -> ScenarioResult:
+                 model: str = "newton-euler", plant_vehicle: VehicleParameters | None = None,
+                 motor_time_constant_s: float = 0.0, disturbances: Disturbances | None = None,
+                 duration_s: float | None = None) -> ScenarioResult:
     """Fly one of :data:`sitl.scenario_library.SCENARIO_SPECS` and measure it.
 
     Parameters
@@ -132,9 +153,19 @@ def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", nois
         prediction, or the plant's true state; default per design
         (:data:`DEFAULT_ESTIMATOR`).
     vehicle : VehicleParameters, optional
-        Both the plant's and the controller's (default: the thesis's prototype).
+        The vehicle the controller is designed for and believes in (default:
+        the thesis's prototype); also the plant's unless ``plant_vehicle`` is given.
     model : str
         The plant's non-linear model.
+    plant_vehicle : VehicleParameters, optional
+        The true vehicle the plant flies, when it differs from the controller's
+        (robustness campaigns).
+    motor_time_constant_s : float
+        The plant's first-order motor lag [s] (0: none, the thesis's assumption).
+    disturbances : Disturbances, optional
+        Replace the scenario's own disturbances.
+    duration_s : float, optional
+        Fly only the scenario's first ``duration_s`` (:func:`shortened`).
     """
     from fcd.control.designer import design_controller
     from sitl.noise import get_profile
@@ -146,10 +177,16 @@ def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", nois
         raise ParameterError("estimator", estimator, "one of " + ", ".join(ESTIMATORS))
     get_profile(noise)
     spec = SCENARIO_SPECS[name]
+    if duration_s is not None:
+        spec = shortened(spec, duration_s)
     vehicle = vehicle or VehicleParameters()
+    plant_vehicle = plant_vehicle or vehicle
+    disturbances = spec.disturbances if disturbances is None else disturbances
     ctl_design = design_controller(spec.mode, controller, vehicle, design)
-    log = _fly(spec, ctl_design, vehicle, noise, seed, estimator, spec.disturbances, model)
-    calm = _fly(spec, ctl_design, vehicle, noise, seed, estimator, Disturbances(), model)
+    log = _fly(spec, ctl_design, vehicle, noise, seed, estimator, disturbances, model, plant_vehicle,
+               motor_time_constant_s)
+    calm = _fly(spec, ctl_design, vehicle, noise, seed, estimator, Disturbances(), model, plant_vehicle,
+                motor_time_constant_s)
     result = ScenarioResult(name, log.t_s, log.state, log.reference, log.motor_command, {}, log.saturation_s,
                             settings={"controller": controller, "design": design, "noise": noise, "seed": seed,
                                       "estimator": estimator, "model": model, "frame": vehicle.frame})
