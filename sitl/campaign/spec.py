@@ -1,0 +1,237 @@
+"""The campaign spec: what to fly, how often, and how uncertain each parameter is.
+
+A spec is a TOML file (read with :mod:`tomllib`)::
+
+    [campaign]
+    name = "default"
+    scenarios = ["althold-step"]
+    controllers = ["lqi", "hinf"]
+    designs = ["tuned"]
+    samples = 20
+    seed = 1
+    sampling = "lhs"          # Latin hypercube (scipy.stats.qmc); or "random"
+    duration_s = 20.0         # optional: fly only each scenario's first 20 s
+
+    [uncertainty]
+    mass_kg = { relative = 0.3 }              # uniform on nominal * (1 +- 0.3)
+    motor_time_constant_s = { low = 0.0, high = 0.05 }
+    noise = ["ideal", "thesis-phone"]         # one profile drawn per sample
+
+Every uncertain parameter is uniform on its interval; ``relative`` is a fraction
+of the thesis's nominal value; a bare number fixes the parameter.  The controller
+is always designed for the nominal vehicle; the plant flies the sampled one.
+Every problem raises :class:`SpecError` naming the key.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import asdict, dataclass
+
+__all__ = ["SpecError", "Interval", "CampaignSpec", "UNCERTAIN_PARAMETERS", "NOMINAL", "load_spec", "parse_spec"]
+
+
+class SpecError(ValueError):
+    """A campaign spec is invalid; ``key`` names the offending key (``uncertainty.mass_kg``)."""
+
+    def __init__(self, key: str, problem: str) -> None:
+        self.key = key
+        self.problem = problem
+        super().__init__(f"{key}: {problem}")
+
+
+#: The parameters a spec may make uncertain, with what they mean to the plant.
+UNCERTAIN_PARAMETERS: dict[str, str] = {
+    "mass_kg": "the plant's mass [kg]",
+    "jxx_kgm2": "the plant's inertia about x [kg m^2]",
+    "jyy_kgm2": "the plant's inertia about y [kg m^2]",
+    "jzz_kgm2": "the plant's inertia about z [kg m^2]",
+    "arm_length_m": "the plant's arm length L [m]",
+    "yaw_torque_constant_m": "the plant's K_m [m]",
+    "thrust_scale": "factor on the plant's thrust curve (eq. 3.5) [1]",
+    "motor_time_constant_s": "the plant's first-order motor lag [s]",
+    "gust_scale": "factor on the scenario's gusts and pushes [1]",
+    "gust_period_s": "period of the scenario's gusts [s] (scenarios with gusts)",
+}
+#: Parameters the issue names that the plant cannot represent: refused with the reason.
+UNSUPPORTED_PARAMETERS: dict[str, str] = {
+    "cg_offset_m": "the plant has no centre-of-gravity offset (its rigid body is about the CG); not supported",
+}
+#: Nominal values: the thesis's prototype (fcd.models.vehicle), unit factors, no lag, the
+#: gnss-square's 12 s gust period.
+NOMINAL: dict[str, float] = {
+    "mass_kg": 1.568, "jxx_kgm2": 0.0135, "jyy_kgm2": 0.0124, "jzz_kgm2": 0.0336,
+    "arm_length_m": 0.244, "yaw_torque_constant_m": 0.021, "thrust_scale": 1.0,
+    "motor_time_constant_s": 0.0, "gust_scale": 1.0, "gust_period_s": 12.0,
+}
+SAMPLINGS = ("lhs", "random")
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A uniform interval [low, high] (equal ends: a fixed value)."""
+
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """A validated campaign spec (see the module's docstring for the file)."""
+
+    name: str
+    scenarios: tuple[str, ...]
+    controllers: tuple[str, ...]
+    designs: tuple[str, ...]
+    samples: int
+    seed: int
+    sampling: str
+    uncertainty: tuple[tuple[str, Interval], ...]
+    noise_profiles: tuple[str, ...] = ("ideal",)
+    duration_s: float | None = None
+    estimator: str | None = None
+
+    @property
+    def token(self) -> str:
+        """A short hash of everything that decides the runs: a restart must present the same one."""
+        text = json.dumps(asdict(self), sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+    @property
+    def total_runs(self) -> int:
+        """Samples times scenarios, controllers and designs."""
+        return self.samples * len(self.scenarios) * len(self.controllers) * len(self.designs)
+
+
+def _names(table: dict, key: str, valid: tuple[str, ...]) -> tuple[str, ...]:
+    value = table.get(key)
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        raise SpecError(f"campaign.{key}", f"a non-empty list of names from {', '.join(valid)}")
+    for v in value:
+        if v not in valid:
+            raise SpecError(f"campaign.{key}", f"unknown {v!r}; valid: {', '.join(valid)}")
+    if len(set(value)) != len(value):
+        raise SpecError(f"campaign.{key}", "names repeated")
+    return tuple(value)
+
+
+def _number(value: object) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+
+
+def _interval(name: str, value: object) -> Interval:
+    key = f"uncertainty.{name}"
+    if _number(value):
+        return Interval(float(value), float(value))
+    if not isinstance(value, dict):
+        raise SpecError(key, "a number, { relative = r } or { low = a, high = b }")
+    if set(value) == {"relative"}:
+        r = value["relative"]
+        if not _number(r) or not 0.0 <= r < 1.0:
+            raise SpecError(key, f"relative must be a number in [0, 1), got {r!r}")
+        nominal = NOMINAL[name]
+        return Interval(nominal * (1.0 - r), nominal * (1.0 + r))
+    if set(value) == {"low", "high"}:
+        low, high = value["low"], value["high"]
+        if not (_number(low) and _number(high)) or low > high:
+            raise SpecError(key, f"low <= high, both numbers, got {low!r} and {high!r}")
+        if low < 0.0 or (low <= 0.0 and name != "motor_time_constant_s"):
+            raise SpecError(key, f"must be positive, got low = {low!r}")
+        return Interval(float(low), float(high))
+    raise SpecError(key, f"keys must be 'relative' or 'low' and 'high', got {', '.join(sorted(value))}")
+
+
+def parse_spec(document: dict) -> CampaignSpec:
+    """Validate a parsed TOML document into a :class:`CampaignSpec`.
+
+    Examples
+    --------
+    >>> spec = parse_spec({"campaign": {"scenarios": ["althold-step"], "controllers": ["lqi", "hinf"],
+    ...                                 "designs": ["tuned"], "samples": 4, "seed": 1},
+    ...                    "uncertainty": {"mass_kg": {"relative": 0.1}}})
+    >>> spec.total_runs, spec.sampling, spec.uncertainty[0][1].high
+    (8, 'lhs', 1.7248...)
+    >>> parse_spec({"campaign": {"samples": 0}})
+    Traceback (most recent call last):
+    ...
+    sitl.campaign.spec.SpecError: campaign.scenarios: a non-empty list of names from ...
+    """
+    from fcd.control.design import CONTROLLERS
+    from fcd.control.designer import DESIGNS
+    from sitl.noise import PROFILE_NAMES
+    from sitl.scenario_library import SCENARIO_SPECS
+    from sitl.scenarios import ESTIMATORS
+
+    unknown = sorted(set(document) - {"campaign", "uncertainty"})
+    if unknown:
+        raise SpecError(unknown[0], "unknown table; a spec has [campaign] and [uncertainty]")
+    campaign = document.get("campaign")
+    if not isinstance(campaign, dict):
+        raise SpecError("campaign", "a [campaign] table is required")
+    allowed = {"name", "scenarios", "controllers", "designs", "samples", "seed", "sampling", "duration_s",
+               "estimator"}
+    unknown = sorted(set(campaign) - allowed)
+    if unknown:
+        raise SpecError(f"campaign.{unknown[0]}", "unknown key; known: " + ", ".join(sorted(allowed)))
+    scenarios = _names(campaign, "scenarios", tuple(SCENARIO_SPECS))
+    controllers = _names(campaign, "controllers", tuple(CONTROLLERS))
+    designs = _names(campaign, "designs", tuple(DESIGNS))
+    samples = campaign.get("samples")
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise SpecError("campaign.samples", f"a whole number >= 1, got {samples!r}")
+    seed = campaign.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise SpecError("campaign.seed", f"a whole number >= 0, got {seed!r}")
+    sampling = campaign.get("sampling", "lhs")
+    if sampling not in SAMPLINGS:
+        raise SpecError("campaign.sampling", f"'lhs' (Latin hypercube) or 'random', got {sampling!r}")
+    name = campaign.get("name", "campaign")
+    if not isinstance(name, str) or not name or not all(c.isalnum() or c in "-_" for c in name):
+        raise SpecError("campaign.name", f"letters, digits, '-' and '_' (it names the CSV), got {name!r}")
+    duration = campaign.get("duration_s")
+    if duration is not None and (not _number(duration) or duration <= 0.0):
+        raise SpecError("campaign.duration_s", f"a number of seconds > 0, got {duration!r}")
+    estimator = campaign.get("estimator")
+    if estimator is not None and estimator not in ESTIMATORS:
+        raise SpecError("campaign.estimator", f"one of {', '.join(ESTIMATORS)}, got {estimator!r}")
+
+    table = document.get("uncertainty", {})
+    if not isinstance(table, dict):
+        raise SpecError("uncertainty", "a table of parameters")
+    intervals = []
+    noise: tuple[str, ...] = ("ideal",)
+    for key, value in table.items():
+        if key in UNSUPPORTED_PARAMETERS:
+            raise SpecError(f"uncertainty.{key}", UNSUPPORTED_PARAMETERS[key])
+        if key == "noise":
+            values = [value] if isinstance(value, str) else value
+            if not isinstance(values, list) or not values or any(v not in PROFILE_NAMES for v in values):
+                raise SpecError("uncertainty.noise",
+                                f"a profile name or a list of them from {', '.join(PROFILE_NAMES)}, got {value!r}")
+            noise = tuple(values)
+            continue
+        if key not in UNCERTAIN_PARAMETERS:
+            raise SpecError(f"uncertainty.{key}", "unknown parameter; known: "
+                            + ", ".join(list(UNCERTAIN_PARAMETERS) + ["noise"]))
+        intervals.append((key, _interval(key, value)))
+    return CampaignSpec(name=name, scenarios=scenarios, controllers=controllers, designs=designs,
+                        samples=samples, seed=seed, sampling=sampling, uncertainty=tuple(intervals),
+                        noise_profiles=noise, duration_s=None if duration is None else float(duration),
+                        estimator=estimator)
+
+
+def load_spec(path: str) -> CampaignSpec:
+    """Read and validate a campaign spec file; raises :class:`SpecError` naming the key."""
+    try:
+        with open(path, "rb") as handle:
+            document = tomllib.load(handle)
+    except OSError as exc:
+        raise SpecError("spec file", f"cannot read {path} ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError("spec file", f"not valid TOML ({exc})") from None
+    return parse_spec(document)
