@@ -83,7 +83,8 @@ def run_campaign(spec: CampaignSpec, out_dir: str, scheduler: str | None = None,
     store = ResultStore(out_dir, spec.name, row_columns(input_names), spec.token,
                         meta={"scenarios": spec.scenarios, "controllers": spec.controllers,
                               "designs": spec.designs, "samples": spec.samples, "seed": spec.seed,
-                              "sampling": spec.sampling, "uncertainty": dict(spec.uncertainty),
+                              "sampling": spec.sampling,
+                              "uncertainty": {k: [iv.low, iv.high] for k, iv in spec.uncertainty},
                               "noise_profiles": spec.noise_profiles, "duration_s": spec.duration_s})
     already = len(store.done & {j.run_id for j in all_jobs})
     todo = [j for j in all_jobs if j.run_id not in store.done]
