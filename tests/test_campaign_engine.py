@@ -123,7 +123,16 @@ def test_an_external_cluster_survives_a_worker_killed_mid_campaign(tmp_path):
             assert campaign.poll() is None, campaign.communicate()
             assert time.monotonic() < deadline
             time.sleep(0.05)
-        stop(procs[1])   # one worker dies while the campaign is running
+        # Kill a worker while it is running one of the campaign's tasks (found through the scheduler).
+        with Client(address, timeout=60) as client:
+            pids = client.run(os.getpid)
+            busy = []
+            while not busy:
+                assert time.monotonic() < deadline
+                busy = [w for w, keys in client.processing().items()
+                        if any(str(k).startswith("campaign-") for k in keys)]
+            victim = next(p for p in procs[1:] if p.pid == pids[busy[0]])
+            stop(victim)
         stdout, stderr = campaign.communicate(timeout=240)
         assert campaign.returncode == 0, stderr
         assert "10 runs" in stdout

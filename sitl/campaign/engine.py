@@ -119,10 +119,13 @@ def run_campaign(spec: CampaignSpec, out_dir: str, scheduler: str | None = None,
                     ran += 1
                 future.release()
                 now = time.perf_counter()
-                if progress is not None and (now - last >= progress_interval_s or ran == len(todo)):
+                if progress is not None and now - last >= progress_interval_s:
                     last = now
                     print(format_progress(already + ran, total, store.failed, now - start, ran),
                           file=progress, flush=True)
+            if progress is not None:
+                print(format_progress(already + ran, total, store.failed, time.perf_counter() - start, ran),
+                      file=progress, flush=True)
         elif progress is not None:
             print(format_progress(total, total, store.failed, 0.0, 0) + " (nothing to do)", file=progress,
                   flush=True)
