@@ -27,7 +27,7 @@ def write_campaign(folder, samples=10):
                                  "in_mass_kg": 1.0 + s / samples, "in_noise": "ideal",
                                  "settling_s": "" if failed else (2.0 + s * 0.1 + (0.5 if controller == "lqi" else 0.0)),
                                  "overshoot_pct": "" if failed else 1.0 + (s % 3),
-                                 "saturation_s": 0.0})
+                                 "saturation_s": 0.0, "settled": "" if failed else "True"})
 
 
 def test_rank_biserial_is_plus_one_when_every_difference_is_positive():
@@ -39,7 +39,7 @@ def test_the_report_states_which_is_better_and_where_neither_is_stable(tmp_path,
     write_campaign(folder)
     assert main(["campaign", "report", str(folder)]) == 0
     text = (folder / "report.md").read_text()
-    assert "| althold-step | hinf | tuned | 10 | 80 % |" in text
+    assert "| althold-step | hinf | tuned | 10 | 80 % | 100 % |" in text
     assert "H-infinity better" in text
     assert "no significant difference" in text      # overshoot is identical on every pair
     assert "neither on 2 (samples 8, 9)" in text

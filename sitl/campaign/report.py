@@ -162,9 +162,11 @@ def write_report(out_dir: str) -> str:
              + ", ".join(f"{k} in [{v[0]:.4g}, {v[1]:.4g}]" for k, v in meta.get("uncertainty", {}).items())
              + f"; noise profiles {', '.join(meta.get('noise_profiles', []))}.", "",
              "## Success rate and percentiles (successful runs; p5 / p50 / p95)", "",
-             "| scenario | controller | design | runs | success | "
+             "Settled: the share of successful runs whose every step entered and stayed in its 2 % band "
+             "(settling time is over those).", "",
+             "| scenario | controller | design | runs | success | settled | "
              + " | ".join(label for _, label in REPORTED_METRICS) + " |",
-             "|---|---|---|---|---|" + "---|" * len(REPORTED_METRICS)]
+             "|---|---|---|---|---|---|" + "---|" * len(REPORTED_METRICS)]
     for g in groups:
         mine = [r for r in rows if (r["scenario"], r["controller"], r["design"]) == g]
         ok = [r for r in mine if r["status"] == "ok"]
@@ -172,7 +174,9 @@ def write_report(out_dir: str) -> str:
         for metric, _ in REPORTED_METRICS:
             values = [v for r in ok if (v := _float(r.get(metric, ""))) is not None]
             cells.append(" / ".join(_fmt(float(np.percentile(values, q))) for q in (5, 50, 95)) if values else "-")
-        lines.append(f"| {g[0]} | {g[1]} | {g[2]} | {len(mine)} | {100 * len(ok) / len(mine):.0f} % | "
+        judged = [r for r in ok if r.get("settled") in ("True", "False")]
+        settled = f"{100 * sum(r['settled'] == 'True' for r in judged) / len(judged):.0f} %" if judged else "-"
+        lines.append(f"| {g[0]} | {g[1]} | {g[2]} | {len(mine)} | {100 * len(ok) / len(mine):.0f} % | {settled} | "
                      + " | ".join(cells) + " |")
     reasons: dict[str, int] = {}
     for r in rows:
