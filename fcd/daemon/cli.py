@@ -39,6 +39,7 @@ def _setup_logging(level: str) -> None:
 
 
 def add_parser(sub) -> None:
+    """Add ``fcd run`` to the ``fcd`` command line's sub-parsers ``sub``."""
     p = sub.add_parser("run", help="run the flight controller daemon",
                        description="Run the flight controller: the control loop, the flight modes, the links.")
     p.add_argument("--config", metavar="FILE", help="TOML config (defaults for every key)")

@@ -13,6 +13,8 @@ __all__ = ["CommandResult", "Outcome", "Severity"]
 
 
 class CommandResult(IntEnum):
+    """A command's result, numbered as MAVLink's MAV_RESULT."""
+
     ACCEPTED = 0
     TEMPORARILY_REJECTED = 1
     DENIED = 2

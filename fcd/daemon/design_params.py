@@ -96,6 +96,7 @@ def weights_from_params(params: ParameterSet, model: str, kind: str):
 
 
 def controller_kind(params: ParameterSet) -> str:
+    """The controller kind ``CTL_TYPE`` selects ('lqi' or 'hinf')."""
     return CONTROLLER_KINDS[params["CTL_TYPE"]]
 
 
