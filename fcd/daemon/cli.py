@@ -58,6 +58,7 @@ def _fail(message: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``fcd run``: check the config and the command line, then serve until stopped; the exit status."""
     from fcd.daemon.config import ConfigError, format_config, load_config
 
     try:

@@ -101,8 +101,10 @@ def controller_kind(params: ParameterSet) -> str:
 
 
 def design_name(params: ParameterSet) -> str:
+    """The weights' design name ``CTL_DESIGN`` selects."""
     return DESIGN_NAMES[params["CTL_DESIGN"]]
 
 
 def loop_period_s(params: ParameterSet) -> float:
+    """The control period [s] of ``LOOP_RATE_HZ``."""
     return 1.0 / params["LOOP_RATE_HZ"]
