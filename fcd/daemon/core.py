@@ -281,7 +281,9 @@ class FlightCore:
         return Outcome.accepted()
 
     def takeoff(self, altitude_rel_m: float) -> Outcome:
-        """Guided take-off to ``altitude_rel_m`` above home."""
+        """Guided take-off to ``altitude_rel_m`` above home (0: ``TKOFF_ALT``)."""
+        if altitude_rel_m == 0.0:
+            altitude_rel_m = self.params["TKOFF_ALT"]
         if not (math.isfinite(altitude_rel_m) and 1.0 <= altitude_rel_m <= 500.0):
             return Outcome.denied(f"take-off altitude {altitude_rel_m} m outside 1..500 m")
         if self.modes.name != "guided":

@@ -7,7 +7,8 @@ and at once after every mode or arming change, STATUSTEXT for the core's events,
 and ATTITUDE, GLOBAL_POSITION_INT and SYS_STATUS; it answers COMMAND_LONG and
 COMMAND_INT with COMMAND_ACK (ARM_DISARM with the force form, DO_SET_MODE,
 NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH; anything else UNSUPPORTED), SET_MODE,
-and takes MANUAL_CONTROL as pilot input.  Messages for another system id are not
+and takes MANUAL_CONTROL as pilot input.  The parameter protocol (and FTP's NAK)
+is :mod:`fcd.mavlink.params_server`.  Messages for another system id are not
 acted on.  A ground station counts as heard when its HEARTBEAT arrives (the GCS
 failsafe's clock).
 """
@@ -24,6 +25,7 @@ from fcd.daemon.core import CoreOutput
 from fcd.frames import mavlink_attitude
 from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, NED_FROM_ENU, encoder, mavlink
 from fcd.mavlink.links import Link, open_link
+from fcd.mavlink.params_server import ParamServer
 from fcd.modes.base import PilotInput
 
 __all__ = ["VehicleEndpoint", "FORCE_MAGIC"]
@@ -33,6 +35,8 @@ log = logging.getLogger(__name__)
 #: param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces the action (ArduPilot's and PX4's magic).
 FORCE_MAGIC = 21196
 _MODE_OF_NUMBER = {number: name for name, number in COPTER_MODE_NUMBERS.items()}
+#: A STATUSTEXT is cut after this many 50-byte chunks.
+STATUSTEXT_MAX_CHUNKS = 4
 #: Stream rates [Hz].
 STREAM_RATES_HZ = {"ATTITUDE": 10.0, "GLOBAL_POSITION_INT": 5.0, "SYS_STATUS": 1.0, "HEARTBEAT": 1.0}
 
@@ -58,6 +62,8 @@ class VehicleEndpoint:
         self._last_sent: dict[str, float] = {}
         self._last_state: tuple | None = None
         self.commands_received = 0
+        self.params = ParamServer(self)
+        self._statustext_id = 0
 
     # -- receiving --------------------------------------------------------------------------
 
@@ -73,7 +79,9 @@ class VehicleEndpoint:
             return
         if not self._for_us(message):
             return
-        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+        if kind in ParamServer.MESSAGES:
+            self.params.on_message(link, message)
+        elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             self.commands_received += 1
             asyncio.ensure_future(self._command(link, message))
         elif kind == "SET_MODE":
@@ -131,13 +139,22 @@ class VehicleEndpoint:
 
     # -- sending ----------------------------------------------------------------------------
 
-    def send(self, message) -> None:
+    def send(self, message, link: Link | None = None) -> None:
+        """Send ``message`` on ``link``, or on every link."""
         packet = message.pack(self.mav)
-        for link in self.links:
-            link.send(packet)
+        for out in (link,) if link is not None else self.links:
+            out.send(packet)
 
     def statustext(self, severity: int, text: str) -> None:
-        self.send(mavlink.MAVLink_statustext_message(int(severity), text.encode()[:50]))
+        """STATUSTEXT; a text longer than 50 bytes goes as MAVLink 2 chunks (one id, chunk_seq 0, 1, ...)."""
+        data = text.encode()[:STATUSTEXT_MAX_CHUNKS * 50]
+        if len(data) <= 50:
+            self.send(mavlink.MAVLink_statustext_message(int(severity), data))
+            return
+        self._statustext_id = self._statustext_id % 0xFFFF + 1
+        for seq, start in enumerate(range(0, len(data), 50)):
+            self.send(mavlink.MAVLink_statustext_message(int(severity), data[start:start + 50], self._statustext_id,
+                                                         seq))
 
     def _heartbeat(self, out: CoreOutput | None) -> None:
         armed = bool(out and out.armed)
@@ -199,6 +216,7 @@ class VehicleEndpoint:
                 if out is not None:
                     self._telemetry(out, now)
         finally:
+            self.params.close()
             for link in self.links:
                 link.close()
 

@@ -5,8 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from fcd.modes.base import PSI, X, Y, Z, FlightMode, ModeInputs, PositionTarget, Setpoint, gnss_setpoint
+from fcd.params.registry import declare
 
 __all__ = ["Guided"]
+
+declare("TKOFF_ALT", float, 2.5, "m", 1.0, 100.0, "Take-off altitude above home when a take-off command names none (0).")
 
 
 class Guided(FlightMode):

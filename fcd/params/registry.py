@@ -117,6 +117,8 @@ def declared() -> dict[str, Parameter]:
 def _import_declaring_modules() -> None:
     # The modules that declare parameters: importing them fills the table.
     import fcd.daemon.arming  # noqa: F401
+    import fcd.daemon.core  # noqa: F401
+    import fcd.daemon.land_detector  # noqa: F401
     import fcd.daemon.failsafe  # noqa: F401
     import fcd.daemon.design_params  # noqa: F401
     import fcd.modes  # noqa: F401

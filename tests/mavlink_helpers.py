@@ -1,0 +1,132 @@
+"""A ``fcd run --sitl --lockstep`` process on free loopback ports, and a pymavlink ground station for it."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+__all__ = ["free_udp_port", "free_tcp_port", "VehicleProcess", "mavutil"]
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class VehicleProcess:
+    """The daemon as a subprocess sending to a pymavlink client on a free UDP port.
+
+    Use as a context manager: the process is stopped (and killed if it lingers) on exit.
+
+    Parameters
+    ----------
+    state_dir : Path
+        Holds the config, the parameter store and the logs (reused by a restart).
+    extra_links : list of str
+        More links for the config (e.g. a tcpin for another client).
+    extra_config : str
+        TOML appended to the config.
+    """
+
+    def __init__(self, state_dir, extra_links=(), extra_config: str = "", pacing=("--lockstep",),
+                 source_system: int = 255) -> None:
+        self.state_dir = state_dir
+        self.port = free_udp_port()
+        links = [f"udpout:127.0.0.1:{self.port}", *extra_links]
+        self.config = state_dir / "fcd.toml"
+        self.config.write_text(
+            "[links]\nmavlink = [" + ", ".join(f'"{link}"' for link in links) + "]\n"
+            f'[logs]\ndirectory = "{state_dir / "logs"}"\n'
+            f'[params]\npath = "{state_dir / "params.json"}"\n' + extra_config)
+        self.pacing = pacing
+        self.source_system = source_system
+        self.process = None
+        self.client = None
+
+    def __enter__(self) -> "VehicleProcess":
+        self.start()
+        return self
+
+    def start(self) -> None:
+        self.client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=self.source_system)
+        self.stderr = open(self.state_dir / "stderr.log", "a")
+        self.process = subprocess.Popen([sys.executable, "-m", "fcd", "run", "--sitl", *self.pacing, "--config",
+                                         str(self.config)], stderr=self.stderr, stdout=subprocess.DEVNULL)
+        if self.client.wait_heartbeat(timeout=60) is None:
+            raise AssertionError("no heartbeat from the daemon:\n" + self.log_tail())
+
+    def log_tail(self) -> str:
+        return (self.state_dir / "stderr.log").read_text()[-3000:]
+
+    def stop(self) -> None:
+        try:
+            if self.process is not None and self.process.poll() is None:
+                self.process.terminate()
+                try:
+                    self.process.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    self.process.kill()
+                    self.process.wait()
+        finally:
+            if self.client is not None:
+                self.client.close()
+            if self.process is not None:
+                self.stderr.close()
+            self.process = self.client = None
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    @property
+    def mav(self):
+        return self.client.mav
+
+    def recv(self, kind, condition=lambda m: True, timeout: float = 10.0):
+        """The next message of ``kind`` (a name or a list of names) satisfying ``condition``, or None."""
+        deadline = time.monotonic() + timeout
+        while (left := deadline - time.monotonic()) > 0:
+            m = self.client.recv_match(type=kind, blocking=True, timeout=min(left, 0.5))
+            if m is not None and condition(m):
+                return m
+        return None
+
+    def drain(self) -> None:
+        while self.client.recv_match(blocking=False) is not None:
+            pass
+
+    def command(self, command: int, *params, timeout: float = 5.0) -> int:
+        """COMMAND_LONG; returns the COMMAND_ACK's result."""
+        params = list(params) + [0.0] * (7 - len(params))
+        self.mav.command_long_send(1, 1, command, 0, *params)
+        ack = self.recv("COMMAND_ACK", lambda m: m.command == command, timeout)
+        assert ack is not None, f"no COMMAND_ACK for {command}"
+        return ack.result
+
+    def arm_when_ready(self, timeout: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.command(400, 1) == 0:
+                return
+            time.sleep(0.2)
+        raise AssertionError("never ready to arm")
+
+    def statustexts(self, timeout: float = 2.0) -> list[str]:
+        texts, deadline = [], time.monotonic() + timeout
+        while (left := deadline - time.monotonic()) > 0:
+            m = self.client.recv_match(type="STATUSTEXT", blocking=True, timeout=left)
+            if m is not None:
+                texts.append(m.text)
+        return texts
