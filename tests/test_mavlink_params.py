@@ -127,14 +127,13 @@ def _set(vehicle, name, value, kind=mavutil.mavlink.MAV_PARAM_TYPE_REAL32, texts
 def test_a_ground_station_lists_reads_and_sets_parameters(tmp_path):
     with VehicleProcess(tmp_path) as vehicle:
         listed = _download(vehicle)
-        wire = ParamTable(declared(), system_id=1)
         names = _names_in_a_fresh_process()
         assert sorted(listed) == list(range(len(names)))
         assert [listed[i].param_id for i in range(len(names))] == names
         assert _download(vehicle).keys() == listed.keys()  # the same set, the same indices, again
 
-        by_index = _read(vehicle, index=wire.index_of("WPNAV_SPEED"))
-        assert by_index.param_id == "WPNAV_SPEED" and by_index.param_index == wire.index_of("WPNAV_SPEED")
+        by_index = _read(vehicle, index=names.index("WPNAV_SPEED"))
+        assert by_index.param_id == "WPNAV_SPEED" and by_index.param_index == names.index("WPNAV_SPEED")
         by_name = _read(vehicle, "FRAME_CLASS")
         assert by_name.param_value == 1.0 and by_name.param_type == mavutil.mavlink.MAV_PARAM_TYPE_INT8
 
