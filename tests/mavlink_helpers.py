@@ -34,7 +34,7 @@ class VehicleProcess:
     Parameters
     ----------
     state_dir : Path
-        Holds the config, the parameter store and the logs (reused by a restart).
+        Holds the config, the parameter and mission stores and the logs (reused by a restart).
     extra_links : list of str
         More links for the config (e.g. a tcpin for another client).
     extra_config : str
@@ -50,7 +50,8 @@ class VehicleProcess:
         self.config.write_text(
             "[links]\nmavlink = [" + ", ".join(f'"{link}"' for link in links) + "]\n"
             f'[logs]\ndirectory = "{state_dir / "logs"}"\n'
-            f'[params]\npath = "{state_dir / "params.json"}"\n' + extra_config)
+            f'[params]\npath = "{state_dir / "params.json"}"\n'
+            f'[mission]\npath = "{state_dir / "mission.json"}"\n' + extra_config)
         self.pacing = pacing
         self.source_system = source_system
         self.process = None

@@ -85,6 +85,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.geodesy.projection import HomeLocation
     from fcd.mavlink.endpoint import VehicleEndpoint
     from fcd.mavlink.tlog import FlightLog
+    from fcd.mission.store import load_mission
     from fcd.params.registry import ParameterSet
     from fcd.params.store import load_parameters
     from sitl.vehicle import make_sitl_vehicle
@@ -97,6 +98,12 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     params.set("FRAME", 1 if config["vehicle"]["frame"] == "+" else 0)
     home = HomeLocation(**config["home"])
     core = FlightCore(params, home)
+    mission_store = Path(config["mission"]["path"])
+    mission, problems = load_mission(mission_store)
+    for problem in problems:
+        log.warning("%s", problem)
+    if mission and not (outcome := core.set_mission(mission)).ok:
+        log.warning("stored mission not loaded: %s", outcome.reason)
     hardware = make_sitl_vehicle(core.vehicle, core.period_s, noise=config["sitl"]["noise"],
                                  seed=config["sitl"]["seed"], home=home)
     flight_log = FlightLog(config["logs"]["directory"], config["logs"]["max_files"], config["logs"]["max_bytes"],
@@ -117,7 +124,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
 
     daemon = Daemon(core, hardware, Pacing(args.speedup, args.lockstep), on_output)
     daemon.parameters = ParameterService(daemon, store)
-    endpoint = VehicleEndpoint(daemon, config["links"]["mavlink"], config["links"]["sysid"])
+    endpoint = VehicleEndpoint(daemon, config["links"]["mavlink"], config["links"]["sysid"], mission_store)
     log.info("fcd running: SITL, %s, links %s", "lockstep" if args.lockstep else f"{args.speedup:g}x real time",
              ", ".join(config["links"]["mavlink"]) or "none")
     try:

@@ -14,6 +14,7 @@ Sections and keys (defaults in :data:`DEFAULTS`):
 ``[sitl]`` ``noise`` (a profile of :mod:`sitl.noise`), ``seed``.
 ``[logs]`` ``directory``, ``level``, ``max_files`` (flight logs kept), ``max_bytes`` (per log).
 ``[params]`` ``path``: the parameter store.
+``[mission]`` ``path``: the mission store (the last accepted upload, kept across restarts).
 ``[home]`` ``lat_deg``, ``lon_deg``, ``alt_amsl_m``: origin of the local frame (and SITL's start).
 ``[vehicle]`` ``frame``: ``X`` or ``+`` (sets ``FRAME`` at start).
 """
@@ -52,6 +53,7 @@ DEFAULTS: dict[str, dict] = {
     "logs": {"directory": os.path.join(_state_dir(), "logs"), "level": "info", "max_files": 20,
              "max_bytes": 64_000_000},
     "params": {"path": os.path.join(_state_dir(), "params.json")},
+    "mission": {"path": os.path.join(_state_dir(), "mission.json")},
     "home": {"lat_deg": THESIS_HOME.lat_deg, "lon_deg": THESIS_HOME.lon_deg, "alt_amsl_m": THESIS_HOME.alt_amsl_m},
     "vehicle": {"frame": "X"},
 }

@@ -77,6 +77,11 @@ class CoreOutput:
     saturated: bool
     landed: bool
     health: Health
+    #: The mission item Auto flies or will fly next (MISSION_CURRENT).
+    mission_seq: int = 0
+    #: How many items Auto has reached since the daemon started, and the last few of them (MISSION_ITEM_REACHED).
+    mission_reached_total: int = 0
+    mission_reached_last: tuple[int, ...] = ()
 
 
 ControllerBank = dict[tuple[str, str], LinearController]
@@ -342,6 +347,15 @@ class FlightCore:
             return Outcome.accepted()
         return self.set_mode("auto", "mission start")
 
+    def set_current_item(self, seq: int) -> Outcome:
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: fly item ``seq`` next (at once when in Auto)."""
+        if not 1 <= seq < len(self.mission):
+            return Outcome.denied(f"no mission item {seq}")
+        self.modes.modes["auto"].load(self.mission, seq)
+        if self.modes.name == "auto":
+            self.modes.modes["auto"].enter(self._inputs())
+        return Outcome.accepted()
+
     def home_geodetic(self) -> tuple[float, float, float]:
         """Home as (lat_deg, lon_deg, alt_amsl_m)."""
         e, n, u = self.home_enu_m
@@ -465,11 +479,20 @@ class FlightCore:
             self._du_applied[0] = -self.u_bar[0]
             commands = self._motor_test_commands(t_s)
         self._track_landed(t_s, landed)
+        auto = self.modes.modes["auto"]
+        reached = auto.executor.reached if auto.executor is not None else []
+        if auto.executor is not self._reached_executor:
+            self._reached_executor, self._reached_before = auto.executor, self._reached_total
+        self._reached_total = self._reached_before + len(reached)
         self.last = CoreOutput(t_s, self.armed, self.modes.name, commands, self._estimate, reference, u,
-                               self._saturated, landed, self.health())
+                               self._saturated, landed, self.health(), auto.current_item, self._reached_total,
+                               tuple(reached[-8:]))
         return self.last
 
     _landed_at_s: float | None = None
+    _reached_executor = None
+    _reached_before = 0
+    _reached_total = 0
 
     def _track_landed(self, t_s: float, landed: bool) -> None:
         if not (landed and self.armed):

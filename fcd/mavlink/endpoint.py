@@ -8,7 +8,8 @@ and ATTITUDE, GLOBAL_POSITION_INT and SYS_STATUS; it answers COMMAND_LONG and
 COMMAND_INT with COMMAND_ACK (ARM_DISARM with the force form, DO_SET_MODE,
 NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH; anything else UNSUPPORTED), SET_MODE,
 and takes MANUAL_CONTROL as pilot input.  The parameter protocol (and FTP's NAK)
-is :mod:`fcd.mavlink.params_server`.  Messages for another system id are not
+is :mod:`fcd.mavlink.params_server`, the mission protocol
+:mod:`fcd.mavlink.mission_server`.  Messages for another system id are not
 acted on.  A ground station counts as heard when its HEARTBEAT arrives (the GCS
 failsafe's clock).
 """
@@ -25,6 +26,7 @@ from fcd.daemon.core import CoreOutput
 from fcd.frames import mavlink_attitude
 from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, NED_FROM_ENU, encoder, mavlink
 from fcd.mavlink.links import Link, open_link
+from fcd.mavlink.mission_server import MissionServer
 from fcd.mavlink.params_server import ParamServer
 from fcd.modes.base import PilotInput
 
@@ -50,9 +52,11 @@ class VehicleEndpoint:
     links : list of str
         Link strings (:mod:`fcd.daemon.config`).
     system_id : int
+    mission_path : Path, optional
+        The mission store an accepted upload is written to.
     """
 
-    def __init__(self, daemon, links: list[str], system_id: int = 1) -> None:
+    def __init__(self, daemon, links: list[str], system_id: int = 1, mission_path=None) -> None:
         self.daemon = daemon
         self.link_specs = links
         self.system_id = system_id
@@ -63,6 +67,7 @@ class VehicleEndpoint:
         self._last_state: tuple | None = None
         self.commands_received = 0
         self.params = ParamServer(self)
+        self.mission = MissionServer(self, mission_path)
         self._statustext_id = 0
 
     # -- receiving --------------------------------------------------------------------------
@@ -81,6 +86,8 @@ class VehicleEndpoint:
             return
         if kind in ParamServer.MESSAGES:
             self.params.on_message(link, message)
+        elif kind in MissionServer.MESSAGES:
+            self.mission.on_message(link, message)
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             self.commands_received += 1
             asyncio.ensure_future(self._command(link, message))
@@ -213,10 +220,13 @@ class VehicleEndpoint:
                     self._last_state = state
                     self._last_sent["HEARTBEAT"] = now
                     self._heartbeat(out)
+                self.mission.tick(now)
                 if out is not None:
                     self._telemetry(out, now)
+                    self.mission.telemetry(out, now)
         finally:
             self.params.close()
+            self.mission.close()
             for link in self.links:
                 link.close()
 

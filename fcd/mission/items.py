@@ -35,11 +35,16 @@ NAV_COMMANDS = {MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_LOITER_UNLIM, Mi
 
 
 class MissionError(ValueError):
-    """An invalid item: ``seq`` and the reason."""
+    """An invalid item: ``seq``, the reason, and the offending field when there is one.
 
-    def __init__(self, seq: int, reason: str) -> None:
+    ``field`` is one of ``command``, ``p1`` .. ``p4``, ``lat_deg``, ``lon_deg``,
+    ``alt_rel_m`` or '' (the item as a whole), so that a protocol can name it
+    (MAVLink's MISSION_ACK has a result per parameter).
+    """
+
+    def __init__(self, seq: int, reason: str, field: str = "") -> None:
         super().__init__(f"mission item {seq}: {reason}")
-        self.seq, self.reason = seq, reason
+        self.seq, self.reason, self.field = seq, reason, field
 
 
 @dataclass(frozen=True)
@@ -90,36 +95,38 @@ def validate_mission(items: list[MissionItem], max_distance_m: float = 10_000.0,
         try:
             command = MissionCommand(item.command)
         except ValueError:
-            raise MissionError(seq, f"command {item.command} is not supported") from None
-        values = (item.lat_deg, item.lon_deg, item.alt_rel_m, item.p1, item.p2, item.p3, item.p4)
-        if not all(math.isfinite(v) for v in values):
-            raise MissionError(seq, "a value is NaN or infinite")
+            raise MissionError(seq, f"command {item.command} is not supported", "command") from None
+        for name in ("p1", "p2", "p3", "p4", "lat_deg", "lon_deg", "alt_rel_m"):
+            if not math.isfinite(getattr(item, name)):
+                raise MissionError(seq, f"{name} is NaN or infinite", name)
         if seq == 0:
             continue
         if command in NAV_COMMANDS or command == MissionCommand.NAV_TAKEOFF:
             if not 0.0 <= item.alt_rel_m <= MAX_ALT_REL_M:
-                raise MissionError(seq, f"altitude {item.alt_rel_m:g} m outside 0..{MAX_ALT_REL_M:g} m above home")
+                raise MissionError(seq, f"altitude {item.alt_rel_m:g} m outside 0..{MAX_ALT_REL_M:g} m above home",
+                                   "alt_rel_m")
         if command in NAV_COMMANDS and not (command == MissionCommand.NAV_LAND and item.lat_deg == item.lon_deg == 0):
-            if not (-90.0 <= item.lat_deg <= 90.0 and -180.0 <= item.lon_deg <= 180.0) or \
-                    (item.lat_deg == 0.0 and item.lon_deg == 0.0):
-                raise MissionError(seq, f"position {item.lat_deg:g}, {item.lon_deg:g} is not a valid WGS84 position")
+            if not -90.0 <= item.lat_deg <= 90.0 or (item.lat_deg == 0.0 and item.lon_deg == 0.0):
+                raise MissionError(seq, f"latitude {item.lat_deg:g} is not a valid WGS84 position", "lat_deg")
+            if not -180.0 <= item.lon_deg <= 180.0:
+                raise MissionError(seq, f"longitude {item.lon_deg:g} is not a valid WGS84 position", "lon_deg")
             if home is not None and _distance_m(home, (item.lat_deg, item.lon_deg)) > max_distance_m:
                 raise MissionError(seq, f"more than {max_distance_m:g} m from home")
         if command == MissionCommand.NAV_TAKEOFF and item.alt_rel_m < 1.0:
-            raise MissionError(seq, "take-off altitude below 1 m")
+            raise MissionError(seq, "take-off altitude below 1 m", "alt_rel_m")
         if command in (MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_LOITER_TIME) and item.p1 < 0:
-            raise MissionError(seq, "negative hold time")
+            raise MissionError(seq, "negative hold time", "p1")
         if command == MissionCommand.NAV_WAYPOINT and item.p2 < 0:
-            raise MissionError(seq, "negative acceptance radius")
+            raise MissionError(seq, "negative acceptance radius", "p2")
         if command == MissionCommand.DO_JUMP:
             if not (float(item.p1).is_integer() and 1 <= item.p1 < len(items) and item.p1 != seq):
-                raise MissionError(seq, f"jump target {item.p1:g} is not another item of the mission")
+                raise MissionError(seq, f"jump target {item.p1:g} is not another item of the mission", "p1")
             if not (float(item.p2).is_integer() and item.p2 >= -1):
-                raise MissionError(seq, "repeat count must be a whole number >= -1")
+                raise MissionError(seq, "repeat count must be a whole number >= -1", "p2")
         if command == MissionCommand.DO_CHANGE_SPEED and not 0.0 < item.p2 <= 20.0:
-            raise MissionError(seq, f"speed {item.p2:g} m/s outside 0..20 m/s")
+            raise MissionError(seq, f"speed {item.p2:g} m/s outside 0..20 m/s", "p2")
         if command == MissionCommand.CONDITION_YAW and not -360.0 <= item.p1 <= 360.0:
-            raise MissionError(seq, f"heading {item.p1:g} deg outside -360..360")
+            raise MissionError(seq, f"heading {item.p1:g} deg outside -360..360", "p1")
 
 
 def _distance_m(a, b) -> float:

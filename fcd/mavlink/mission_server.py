@@ -1,0 +1,274 @@
+"""The mission protocol's shell on the I/O loop: uploads, downloads, clear, set current, progress.
+
+The protocol's state is :mod:`fcd.mavlink.mission_protocol`; this class moves
+messages in and out of it, asks the flight core (through :meth:`Daemon.call`)
+to take a checked mission, and then writes it to the mission store
+(:mod:`fcd.mission.store`) off the loop.  It keeps the I/O side's copy of the
+stored mission, so a download never reaches into the flight core.  One upload
+runs at a time: a second ground station's MISSION_COUNT is DENIED while one is
+under way (the same station's restarts it).  Fence and rally lists
+(mission_type 1, 2) are not kept: their uploads get UNSUPPORTED, their
+downloads a count of 0.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from pathlib import Path
+
+from fcd.mavlink.dialect import mavlink
+from fcd.mavlink.mission_protocol import (Failed, Finished, MissionRefusal, MissionResult, RequestItem,
+                                          UploadSession, WireItem, check_mission, home_to_wire, item_to_wire)
+from fcd.mission.items import MissionItem
+from fcd.mission.store import save_mission
+
+__all__ = ["MissionServer", "MISSION_CURRENT_RATE_HZ"]
+
+log = logging.getLogger(__name__)
+
+#: MISSION_CURRENT's rate when nothing changes [Hz] (and at once on every change).
+MISSION_CURRENT_RATE_HZ = 1.0
+_MISSION_TYPE = 0
+
+
+class MissionServer:
+    """Serve the mission of ``endpoint``'s daemon.
+
+    Parameters
+    ----------
+    endpoint : VehicleEndpoint
+    store_path : Path or None
+        Where an accepted mission is written (None: not stored).
+    """
+
+    MESSAGES = frozenset({"MISSION_COUNT", "MISSION_WRITE_PARTIAL_LIST", "MISSION_ITEM_INT", "MISSION_ITEM",
+                          "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK",
+                          "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT"})
+
+    def __init__(self, endpoint, store_path: Path | None = None) -> None:
+        self.endpoint = endpoint
+        self.daemon = endpoint.daemon
+        self.store_path = store_path
+        self.items: list[MissionItem] = list(self.daemon.core.mission)  # before the control thread runs
+        self.session: UploadSession | None = None
+        self._peer: tuple | None = None
+        self._link = None
+        self._last_ack: dict[tuple, int] = {}
+        self._home: tuple[float, float, float] | None = None
+        self._tasks: set[asyncio.Future] = set()
+        self._current = (-1, "", 0)
+        self._current_sent_s = -math.inf
+        self._reached_total = 0
+        self.uploads_accepted = 0
+        self.uploads_refused = 0
+
+    # -- receiving ------------------------------------------------------------------------
+
+    def on_message(self, link, m) -> None:
+        kind = m.get_type()
+        peer = (m.get_srcSystem(), m.get_srcComponent())
+        mission_type = getattr(m, "mission_type", 0)
+        if mission_type != _MISSION_TYPE:
+            self._other_list(link, peer, kind, mission_type)
+            return
+        now = time.monotonic()
+        if kind == "MISSION_COUNT":
+            self._begin(link, peer, now, int(m.count))
+        elif kind == "MISSION_WRITE_PARTIAL_LIST":
+            self._begin(link, peer, now, None, int(m.start_index), int(m.end_index))
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            self._item(link, peer, now, m, legacy=kind == "MISSION_ITEM")
+        elif kind == "MISSION_REQUEST_LIST":
+            self._spawn(self._count(link, peer))
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            self._spawn(self._send_item(link, peer, int(m.seq)))
+        elif kind == "MISSION_ACK":
+            if self.session is not None and peer == self._peer:
+                self._act(self.session.cancel())
+        elif kind == "MISSION_CLEAR_ALL":
+            self._spawn(self._keep(link, peer, []))
+        elif kind == "MISSION_SET_CURRENT":
+            self._spawn(self._set_current(int(m.seq)))
+
+    def _spawn(self, coroutine) -> None:
+        future = asyncio.ensure_future(coroutine)
+        self._tasks.add(future)
+        future.add_done_callback(self._done)
+
+    def _done(self, future: asyncio.Future) -> None:
+        self._tasks.discard(future)
+        if not future.cancelled() and future.exception() is not None:  # a bug: say so, keep serving
+            log.error("mission protocol task failed", exc_info=future.exception())
+
+    def _ack(self, link, peer, result: int, mission_type: int = _MISSION_TYPE) -> None:
+        self._last_ack[peer] = int(result)
+        self.endpoint.send(mavlink.MAVLink_mission_ack_message(peer[0], peer[1], int(result), mission_type), link)
+
+    def _other_list(self, link, peer, kind, mission_type) -> None:
+        if kind in ("MISSION_COUNT", "MISSION_WRITE_PARTIAL_LIST", "MISSION_CLEAR_ALL", "MISSION_ITEM_INT",
+                    "MISSION_ITEM"):
+            self._ack(link, peer, MissionResult.UNSUPPORTED, mission_type)
+        elif kind == "MISSION_REQUEST_LIST":
+            self.endpoint.send(mavlink.MAVLink_mission_count_message(peer[0], peer[1], 0, mission_type), link)
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            self._ack(link, peer, MissionResult.INVALID_SEQUENCE, mission_type)
+
+    # -- upload -----------------------------------------------------------------------------
+
+    def _begin(self, link, peer, now, count, first=0, end=None) -> None:
+        if self.session is not None and not self.session.done and peer != self._peer:
+            self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, "mission upload refused: another one is running")
+            self._ack(link, peer, MissionResult.DENIED)
+            return
+        refusal = UploadSession.refusal(count if count is not None else 0, first, end, len(self.items))
+        if refusal is not None:
+            self.session = None
+            self._fail(link, peer, refusal)
+            return
+        if count is None:
+            self.session = UploadSession(end - first + 1, now, self.items, first)
+        else:
+            if count == 0:  # MISSION_COUNT 0 clears the mission
+                self.session = None
+                self._spawn(self._keep(link, peer, []))
+                return
+            self.session = UploadSession(count, now)
+        self._peer, self._link = peer, link
+        self._request(self.session.first_request())
+
+    def _item(self, link, peer, now, m, legacy: bool) -> None:
+        if self.session is None or self.session.done or peer != self._peer:
+            if peer in self._last_ack:  # our ack was lost and the station sends its last item again
+                self._ack(link, peer, self._last_ack[peer])
+            return
+        scale = 1.0 if legacy or m.frame in (mavlink.MAV_FRAME_MISSION,) else 1e-7
+        x = m.x * scale if not legacy else m.x
+        y = m.y * scale if not legacy else m.y
+        wire = WireItem(int(m.seq), int(m.frame), int(m.command), m.param1, m.param2, m.param3, m.param4, x, y,
+                        m.z, int(m.current), int(m.autocontinue))
+        self._act(self.session.on_item(wire, now, legacy))
+
+    def _request(self, request: RequestItem) -> None:
+        peer = self._peer
+        cls = mavlink.MAVLink_mission_request_message if request.legacy else mavlink.MAVLink_mission_request_int_message
+        self.endpoint.send(cls(peer[0], peer[1], request.seq, _MISSION_TYPE), self._link)
+
+    def _act(self, action) -> None:
+        if action is None:
+            return
+        if isinstance(action, RequestItem):
+            self._request(action)
+        elif isinstance(action, Failed):
+            self._fail(self._link, self._peer, action)
+        elif isinstance(action, Finished):
+            self._spawn(self._keep(self._link, self._peer, action.items, action.warnings))
+
+    def _fail(self, link, peer, failed: Failed) -> None:
+        self.uploads_refused += 1
+        log.warning("mission upload refused: %s", failed.reason)
+        self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission: {failed.reason}")
+        if failed.result != MissionResult.OPERATION_CANCELLED or "ground station" not in failed.reason:
+            self._ack(link, peer, failed.result)
+
+    async def _keep(self, link, peer, items: list[MissionItem], warnings=()) -> None:
+        try:
+            check_mission(items)
+        except MissionRefusal as refusal:
+            self._fail(link, peer, Failed(refusal.result, refusal.reason))
+            return
+        core = self.daemon.core
+        outcome = await asyncio.wrap_future(self.daemon.call(core.set_mission, items))
+        if not outcome.ok:
+            self._fail(link, peer, Failed(MissionResult.INVALID, outcome.reason))
+            return
+        self.items = list(items)
+        self.uploads_accepted += 1
+        for warning in warnings:
+            self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission: {warning}")
+        if self.store_path is not None:
+            try:
+                await asyncio.get_running_loop().run_in_executor(None, save_mission, self.items, self.store_path)
+            except OSError as error:
+                log.error("mission store %s: %s", self.store_path, error)
+                self.endpoint.statustext(mavlink.MAV_SEVERITY_ERROR, "Mission kept but not stored: "
+                                         + (error.strerror or str(error)))
+        self._ack(link, peer, MissionResult.ACCEPTED)
+        self._current = (-1, "", 0)  # announce the (new) current item
+
+    # -- download --------------------------------------------------------------------------
+
+    async def _fetch_home(self) -> tuple[float, float, float]:
+        self._home = await asyncio.wrap_future(self.daemon.call(self.daemon.core.home_geodetic))
+        return self._home
+
+    async def _count(self, link, peer) -> None:
+        await self._fetch_home()
+        self.endpoint.send(mavlink.MAVLink_mission_count_message(peer[0], peer[1], max(len(self.items), 1),
+                                                                 _MISSION_TYPE), link)
+
+    async def _send_item(self, link, peer, seq: int) -> None:
+        count = max(len(self.items), 1)
+        if not 0 <= seq < count:
+            self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission: no item {seq} (0..{count - 1})")
+            self._ack(link, peer, MissionResult.INVALID_SEQUENCE)
+            return
+        current = self._current[0]
+        if seq == 0:
+            home = self._home or await self._fetch_home()
+            wire = home_to_wire(*home, current=current == 0)
+        else:
+            wire = item_to_wire(seq, self.items[seq], current=seq == current)
+        global_frame = wire.frame != mavlink.MAV_FRAME_MISSION
+        x = int(round(wire.x_deg * 1e7)) if global_frame else int(wire.x_deg)
+        y = int(round(wire.y_deg * 1e7)) if global_frame else int(wire.y_deg)
+        self.endpoint.send(mavlink.MAVLink_mission_item_int_message(
+            peer[0], peer[1], seq, wire.frame, wire.command, wire.current, wire.autocontinue, wire.p1, wire.p2,
+            wire.p3, wire.p4, x, y, wire.z_m, _MISSION_TYPE), link)
+
+    # -- current item and progress ---------------------------------------------------------
+
+    async def _set_current(self, seq: int) -> None:
+        outcome = await self.set_current(seq)
+        if not outcome.ok:
+            self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission: {outcome.reason}")
+
+    async def set_current(self, seq: int):
+        """DO_SET_MISSION_CURRENT's action; returns the core's outcome."""
+        outcome = await asyncio.wrap_future(self.daemon.call(self.daemon.core.set_current_item, seq))
+        self._current = (-1, "", 0)  # the next MISSION_CURRENT goes at once, with the item now current
+        return outcome
+
+    def telemetry(self, out, now: float) -> None:
+        """MISSION_CURRENT at :data:`MISSION_CURRENT_RATE_HZ` and on change; MISSION_ITEM_REACHED as items are."""
+        state = (out.mission_seq, out.mode, len(self.items))
+        if state != self._current or now - self._current_sent_s >= 1.0 / MISSION_CURRENT_RATE_HZ:
+            self._current, self._current_sent_s = state, now
+            self.send_current(out)
+        new = out.mission_reached_total - self._reached_total
+        if new > 0:
+            for seq in out.mission_reached_last[-min(new, len(out.mission_reached_last)):]:
+                self.endpoint.send(mavlink.MAVLink_mission_item_reached_message(seq))
+            self._reached_total = out.mission_reached_total
+
+    def send_current(self, out) -> None:
+        """One MISSION_CURRENT for the period output ``out``."""
+        if len(self.items) < 2:
+            state = mavlink.MISSION_STATE_NO_MISSION
+        elif out.mode == "auto":
+            state = mavlink.MISSION_STATE_ACTIVE
+        else:
+            state = mavlink.MISSION_STATE_NOT_STARTED
+        self.endpoint.send(mavlink.MAVLink_mission_current_message(out.mission_seq, len(self.items), state,
+                                                                   1 if out.mode == "auto" else 0))
+
+    def tick(self, now: float) -> None:
+        """Retries and time-outs of a running upload."""
+        if self.session is not None and not self.session.done:
+            self._act(self.session.on_tick(now))
+
+    def close(self) -> None:
+        for task in list(self._tasks):
+            task.cancel()

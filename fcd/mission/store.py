@@ -1,0 +1,73 @@
+"""The mission on disk, replaced atomically, so that it survives a restart.
+
+The same discipline as the parameter store (:mod:`fcd.params.store`): a write
+goes through :func:`fcd.params.store.atomic_write_text`, so a crash leaves the
+old mission or the new one, never a torn file.  A store that cannot be read,
+or holds a mission that no longer validates, is moved aside to
+``<store>.corrupt-<UTC time>`` and reported; the daemon then starts with no
+mission.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, fields
+from pathlib import Path
+
+from fcd.mission.items import MissionError, MissionItem, validate_mission
+from fcd.params.store import atomic_write_text
+
+__all__ = ["MISSION_FORMAT", "save_mission", "load_mission"]
+
+MISSION_FORMAT = "fcd-mission/1"
+_FIELDS = tuple(f.name for f in fields(MissionItem))
+
+
+def save_mission(items: list[MissionItem], path: Path | str) -> None:
+    """Write ``items`` (item 0 is home) atomically."""
+    document = {"format": MISSION_FORMAT,
+                "items": [{**asdict(item), "command": int(item.command)} for item in items]}
+    atomic_write_text(path, json.dumps(document, indent=1) + "\n")
+
+
+def load_mission(path: Path | str) -> tuple[list[MissionItem], list[str]]:
+    """The stored mission and the problems found (a missing store is an empty mission, no problem).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> store = pathlib.Path(tempfile.mkdtemp()) / "mission.json"
+    >>> save_mission([MissionItem(16), MissionItem(22, alt_rel_m=5.0)], store)
+    >>> items, problems = load_mission(store)
+    >>> items[1].alt_rel_m, problems
+    (5.0, [])
+    """
+    path = Path(path)
+    for stale in path.parent.glob(f".{path.name}.*.tmp"):  # a write that a crash interrupted
+        stale.unlink(missing_ok=True)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return [], []
+    try:
+        document = json.loads(text)
+        if not isinstance(document, dict) or document.get("format") != MISSION_FORMAT \
+                or not isinstance(document.get("items"), list):
+            raise ValueError(f"not an {MISSION_FORMAT} document")
+        items = []
+        for entry in document["items"]:
+            if not isinstance(entry, dict) or set(entry) != set(_FIELDS):
+                raise ValueError("an item does not have the fields " + ", ".join(_FIELDS))
+            if not all(isinstance(entry[name], (int, float)) and not isinstance(entry[name], bool)
+                       for name in _FIELDS):
+                raise ValueError("an item has a field that is not a number")
+            items.append(MissionItem(**{name: (int(entry[name]) if name == "command" else float(entry[name]))
+                                        for name in _FIELDS}))
+        validate_mission(items)
+    except (ValueError, MissionError) as error:  # json.JSONDecodeError is a ValueError
+        aside = path.with_name(f"{path.name}.corrupt-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}")
+        os.replace(path, aside)
+        return [], [f"mission store {path.name} is unreadable ({error}); moved to {aside.name}, starting empty"]
+    return items, []
