@@ -94,15 +94,22 @@ def _names_in_a_fresh_process():
                           check=True).stdout.split()
 
 
-def _download(vehicle, timeout=20.0):
+def _download(vehicle, silence_s=3.0, rounds=5):
+    """A full download as QGroundControl does it: the list, then re-requests of missing indices after silence."""
     vehicle.mav.param_request_list_send(1, 1)
     seen, count = {}, None
-    while count is None or len(seen) < count:
-        m = vehicle.recv("PARAM_VALUE", timeout=timeout)
-        assert m is not None, f"parameter download stalled at {len(seen)} of {count}"
-        count = m.param_count
-        seen[m.param_index] = m
-    return seen
+    for _ in range(rounds):
+        while count is None or len(seen) < count:
+            m = vehicle.recv("PARAM_VALUE", timeout=silence_s)
+            if m is None:
+                break
+            count = m.param_count
+            seen[m.param_index] = m
+        if count is not None and len(seen) == count:
+            return seen
+        for index in sorted(set(range(count or 0)) - set(seen)):  # UDP may lose a few
+            vehicle.mav.param_request_read_send(1, 1, b"", index)
+    raise AssertionError(f"parameter download stalled at {len(seen)} of {count}")
 
 
 def _read(vehicle, name=None, index=-1):

@@ -52,7 +52,7 @@ from fcd.modes.base import DX, DY, PHI, PSI, THETA, X, Y, Z, ModeInputs, PilotIn
 from fcd.modes.manager import ModeManager
 from fcd.params.registry import ParameterSet, declare
 
-__all__ = ["FlightCore", "CoreOutput", "ControllerBank", "design_bank"]
+__all__ = ["FlightCore", "CoreOutput", "ControllerBank", "VehicleStatus", "design_bank"]
 
 log = logging.getLogger(__name__)
 
@@ -82,6 +82,33 @@ class CoreOutput:
     #: How many items Auto has reached since the daemon started, and the last few of them (MISSION_ITEM_REACHED).
     mission_reached_total: int = 0
     mission_reached_last: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class VehicleStatus:
+    """What the links report that the period output does not carry, taken on the control thread.
+
+    Attributes
+    ----------
+    home_lat_deg, home_lon_deg, home_alt_amsl_m : float
+        The vehicle's home (WGS84, altitude above mean sea level [m]).
+    home_enu_m : tuple of float
+        Home in the estimate's frame [m].
+    ground_alt_amsl_m : float
+        Altitude of the estimate's zero above mean sea level [m].
+    prearm_failures : tuple of str
+        Why arming would be refused now (empty: armable).
+    position_ok : bool
+        The horizontal position is trustworthy.
+    """
+
+    home_lat_deg: float
+    home_lon_deg: float
+    home_alt_amsl_m: float
+    home_enu_m: tuple[float, float, float]
+    ground_alt_amsl_m: float
+    prearm_failures: tuple[str, ...]
+    position_ok: bool
 
 
 ControllerBank = dict[tuple[str, str], LinearController]
@@ -346,6 +373,38 @@ class FlightCore:
             self.modes.modes["auto"].enter(self._inputs())
             return Outcome.accepted()
         return self.set_mode("auto", "mission start")
+
+    def change_speed(self, speed_mps: float) -> Outcome:
+        """DO_CHANGE_SPEED: the horizontal speed of Guided and Auto [m/s] until the next mode change."""
+        if not (math.isfinite(speed_mps) and 0.0 < speed_mps <= 20.0):
+            return Outcome.denied(f"speed {speed_mps:g} m/s outside 0..20 m/s")
+        if self.modes.name == "guided":
+            self.modes.current.speed_mps = speed_mps
+        elif self.modes.name == "auto" and self.modes.current.executor is not None:
+            self.modes.current.executor.speed_mps = speed_mps
+        else:
+            return Outcome.denied("speed changes need Guided or Auto")
+        return Outcome.accepted()
+
+    def set_heading(self, heading_deg: float, relative: bool = False, clockwise: bool = True) -> Outcome:
+        """CONDITION_YAW in Guided: face ``heading_deg`` (clockwise from North), or turn by it when ``relative``."""
+        if not (math.isfinite(heading_deg) and -360.0 <= heading_deg <= 360.0):
+            return Outcome.denied(f"heading {heading_deg:g} deg outside -360..360")
+        if self.modes.name != "guided":
+            return Outcome.denied("heading changes need Guided")
+        guided = self.modes.current
+        if relative:
+            guided.psi_rad = guided.psi_rad - math.radians(heading_deg) * (1.0 if clockwise else -1.0)
+        else:
+            guided.psi_rad = math.pi / 2.0 - math.radians(heading_deg)  # psi is counter-clockwise from East
+        return Outcome.accepted()
+
+    def status(self) -> VehicleStatus:
+        """The links' :class:`VehicleStatus`, now."""
+        lat, lon, alt = self.home_geodetic()
+        ground = self.kalman.ground_altitude_amsl_m or self.kalman.config.home.alt_amsl_m
+        return VehicleStatus(lat, lon, alt, tuple(float(v) for v in self.home_enu_m), float(ground),
+                             tuple(self.prearm_failures()), self.position_ok)
 
     def set_current_item(self, seq: int) -> Outcome:
         """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: fly item ``seq`` next (at once when in Auto)."""

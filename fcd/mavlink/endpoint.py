@@ -1,16 +1,21 @@
-"""The vehicle's MAVLink endpoint: identity, the first telemetry streams and the basic commands.
+"""The vehicle's MAVLink endpoint: identity, routing to the protocol servers, and the telemetry streams.
 
 It runs on the daemon's I/O loop and reaches the flight core only through
 :meth:`fcd.daemon.runtime.Daemon.call`, so nothing it receives can delay a
-control period.  As an ArduCopter-compatible quadrotor it sends HEARTBEAT at 1 Hz
-and at once after every mode or arming change, STATUSTEXT for the core's events,
-and ATTITUDE, GLOBAL_POSITION_INT and SYS_STATUS; it answers COMMAND_LONG and
-COMMAND_INT with COMMAND_ACK (ARM_DISARM with the force form, DO_SET_MODE,
-NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH; anything else UNSUPPORTED), SET_MODE,
-and takes MANUAL_CONTROL as pilot input.  The parameter protocol (and FTP's NAK)
-is :mod:`fcd.mavlink.params_server`, the mission protocol
-:mod:`fcd.mavlink.mission_server`.  Messages for another system id are not
-acted on.  A ground station counts as heard when its HEARTBEAT arrives (the GCS
+control period.  As an ArduCopter-compatible quadrotor it sends HEARTBEAT at
+1 Hz and at once after every mode or arming change, STATUSTEXT for the core's
+events, and the streams of :mod:`fcd.mavlink.streams` built by
+:mod:`fcd.mavlink.telemetry` at their rates.  Received messages go to:
+
+* :mod:`fcd.mavlink.command_server`: COMMAND_LONG / COMMAND_INT (each with its
+  COMMAND_ACK), SET_MODE, position targets, MANUAL_CONTROL and
+  RC_CHANNELS_OVERRIDE, REQUEST_DATA_STREAM, TIMESYNC;
+* :mod:`fcd.mavlink.params_server`: the parameter protocol (and FTP's NAK);
+* :mod:`fcd.mavlink.mission_server`: the mission protocol.
+
+A message for another system id (or another component, when it names one) is
+not acted on, and counted; the links count the frames they could not parse.
+A ground station counts as heard when its HEARTBEAT arrives (the GCS
 failsafe's clock).
 """
 
@@ -18,29 +23,28 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import math
 import time
 
-from fcd.daemon.commands import CommandResult, Outcome
-from fcd.daemon.core import CoreOutput
-from fcd.frames import mavlink_attitude
-from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, NED_FROM_ENU, encoder, mavlink
+from fcd.daemon.core import CoreOutput, VehicleStatus
+from fcd.mavlink.command_server import FORCE_MAGIC, CommandServer
+from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, encoder, mavlink
 from fcd.mavlink.links import Link, open_link
 from fcd.mavlink.mission_server import MissionServer
 from fcd.mavlink.params_server import ParamServer
-from fcd.modes.base import PilotInput
+from fcd.mavlink.streams import StreamSchedule
+from fcd.mavlink.telemetry import BUILDERS, host_battery
 
-__all__ = ["VehicleEndpoint", "FORCE_MAGIC"]
+__all__ = ["VehicleEndpoint", "FORCE_MAGIC", "STATUS_PERIOD_S", "LOOP_PERIOD_S"]
 
 log = logging.getLogger(__name__)
 
-#: param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces the action (ArduPilot's and PX4's magic).
-FORCE_MAGIC = 21196
-_MODE_OF_NUMBER = {number: name for name, number in COPTER_MODE_NUMBERS.items()}
 #: A STATUSTEXT is cut after this many 50-byte chunks.
 STATUSTEXT_MAX_CHUNKS = 4
-#: Stream rates [Hz].
-STREAM_RATES_HZ = {"ATTITUDE": 10.0, "GLOBAL_POSITION_INT": 5.0, "SYS_STATUS": 1.0, "HEARTBEAT": 1.0}
+#: How often the vehicle status (home, pre-arm checks) is fetched from the control thread [s].
+STATUS_PERIOD_S = 0.5
+#: The endpoint's loop period [s].
+LOOP_PERIOD_S = 0.02
+_ANY_COMPONENT = (0, 1)
 
 
 class VehicleEndpoint:
@@ -54,6 +58,11 @@ class VehicleEndpoint:
     system_id : int
     mission_path : Path, optional
         The mission store an accepted upload is written to.
+
+    Attributes
+    ----------
+    foreign_messages : int
+        Messages addressed to another system or component, not acted on.
     """
 
     def __init__(self, daemon, links: list[str], system_id: int = 1, mission_path=None) -> None:
@@ -62,19 +71,33 @@ class VehicleEndpoint:
         self.system_id = system_id
         self.mav = encoder(system_id, 1)
         self.links: list[Link] = []
+        self.schedule = StreamSchedule()
+        self.status: VehicleStatus | None = None
         self._gcs_heard = False
-        self._last_sent: dict[str, float] = {}
         self._last_state: tuple | None = None
-        self.commands_received = 0
+        self._statustext_id = 0
+        self._status_due_s = 0.0
+        self._status_pending = False
+        self.foreign_messages = 0
+        self.commands = CommandServer(self)
         self.params = ParamServer(self)
         self.mission = MissionServer(self, mission_path)
-        self._statustext_id = 0
+
+    @property
+    def commands_received(self) -> int:
+        return self.commands.commands_received
+
+    @property
+    def bad_frames(self) -> int:
+        """Frames the links dropped (bad CRC, truncated, unknown id, garbage)."""
+        return sum(link.bad_frames for link in self.links)
 
     # -- receiving --------------------------------------------------------------------------
 
     def _for_us(self, message) -> bool:
-        target = getattr(message, "target_system", 0)
-        return target in (0, self.system_id)
+        target = getattr(message, "target_system", getattr(message, "target", 0))  # MANUAL_CONTROL: target
+        component = getattr(message, "target_component", 0)
+        return target in (0, self.system_id) and component in _ANY_COMPONENT
 
     def on_message(self, link: Link, message) -> None:
         kind = message.get_type()
@@ -83,66 +106,14 @@ class VehicleEndpoint:
                 self._gcs_heard = True
             return
         if not self._for_us(message):
+            self.foreign_messages += 1
             return
-        if kind in ParamServer.MESSAGES:
+        if kind in CommandServer.MESSAGES:
+            self.commands.on_message(link, message)
+        elif kind in ParamServer.MESSAGES:
             self.params.on_message(link, message)
         elif kind in MissionServer.MESSAGES:
             self.mission.on_message(link, message)
-        elif kind in ("COMMAND_LONG", "COMMAND_INT"):
-            self.commands_received += 1
-            asyncio.ensure_future(self._command(link, message))
-        elif kind == "SET_MODE":
-            name = _MODE_OF_NUMBER.get(int(message.custom_mode))
-            if name is not None:
-                self.daemon.call(self.daemon.core.set_mode, name, "SET_MODE")
-        elif kind == "MANUAL_CONTROL":
-            core = self.daemon.core
-            pilot = PilotInput(0.0, roll=message.y / 1000.0, pitch=message.x / 1000.0, yaw=message.r / 1000.0,
-                               throttle=message.z / 1000.0)
-
-            def apply(pilot=pilot):
-                core.pilot_input(PilotInput(self.daemon.hardware.now_s(), pilot.roll, pilot.pitch, pilot.yaw,
-                                            pilot.throttle))
-
-            self.daemon.call(apply)
-
-    async def _command(self, link: Link, message) -> None:
-        command = int(message.command)
-        outcome = await self._dispatch(command, message)
-        self.send(mavlink.MAVLink_command_ack_message(command, int(outcome.result), 0, 0,
-                                                      message.get_srcSystem(), message.get_srcComponent()))
-        if outcome.reason:
-            self.statustext(mavlink.MAV_SEVERITY_WARNING, outcome.reason)
-
-    async def _dispatch(self, command: int, m) -> Outcome:
-        core = self.daemon.core
-        p1, p2 = m.param1, m.param2
-        p7 = m.param7 if m.get_type() == "COMMAND_LONG" else m.z
-        if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            force = int(round(p2)) == FORCE_MAGIC
-            if p1 == 1.0:
-                call = self.daemon.call(core.arm, force)
-            elif p1 == 0.0:
-                call = self.daemon.call(core.disarm, "ground station", force)
-            else:
-                return Outcome.denied("param1 must be 1 (arm) or 0 (disarm)")
-        elif command == mavlink.MAV_CMD_DO_SET_MODE:
-            name = _MODE_OF_NUMBER.get(int(p2)) if math.isfinite(p2) else None
-            if name is None:
-                return Outcome.denied(f"custom mode {p2:g} is not a mode of this vehicle")
-            call = self.daemon.call(core.set_mode, name, "ground station")
-        elif command == mavlink.MAV_CMD_NAV_TAKEOFF:
-            call = self.daemon.call(core.takeoff, float(p7))
-        elif command == mavlink.MAV_CMD_NAV_LAND:
-            call = self.daemon.call(core.set_mode, "land", "ground station")
-        elif command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            call = self.daemon.call(core.set_mode, "rtl", "ground station")
-        else:
-            return Outcome(CommandResult.UNSUPPORTED)
-        try:
-            return await asyncio.wait_for(asyncio.wrap_future(call), 2.0)
-        except asyncio.TimeoutError:
-            return Outcome.failed("the control loop did not answer in time")
 
     # -- sending ----------------------------------------------------------------------------
 
@@ -163,41 +134,54 @@ class VehicleEndpoint:
             self.send(mavlink.MAVLink_statustext_message(int(severity), data[start:start + 50], self._statustext_id,
                                                          seq))
 
-    def _heartbeat(self, out: CoreOutput | None) -> None:
+    @staticmethod
+    def clock_ns() -> int:
+        """The vehicle's clock for TIMESYNC [ns]."""
+        return time.monotonic_ns()
+
+    def build(self, name: str):
+        """The message ``name`` for the latest period, or None (nothing to report yet)."""
+        out = self.daemon.latest
+        if out is None:
+            return None
+        if name == "MISSION_CURRENT":
+            return self.mission.current_message(out)
+        if name == "HEARTBEAT":
+            return self._heartbeat_message(out)
+        builder = BUILDERS.get(name)
+        return builder(out, self.status, self.daemon.core.projection) if builder else None
+
+    def _heartbeat_message(self, out: CoreOutput | None):
         armed = bool(out and out.armed)
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED \
             | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
         mode = COPTER_MODE_NUMBERS[out.mode] if out else 0
         state = mavlink.MAV_STATE_ACTIVE if armed else mavlink.MAV_STATE_STANDBY
-        self.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                                    base, mode, state, 3))
-
-    def _due(self, name: str, now: float) -> bool:
-        if now - self._last_sent.get(name, -1e9) >= 1.0 / STREAM_RATES_HZ[name]:
-            self._last_sent[name] = now
-            return True
-        return False
+        return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                 base, mode, state, 3)
 
     def _telemetry(self, out: CoreOutput, now: float) -> None:
-        x = out.estimate
-        boot_ms = int(out.t_s * 1000) & 0xFFFFFFFF
-        if self._due("ATTITUDE", now):
-            roll, pitch, yaw = mavlink_attitude(x[6], x[8], x[10])
-            self.send(mavlink.MAVLink_attitude_message(boot_ms, roll, pitch, yaw, -x[11], -x[9], -x[7]))
-        if self._due("GLOBAL_POSITION_INT", now):
-            core = self.daemon.core
-            lat, lon, alt = core.projection.to_geodetic(float(x[0]), float(x[2]), float(x[4]))
-            ground_alt = core.kalman.ground_altitude_amsl_m or core.kalman.config.home.alt_amsl_m
-            north, east, down = NED_FROM_ENU(x[1], x[3], x[5])
-            heading = int(math.degrees(mavlink_attitude(x[6], 0.0, 0.0)[2]) % 360 * 100)
-            self.send(mavlink.MAVLink_global_position_int_message(
-                boot_ms, int(lat * 1e7), int(lon * 1e7), int((ground_alt + x[4]) * 1000),
-                int((x[4] - core.home_enu_m[2]) * 1000), int(north * 100), int(east * 100), int(down * 100),
-                heading))
-        if self._due("SYS_STATUS", now):
-            volts = out.health.battery_v
-            self.send(mavlink.MAVLink_sys_status_message(
-                0, 0, 0, 0, int(volts * 1000) if volts else 0, -1, -1, 0, 0, 0, 0, 0, 0))
+        projection = self.daemon.core.projection
+        for name in self.schedule.interval_s:
+            if name in ("HEARTBEAT", "MISSION_CURRENT") or not self.schedule.due(name, now):
+                continue
+            message = BUILDERS[name](out, self.status, projection)
+            if message is not None:
+                self.send(message)
+            if name == "BATTERY_STATUS" and (host := host_battery()) is not None:
+                self.send(host)
+        self.mission.telemetry(out, now, self.schedule.due("MISSION_CURRENT", now))
+
+    async def fresh_status(self) -> VehicleStatus:
+        """The vehicle status taken now on the control thread (also kept as :attr:`status`)."""
+        self.status = await asyncio.wrap_future(self.daemon.call(self.daemon.core.status))
+        return self.status
+
+    async def _refresh_status(self) -> None:
+        try:
+            await self.fresh_status()
+        finally:
+            self._status_pending = False
 
     async def run(self) -> None:
         """Open the links, then send and forward until cancelled."""
@@ -208,23 +192,26 @@ class VehicleEndpoint:
                 log.error("link %s: %s", spec, error)
         try:
             while True:
-                await asyncio.sleep(0.02)
+                await asyncio.sleep(LOOP_PERIOD_S)
                 now = time.monotonic()
                 if self._gcs_heard:
                     self._gcs_heard = False
                     core, hardware = self.daemon.core, self.daemon.hardware
                     self.daemon.call(lambda: core.gcs_heard(hardware.now_s()))
+                if now >= self._status_due_s and not self._status_pending:
+                    self._status_due_s, self._status_pending = now + STATUS_PERIOD_S, True
+                    asyncio.ensure_future(self._refresh_status())
                 out = self.daemon.latest
                 state = (out.mode, out.armed) if out else None
-                if state != self._last_state or self._due("HEARTBEAT", now):
+                if state != self._last_state or self.schedule.due("HEARTBEAT", now):
                     self._last_state = state
-                    self._last_sent["HEARTBEAT"] = now
-                    self._heartbeat(out)
+                    self.schedule.sent("HEARTBEAT", now)
+                    self.send(self._heartbeat_message(out))
                 self.mission.tick(now)
                 if out is not None:
                     self._telemetry(out, now)
-                    self.mission.telemetry(out, now)
         finally:
+            self.commands.close()
             self.params.close()
             self.mission.close()
             for link in self.links:

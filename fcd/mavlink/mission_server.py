@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import math
 import time
 from pathlib import Path
 
@@ -25,12 +24,10 @@ from fcd.mavlink.mission_protocol import (Failed, Finished, MissionRefusal, Miss
 from fcd.mission.items import MissionItem
 from fcd.mission.store import save_mission
 
-__all__ = ["MissionServer", "MISSION_CURRENT_RATE_HZ"]
+__all__ = ["MissionServer"]
 
 log = logging.getLogger(__name__)
 
-#: MISSION_CURRENT's rate when nothing changes [Hz] (and at once on every change).
-MISSION_CURRENT_RATE_HZ = 1.0
 _MISSION_TYPE = 0
 
 
@@ -60,7 +57,6 @@ class MissionServer:
         self._home: tuple[float, float, float] | None = None
         self._tasks: set[asyncio.Future] = set()
         self._current = (-1, "", 0)
-        self._current_sent_s = -math.inf
         self._reached_total = 0
         self.uploads_accepted = 0
         self.uploads_refused = 0
@@ -241,28 +237,28 @@ class MissionServer:
         self._current = (-1, "", 0)  # the next MISSION_CURRENT goes at once, with the item now current
         return outcome
 
-    def telemetry(self, out, now: float) -> None:
-        """MISSION_CURRENT at :data:`MISSION_CURRENT_RATE_HZ` and on change; MISSION_ITEM_REACHED as items are."""
+    def telemetry(self, out, now: float, due: bool) -> None:
+        """MISSION_CURRENT when ``due`` and on change; MISSION_ITEM_REACHED as items are reached."""
         state = (out.mission_seq, out.mode, len(self.items))
-        if state != self._current or now - self._current_sent_s >= 1.0 / MISSION_CURRENT_RATE_HZ:
-            self._current, self._current_sent_s = state, now
-            self.send_current(out)
+        if state != self._current or due:
+            self._current = state
+            self.endpoint.send(self.current_message(out))
         new = out.mission_reached_total - self._reached_total
         if new > 0:
             for seq in out.mission_reached_last[-min(new, len(out.mission_reached_last)):]:
                 self.endpoint.send(mavlink.MAVLink_mission_item_reached_message(seq))
             self._reached_total = out.mission_reached_total
 
-    def send_current(self, out) -> None:
-        """One MISSION_CURRENT for the period output ``out``."""
+    def current_message(self, out):
+        """MISSION_CURRENT for the period output ``out``."""
         if len(self.items) < 2:
             state = mavlink.MISSION_STATE_NO_MISSION
         elif out.mode == "auto":
             state = mavlink.MISSION_STATE_ACTIVE
         else:
             state = mavlink.MISSION_STATE_NOT_STARTED
-        self.endpoint.send(mavlink.MAVLink_mission_current_message(out.mission_seq, len(self.items), state,
-                                                                   1 if out.mode == "auto" else 0))
+        return mavlink.MAVLink_mission_current_message(out.mission_seq, len(self.items), state,
+                                                       1 if out.mode == "auto" else 0)
 
     def tick(self, now: float) -> None:
         """Retries and time-outs of a running upload."""

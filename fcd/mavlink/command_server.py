@@ -1,0 +1,305 @@
+"""Commands and pilot input from ground stations: COMMAND_LONG / COMMAND_INT, SET_MODE, position targets, sticks.
+
+Every COMMAND_LONG and COMMAND_INT is answered by one COMMAND_ACK addressed to
+its sender, on the link it came in on: ACCEPTED, DENIED or FAILED with a
+STATUSTEXT giving the reason, UNSUPPORTED for a command this vehicle does not
+implement (quickly, so that QGroundControl's connect sequence moves on).  The
+flight core is reached only through :meth:`Daemon.call`.  Conventions, as
+ArduCopter's: NAV_LOITER_UNLIM switches to Loiter and MISSION_START to Auto
+(pymavlink's set_mode_loiter / set_mode_auto send them); DO_REPOSITION and the
+SET_POSITION_TARGET messages fly to a position in Guided only; DO_MOTOR_TEST
+spins one motor, disarmed on the ground, for at most ``MOT_TEST_MAX_S``;
+RC_CHANNELS_OVERRIDE reads channels 1..4 as roll, pitch, throttle, yaw
+(1000..2000 us, 0 or 65535: no value), pitch stick forward (low) is forward.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+
+import numpy as np
+
+from fcd import __version__
+from fcd.daemon.commands import CommandResult, Outcome
+from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, mavlink
+from fcd.mavlink.streams import StreamSchedule
+from fcd.mavlink.telemetry import autopilot_version
+from fcd.modes.base import PilotInput
+
+__all__ = ["CommandServer", "FORCE_MAGIC", "MAVPROXY_FORCE_MAGIC", "COMMAND_TIMEOUT_S"]
+
+log = logging.getLogger(__name__)
+
+#: param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces the action (ArduPilot's and PX4's magic).
+FORCE_MAGIC = 21196
+#: MAVProxy's force value.
+MAVPROXY_FORCE_MAGIC = 2989
+#: How long a command may wait for the control loop [s].
+COMMAND_TIMEOUT_S = 2.0
+_MODE_OF_NUMBER = {number: name for name, number in COPTER_MODE_NUMBERS.items()}
+_C = mavlink
+#: Messages a REQUEST_MESSAGE may ask for that are not streams: answered UNSUPPORTED at once.
+_NOT_PROVIDED = {435: "AVAILABLE_MODES", 395: "COMPONENT_INFORMATION", 397: "COMPONENT_METADATA"}
+#: SET_POSITION_TARGET type_mask bits that ignore the position (x, y, z).
+_IGNORE_POSITION = 0b111
+
+
+class CommandServer:
+    """Commands for ``endpoint``'s daemon.
+
+    Parameters
+    ----------
+    endpoint : VehicleEndpoint
+    """
+
+    MESSAGES = frozenset({"COMMAND_LONG", "COMMAND_INT", "SET_MODE", "MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE",
+                          "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "REQUEST_DATA_STREAM",
+                          "TIMESYNC"})
+
+    def __init__(self, endpoint) -> None:
+        self.endpoint = endpoint
+        self.daemon = endpoint.daemon
+        self.commands_received = 0
+        self._tasks: set[asyncio.Future] = set()
+        self._rc = [1500, 1500, 1000, 1500]
+
+    def on_message(self, link, m) -> None:
+        kind = m.get_type()
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            self.commands_received += 1
+            self._spawn(self._command(link, m))
+        elif kind == "SET_MODE":
+            name = _MODE_OF_NUMBER.get(int(m.custom_mode))
+            if name is None:
+                self.endpoint.statustext(_C.MAV_SEVERITY_WARNING, f"mode {m.custom_mode} is not a mode of this vehicle")
+            else:
+                self._spawn(self._report(self.daemon.call(self.daemon.core.set_mode, name, "SET_MODE")))
+        elif kind == "MANUAL_CONTROL":
+            self._pilot(m.y / 1000.0, m.x / 1000.0, m.r / 1000.0, m.z / 1000.0)
+        elif kind == "RC_CHANNELS_OVERRIDE":
+            for i, value in enumerate((m.chan1_raw, m.chan2_raw, m.chan3_raw, m.chan4_raw)):
+                if 800 <= value <= 2200:
+                    self._rc[i] = value
+            roll, pitch, throttle, yaw = self._rc
+            self._pilot((roll - 1500) / 500.0, (1500 - pitch) / 500.0, (yaw - 1500) / 500.0, (throttle - 1000) / 1000.0)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self._spawn(self._report(self._local_target(m)))
+        elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
+            self._spawn(self._report(self._global_target(m)))
+        elif kind == "REQUEST_DATA_STREAM":
+            if not self.endpoint.schedule.set_group(int(m.req_stream_id), float(m.req_message_rate),
+                                                    bool(m.start_stop)):
+                self.endpoint.statustext(_C.MAV_SEVERITY_WARNING, f"no data stream {m.req_stream_id}")
+        elif kind == "TIMESYNC":
+            if m.tc1 == 0:
+                self.endpoint.send(_C.MAVLink_timesync_message(self.endpoint.clock_ns(), m.ts1), link)
+
+    def _spawn(self, coroutine) -> None:
+        future = asyncio.ensure_future(coroutine)
+        self._tasks.add(future)
+        future.add_done_callback(self._done)
+
+    def _done(self, future) -> None:
+        self._tasks.discard(future)
+        if not future.cancelled() and future.exception() is not None:  # a bug: say so, keep serving
+            log.error("command task failed", exc_info=future.exception())
+
+    async def _await(self, call) -> Outcome:
+        if isinstance(call, Outcome):
+            return call
+        try:
+            return await asyncio.wait_for(asyncio.wrap_future(call), COMMAND_TIMEOUT_S)
+        except asyncio.TimeoutError:
+            return Outcome.failed("the control loop did not answer in time")
+
+    async def _report(self, call) -> None:
+        outcome = await self._await(await call if asyncio.iscoroutine(call) else call)
+        if not outcome.ok and outcome.reason:
+            self.endpoint.statustext(_C.MAV_SEVERITY_WARNING, outcome.reason)
+
+    def _pilot(self, roll, pitch, yaw, throttle) -> None:
+        core, hardware = self.daemon.core, self.daemon.hardware
+        pilot = (roll, pitch, yaw, throttle)
+
+        def apply():
+            core.pilot_input(PilotInput(hardware.now_s(), *pilot))
+
+        self.daemon.call(apply)
+
+    # -- COMMAND_LONG / COMMAND_INT --------------------------------------------------------
+
+    async def _command(self, link, m) -> None:
+        command = int(m.command)
+        try:
+            outcome = await self._dispatch(command, m, link)
+        except (ValueError, OverflowError) as error:  # a NaN where an integer is needed, and the like
+            outcome = Outcome.denied(f"command {command}: {error}")
+        self.endpoint.send(_C.MAVLink_command_ack_message(command, int(outcome.result), 0, 0, m.get_srcSystem(),
+                                                          m.get_srcComponent()), link)
+        if outcome.reason:
+            self.endpoint.statustext(_C.MAV_SEVERITY_WARNING, outcome.reason)
+        if outcome.ok and callable(getattr(outcome, "then", None)):
+            outcome.then()
+
+    async def _dispatch(self, command: int, m, link) -> Outcome:
+        core, call = self.daemon.core, self.daemon.call
+        is_int = m.get_type() == "COMMAND_INT"
+        p1, p2, p3, p4 = m.param1, m.param2, m.param3, m.param4
+        if is_int:
+            scale = 1e-7 if m.frame not in (_C.MAV_FRAME_MISSION,) else 1.0
+            p5, p6, p7 = m.x * scale, m.y * scale, m.z
+        else:
+            p5, p6, p7 = m.param5, m.param6, m.param7
+        if command == _C.MAV_CMD_COMPONENT_ARM_DISARM:
+            force = math.isfinite(p2) and int(round(p2)) in (FORCE_MAGIC, MAVPROXY_FORCE_MAGIC)
+            if p1 == 1.0:
+                return await self._await(call(core.arm, force))
+            if p1 == 0.0:
+                return await self._await(call(core.disarm, "ground station", force))
+            return Outcome.denied("param1 must be 1 (arm) or 0 (disarm)")
+        if command == _C.MAV_CMD_DO_SET_MODE:
+            name = _MODE_OF_NUMBER.get(int(p2)) if math.isfinite(p2) else None
+            if name is None:
+                return Outcome.denied(f"custom mode {p2:g} is not a mode of this vehicle")
+            return await self._await(call(core.set_mode, name, "ground station"))
+        if command == _C.MAV_CMD_NAV_TAKEOFF:
+            return await self._await(call(core.takeoff, float(p7) if math.isfinite(p7) else 0.0))
+        if command == _C.MAV_CMD_NAV_LAND:
+            return await self._await(call(core.set_mode, "land", "ground station"))
+        if command == _C.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return await self._await(call(core.set_mode, "rtl", "ground station"))
+        if command == _C.MAV_CMD_NAV_LOITER_UNLIM:
+            return await self._await(call(core.set_mode, "loiter", "ground station"))
+        if command == _C.MAV_CMD_MISSION_START:
+            first = int(p1) if math.isfinite(p1) and p1 >= 1 else 1
+            return await self._await(call(core.start_mission, first))
+        if command == _C.MAV_CMD_DO_SET_MISSION_CURRENT:
+            if not math.isfinite(p1):
+                return Outcome.denied("param1 must be the item number")
+            return await self.endpoint.mission.set_current(int(p1))
+        if command == _C.MAV_CMD_DO_SET_HOME:
+            if p1 == 1.0:
+                return await self._await(call(core.set_home))
+            return await self._await(call(core.set_home, float(p5), float(p6)))
+        if command == _C.MAV_CMD_DO_REPOSITION:
+            return await self._reposition(p4, p5, p6, p7, m.frame if is_int else _C.MAV_FRAME_GLOBAL_RELATIVE_ALT)
+        if command == _C.MAV_CMD_DO_CHANGE_SPEED:
+            return await self._await(call(core.change_speed, float(p2)))
+        if command == _C.MAV_CMD_CONDITION_YAW:
+            return await self._await(call(core.set_heading, float(p1), p4 == 1.0, p3 != -1.0))
+        if command == _C.MAV_CMD_DO_MOTOR_TEST:
+            return await self._motor_test(p1, p2, p3, p4)
+        if command == _C.MAV_CMD_REQUEST_MESSAGE:
+            return await self._request_message(p1, p2, link)
+        if command == _C.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            return await self._request_message(148, 0, link)
+        if command == _C.MAV_CMD_GET_HOME_POSITION:
+            return await self._request_message(242, 0, link)
+        if command == _C.MAV_CMD_SET_MESSAGE_INTERVAL:
+            if not self.endpoint.schedule.set_interval(p1, p2):
+                return Outcome(CommandResult.UNSUPPORTED, f"message {p1:g} is not streamed by this vehicle")
+            return Outcome.accepted()
+        if command == _C.MAV_CMD_GET_MESSAGE_INTERVAL:
+            interval = self.endpoint.schedule.interval_us(p1) if math.isfinite(p1) else 0
+            self.endpoint.send(_C.MAVLink_message_interval_message(int(p1) if math.isfinite(p1) else 0, interval), link)
+            return Outcome.accepted()
+        return Outcome(CommandResult.UNSUPPORTED)
+
+    async def _request_message(self, message_id: float, p2: float, link) -> Outcome:
+        if not math.isfinite(message_id):
+            return Outcome.denied("param1 must be a message id")
+        message_id = int(message_id)
+        if message_id in _NOT_PROVIDED:
+            return Outcome(CommandResult.UNSUPPORTED)
+        if message_id == 148:
+            message = autopilot_version(self.endpoint.system_id, __version__)
+        elif message_id == 242:  # home may have just been set: take it now
+            await self.endpoint.fresh_status()
+            message = self.endpoint.build("HOME_POSITION")
+        else:
+            name = StreamSchedule.name_of(message_id)
+            message = self.endpoint.build(name) if name is not None else None
+            if message is None:
+                return Outcome(CommandResult.UNSUPPORTED)
+        # Send after the ACK: the outcome carries the action.
+        return _Then(CommandResult.ACCEPTED, lambda: self.endpoint.send(message, link))
+
+    async def _reposition(self, yaw_deg, lat, lon, alt, frame) -> Outcome:
+        core, call = self.daemon.core, self.daemon.call
+        if not (math.isfinite(lat) and math.isfinite(lon)):
+            return Outcome.denied("reposition needs a latitude and a longitude")
+        if frame in (_C.MAV_FRAME_GLOBAL, _C.MAV_FRAME_GLOBAL_INT):
+            status = self.endpoint.status
+            if status is None:
+                return Outcome(CommandResult.TEMPORARILY_REJECTED, "home not known yet")
+            alt = alt - status.home_alt_amsl_m
+        elif frame not in (_C.MAV_FRAME_GLOBAL_RELATIVE_ALT, _C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            return Outcome(CommandResult.DENIED, f"frame {frame} is not supported for reposition")
+        if not math.isfinite(alt):
+            return Outcome.denied("reposition needs an altitude")
+        mode = await self._await(call(core.set_mode, "guided", "reposition"))
+        if not mode.ok:
+            return mode
+        return await self._await(call(core.go_to, float(lat), float(lon), float(alt)))
+
+    async def _motor_test(self, motor, throttle_type, value, duration_s) -> Outcome:
+        if not all(math.isfinite(v) for v in (motor, throttle_type, value, duration_s)):
+            return Outcome.denied("motor test parameters must be finite")
+        if throttle_type == _C.MOTOR_TEST_THROTTLE_PERCENT:
+            command = value / 100.0 * 255.0
+        elif throttle_type == _C.MOTOR_TEST_THROTTLE_PWM:
+            command = (value - 1000.0) / 1000.0 * 255.0
+        else:
+            return Outcome.denied("motor test throttle must be a percentage (0) or a pulse width (1)")
+        return await self._await(self.daemon.call(self.daemon.core.motor_test, int(motor), float(command),
+                                                  float(duration_s)))
+
+    # -- position targets --------------------------------------------------------------------
+
+    async def _local_target(self, m) -> Outcome:
+        if m.type_mask & _IGNORE_POSITION == _IGNORE_POSITION:
+            return Outcome.denied("only position targets are supported (velocity and acceleration are not)")
+        status = self.endpoint.status
+        out = self.daemon.latest
+        if status is None or out is None:
+            return Outcome(CommandResult.TEMPORARILY_REJECTED, "no estimate yet")
+        north, east, down = m.x, m.y, m.z
+        if m.coordinate_frame == _C.MAV_FRAME_LOCAL_NED:
+            target = np.array([east, north, -down])
+        elif m.coordinate_frame == _C.MAV_FRAME_LOCAL_OFFSET_NED:
+            target = out.estimate[[0, 2, 4]] + np.array([east, north, -down])
+        elif m.coordinate_frame == _C.MAV_FRAME_BODY_OFFSET_NED:
+            yaw = math.pi / 2.0 - float(out.estimate[6])  # heading clockwise from North
+            c, s = math.cos(yaw), math.sin(yaw)
+            target = out.estimate[[0, 2, 4]] + np.array([north * s + east * c, north * c - east * s, -down])
+        else:
+            return Outcome.denied(f"position target frame {m.coordinate_frame} is not supported")
+        return await self._await(self.daemon.call(self.daemon.core.go_to_local, target))
+
+    async def _global_target(self, m) -> Outcome:
+        if m.type_mask & _IGNORE_POSITION == _IGNORE_POSITION:
+            return Outcome.denied("only position targets are supported (velocity and acceleration are not)")
+        alt = m.alt
+        if m.coordinate_frame in (_C.MAV_FRAME_GLOBAL_INT, _C.MAV_FRAME_GLOBAL):
+            status = self.endpoint.status
+            if status is None:
+                return Outcome(CommandResult.TEMPORARILY_REJECTED, "home not known yet")
+            alt -= status.home_alt_amsl_m
+        elif m.coordinate_frame not in (_C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, _C.MAV_FRAME_GLOBAL_RELATIVE_ALT):
+            return Outcome.denied(f"position target frame {m.coordinate_frame} is not supported")
+        return await self._await(self.daemon.call(self.daemon.core.go_to, m.lat_int * 1e-7, m.lon_int * 1e-7,
+                                                  float(alt)))
+
+    def close(self) -> None:
+        for task in list(self._tasks):
+            task.cancel()
+
+
+class _Then(Outcome):
+    """An accepted outcome with an action to run once the ACK is out (REQUEST_MESSAGE's answer)."""
+
+    def __init__(self, result, then) -> None:
+        super().__init__(result)
+        object.__setattr__(self, "then", then)

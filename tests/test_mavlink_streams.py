@@ -1,0 +1,178 @@
+"""Streams, requests and commands: the pure schedule, then QGroundControl's connect sequence and a flight."""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import time
+
+import pytest
+
+from fcd.mavlink.streams import DEFAULT_RATES_HZ, MESSAGE_IDS, STREAM_GROUPS, StreamSchedule
+from fcd.mavlink.telemetry import CAPABILITIES, flight_sw_version
+from mavlink_helpers import VehicleProcess, free_udp_port, mavutil
+
+M = mavutil.mavlink
+
+
+def test_the_schedule_keeps_default_rates_and_obeys_requests():
+    s = StreamSchedule()
+    assert s.interval_us(MESSAGE_IDS["ATTITUDE"]) == 100_000
+    assert s.set_interval(MESSAGE_IDS["ATTITUDE"], 250_000) and s.interval_us(30) == 250_000
+    assert s.set_interval(30, -1) and s.interval_us(30) == -1 and not s.due("ATTITUDE", 1.0)
+    assert s.set_interval(30, 0) and s.interval_us(30) == 100_000
+    assert s.set_interval(30, 1) and s.interval_us(30) == 20_000  # capped at the loop's 50 Hz
+    assert not s.set_interval(9999, 1000) and not s.set_interval(math.nan, 1000)
+    assert s.set_group(2, 5.0, True)
+    for name in STREAM_GROUPS[2]:
+        assert s.interval_s[name] == pytest.approx(0.2)
+    assert s.set_group(10, 4.0, False) and math.isinf(s.interval_s["ATTITUDE"])
+    assert not s.set_group(99, 1.0, True)
+
+
+def test_a_stream_is_sent_at_its_rate_by_a_50_hz_loop():
+    s = StreamSchedule()
+    sent = sum(s.due("ATTITUDE", i * 0.02) for i in range(500))  # 10 s
+    assert 95 <= sent <= 101
+
+
+def test_capabilities_are_honest():
+    for bit in (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT, M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
+                M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT, M.MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+                M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED,
+                M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT):
+        assert CAPABILITIES & bit
+    for bit in (M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE, M.MAV_PROTOCOL_CAPABILITY_FTP,
+                M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE, M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY,
+                M.MAV_PROTOCOL_CAPABILITY_TERRAIN, M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET):
+        assert not CAPABILITIES & bit
+    assert flight_sw_version("1.2.3") == 0x010203FF
+
+
+# -- against the daemon ------------------------------------------------------------------------
+
+
+def _ack(vehicle, command, *params):
+    """COMMAND_LONG; the COMMAND_ACK (checked to be addressed to us, from the autopilot)."""
+    params = list(params) + [0.0] * (7 - len(params))
+    vehicle.mav.command_long_send(1, 1, command, 0, *params)
+    ack = vehicle.recv("COMMAND_ACK", lambda m: m.command == command, 5.0)
+    assert ack is not None, f"no ack for {command}"
+    assert (ack.target_system, ack.target_component) == (255, 0)
+    assert (ack.get_srcSystem(), ack.get_srcComponent()) == (1, 1)
+    return ack.result
+
+
+def test_qgroundcontrols_connect_sequence_and_the_streams(tmp_path):
+    with VehicleProcess(tmp_path) as vehicle:
+        assert _ack(vehicle, M.MAV_CMD_REQUEST_MESSAGE, 148) == M.MAV_RESULT_ACCEPTED
+        version = vehicle.recv("AUTOPILOT_VERSION", timeout=5.0)
+        assert version.capabilities == CAPABILITIES and version.flight_sw_version & 0xFF == 255
+        assert _ack(vehicle, M.MAV_CMD_REQUEST_MESSAGE, 435) == M.MAV_RESULT_UNSUPPORTED  # AVAILABLE_MODES
+        assert _ack(vehicle, M.MAV_CMD_REQUEST_MESSAGE, 395) == M.MAV_RESULT_UNSUPPORTED  # COMPONENT_INFORMATION
+        assert _ack(vehicle, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1) == M.MAV_RESULT_ACCEPTED
+        assert vehicle.recv("AUTOPILOT_VERSION", timeout=5.0) is not None
+        assert _ack(vehicle, M.MAV_CMD_GET_HOME_POSITION) == M.MAV_RESULT_ACCEPTED
+        home = vehicle.recv("HOME_POSITION", timeout=5.0)
+        assert home is not None and home.latitude != 0
+        assert _ack(vehicle, 31999) == M.MAV_RESULT_UNSUPPORTED
+
+        # every default stream, at about its rate
+        vehicle.drain()
+        seen, start = {}, time.monotonic()
+        while time.monotonic() - start < 4.0:
+            m = vehicle.client.recv_match(blocking=True, timeout=0.5)
+            if m is not None:
+                seen[m.get_type()] = seen.get(m.get_type(), 0) + 1
+        for name, rate in DEFAULT_RATES_HZ.items():
+            assert seen.get(name, 0) >= max(1, int(rate * 4 * 0.5)), (name, seen)
+
+        sys_status = vehicle.recv("SYS_STATUS", timeout=5.0)
+        gps = M.MAV_SYS_STATUS_SENSOR_GPS
+        assert sys_status.onboard_control_sensors_present & gps and sys_status.onboard_control_sensors_health & gps
+        assert vehicle.recv("SYS_STATUS", lambda m: m.onboard_control_sensors_health
+                            & M.MAV_SYS_STATUS_PREARM_CHECK, 30.0) is not None
+        assert vehicle.recv("EXTENDED_SYS_STATE", timeout=5.0).landed_state == M.MAV_LANDED_STATE_ON_GROUND
+
+        # stop a stream, bring it back; QGC's REQUEST_DATA_STREAM
+        assert _ack(vehicle, M.MAV_CMD_SET_MESSAGE_INTERVAL, 30, -1) == M.MAV_RESULT_ACCEPTED
+        time.sleep(0.3)
+        vehicle.drain()
+        assert vehicle.recv("ATTITUDE", timeout=1.5) is None
+        assert _ack(vehicle, M.MAV_CMD_SET_MESSAGE_INTERVAL, 30, 0) == M.MAV_RESULT_ACCEPTED
+        assert vehicle.recv("ATTITUDE", timeout=2.0) is not None
+        assert _ack(vehicle, M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 1000) == M.MAV_RESULT_UNSUPPORTED
+        vehicle.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_EXTRA1, 0, 0)
+        time.sleep(0.3)
+        vehicle.drain()
+        assert vehicle.recv("ATTITUDE", timeout=1.5) is None
+        vehicle.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_EXTRA1, 10, 1)
+        assert vehicle.recv("ATTITUDE", timeout=2.0) is not None
+
+        vehicle.mav.timesync_send(0, 123456789)
+        sync = vehicle.recv("TIMESYNC", lambda m: m.ts1 == 123456789, 5.0)
+        assert sync is not None and sync.tc1 != 0
+
+
+def test_commands_fly_the_vehicle_and_bad_input_is_refused(tmp_path):
+    with VehicleProcess(tmp_path) as vehicle:
+        # for another system: not acted on, no answer
+        vehicle.mav.command_long_send(42, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
+        assert vehicle.recv("COMMAND_ACK", timeout=1.0) is None
+
+        assert _ack(vehicle, M.MAV_CMD_DO_SET_MODE, 1, 4) == M.MAV_RESULT_ACCEPTED  # Guided
+        vehicle.arm_when_ready()
+        assert _ack(vehicle, M.MAV_CMD_DO_MOTOR_TEST, 1, 0, 20, 2) == M.MAV_RESULT_DENIED  # armed
+        assert _ack(vehicle, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0) == M.MAV_RESULT_ACCEPTED  # TKOFF_ALT
+        up = vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 2000, 60.0)
+        assert up is not None
+        assert vehicle.recv("EXTENDED_SYS_STATE", lambda m: m.landed_state == M.MAV_LANDED_STATE_IN_AIR,
+                            30.0) is not None
+        assert _ack(vehicle, M.MAV_CMD_DO_CHANGE_SPEED, 1, 3.0) == M.MAV_RESULT_ACCEPTED
+        assert _ack(vehicle, M.MAV_CMD_DO_CHANGE_SPEED, 1, 99.0) == M.MAV_RESULT_DENIED
+        assert _ack(vehicle, M.MAV_CMD_CONDITION_YAW, 90, 30, 1, 0) == M.MAV_RESULT_ACCEPTED
+        assert vehicle.recv("VFR_HUD", lambda m: abs(m.heading - 90) <= 5, 60.0) is not None
+
+        # up 2 m as QGC's "change altitude" does
+        vehicle.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_OFFSET_NED, 0b110111111000,
+                                                       0, 0, -2.0, 0, 0, 0, 0, 0, 0, 0, 0)
+        assert vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 4000, 60.0) is not None
+        # reposition as MAVSDK's goto_location does (COMMAND_INT, relative altitude)
+        here = vehicle.recv("GLOBAL_POSITION_INT", timeout=5.0)
+        vehicle.mav.command_int_send(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0,
+                                     -1, 0, 0, math.nan, here.lat + 100, here.lon, 4.5)
+        ack = vehicle.recv("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_REPOSITION, 5.0)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        assert vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.lat > here.lat + 80, 60.0) is not None
+        vehicle.mav.set_position_target_global_int_send(0, 1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110111000111,
+                                                        0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0)  # velocity only
+        texts = vehicle.statustexts(1.0)
+        assert any("only position targets" in t for t in texts), texts
+
+        assert _ack(vehicle, M.MAV_CMD_NAV_LOITER_UNLIM) == M.MAV_RESULT_ACCEPTED
+        assert vehicle.recv("HEARTBEAT", lambda m: m.custom_mode == 5, 5.0) is not None
+        assert _ack(vehicle, M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == M.MAV_RESULT_ACCEPTED
+        assert vehicle.recv("HEARTBEAT", lambda m: m.custom_mode == 6, 5.0) is not None
+        assert vehicle.recv("HEARTBEAT", lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, 120.0)
+        # lockstep runs the 5 s test faster than real time: watch the outputs at the loop's rate
+        assert _ack(vehicle, M.MAV_CMD_SET_MESSAGE_INTERVAL, 36, 20_000) == M.MAV_RESULT_ACCEPTED
+        assert _ack(vehicle, M.MAV_CMD_DO_MOTOR_TEST, 2, 0, 20, 5) == M.MAV_RESULT_ACCEPTED
+        assert vehicle.recv("SERVO_OUTPUT_RAW", lambda m: m.servo2_raw > 1050 and m.servo1_raw == 1000, 5.0)
+
+
+def test_garbage_and_broken_frames_are_dropped_and_the_vehicle_still_answers(tmp_path):
+    tcp = free_udp_port()
+    with VehicleProcess(tmp_path, extra_links=[f"udpin:127.0.0.1:{tcp}"]) as vehicle:
+        good = mavutil.mavlink.MAVLink(None, srcSystem=255)
+        ping = good.command_long_encode(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0).pack(good)
+        rng = __import__("random").Random(5)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for _ in range(300):
+                s.sendto(os.urandom(rng.randint(1, 280)), ("127.0.0.1", tcp))
+                broken = bytearray(ping)
+                broken[rng.randrange(len(broken))] ^= 0xFF  # a bad CRC, a wrong length, a wrong id...
+                s.sendto(bytes(broken[:rng.randint(1, len(broken))]), ("127.0.0.1", tcp))
+            s.sendto(ping, ("127.0.0.1", tcp))
+        assert _ack(vehicle, M.MAV_CMD_REQUEST_MESSAGE, 148) == M.MAV_RESULT_ACCEPTED
+        assert vehicle.recv("HEARTBEAT", timeout=3.0) is not None
