@@ -124,7 +124,8 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
 
     daemon = Daemon(core, hardware, Pacing(args.speedup, args.lockstep), on_output)
     daemon.parameters = ParameterService(daemon, store)
-    endpoint = VehicleEndpoint(daemon, config["links"]["mavlink"], config["links"]["sysid"], mission_store)
+    endpoint = VehicleEndpoint(daemon, config["links"]["mavlink"], config["links"]["sysid"], mission_store,
+                               Path(config["signing"]["key_path"]), config["signing"]["require"])
     log.info("fcd running: SITL, %s, links %s", "lockstep" if args.lockstep else f"{args.speedup:g}x real time",
              ", ".join(config["links"]["mavlink"]) or "none")
     try:

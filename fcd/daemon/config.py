@@ -15,6 +15,8 @@ Sections and keys (defaults in :data:`DEFAULTS`):
 ``[logs]`` ``directory``, ``level``, ``max_files`` (flight logs kept), ``max_bytes`` (per log).
 ``[params]`` ``path``: the parameter store.
 ``[mission]`` ``path``: the mission store (the last accepted upload, kept across restarts).
+``[signing]`` ``key_path``: the MAVLink 2 signing key SETUP_SIGNING stores (mode 0600); ``require``:
+drop unsigned and replayed messages once a key exists (RADIO_STATUS excepted).
 ``[home]`` ``lat_deg``, ``lon_deg``, ``alt_amsl_m``: origin of the local frame (and SITL's start).
 ``[vehicle]`` ``frame``: ``X`` or ``+`` (sets ``FRAME`` at start).
 """
@@ -54,6 +56,7 @@ DEFAULTS: dict[str, dict] = {
              "max_bytes": 64_000_000},
     "params": {"path": os.path.join(_state_dir(), "params.json")},
     "mission": {"path": os.path.join(_state_dir(), "mission.json")},
+    "signing": {"key_path": os.path.join(_state_dir(), "signing.key"), "require": False},
     "home": {"lat_deg": THESIS_HOME.lat_deg, "lon_deg": THESIS_HOME.lon_deg, "alt_amsl_m": THESIS_HOME.alt_amsl_m},
     "vehicle": {"frame": "X"},
 }
@@ -154,6 +157,8 @@ def load_config(path: str | Path | None = None, sitl: bool = False) -> dict:
 
 
 def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, list):

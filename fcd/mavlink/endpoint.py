@@ -11,7 +11,10 @@ events, and the streams of :mod:`fcd.mavlink.streams` built by
   COMMAND_ACK), SET_MODE, position targets, MANUAL_CONTROL and
   RC_CHANNELS_OVERRIDE, REQUEST_DATA_STREAM, TIMESYNC;
 * :mod:`fcd.mavlink.params_server`: the parameter protocol (and FTP's NAK);
-* :mod:`fcd.mavlink.mission_server`: the mission protocol.
+* :mod:`fcd.mavlink.mission_server`: the mission protocol;
+* SETUP_SIGNING, here: the key is stored (:mod:`fcd.mavlink.signing`), outgoing
+  frames are signed from then on, and with ``require`` every unsigned, badly
+  signed or replayed message is dropped and counted before anything reads it.
 
 A message for another system id (or another component, when it names one) is
 not acted on, and counted; the links count the frames they could not parse.
@@ -31,6 +34,8 @@ from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, encoder, mavlink
 from fcd.mavlink.links import Link, open_link
 from fcd.mavlink.mission_server import MissionServer
 from fcd.mavlink.params_server import ParamServer
+from fcd.mavlink.signing import (UNSIGNED_ALLOWED, SignatureChecker, SigningCounters, Verdict, load_key,
+                                 signing_timestamp, store_key)
 from fcd.mavlink.streams import StreamSchedule
 from fcd.mavlink.telemetry import BUILDERS, host_battery
 
@@ -58,14 +63,21 @@ class VehicleEndpoint:
     system_id : int
     mission_path : Path, optional
         The mission store an accepted upload is written to.
+    signing_key_path : Path, optional
+        Where SETUP_SIGNING's key is kept (None: signing is not offered).
+    signing_require : bool
+        Once a key exists, drop unsigned, badly signed and replayed messages (RADIO_STATUS excepted).
 
     Attributes
     ----------
     foreign_messages : int
         Messages addressed to another system or component, not acted on.
+    signing_counters : SigningCounters
+        Messages the signing check dropped, by reason.
     """
 
-    def __init__(self, daemon, links: list[str], system_id: int = 1, mission_path=None) -> None:
+    def __init__(self, daemon, links: list[str], system_id: int = 1, mission_path=None, signing_key_path=None,
+                 signing_require: bool = False) -> None:
         self.daemon = daemon
         self.link_specs = links
         self.system_id = system_id
@@ -82,6 +94,13 @@ class VehicleEndpoint:
         self.commands = CommandServer(self)
         self.params = ParamServer(self)
         self.mission = MissionServer(self, mission_path)
+        self.signing_key_path = signing_key_path
+        self.signing_require = signing_require
+        self.signing_counters = SigningCounters()
+        self._checker: SignatureChecker | None = None
+        if signing_key_path is not None and (key := load_key(signing_key_path)) is not None:
+            self._use_key(key)
+            log.info("MAVLink signing on (key from the store)%s", ", required" if signing_require else "")
 
     @property
     def commands_received(self) -> int:
@@ -99,8 +118,55 @@ class VehicleEndpoint:
         component = getattr(message, "target_component", 0)
         return target in (0, self.system_id) and component in _ANY_COMPONENT
 
+    def _signature_ok(self, message) -> bool:
+        verdict = self._checker.check(bytes(message.get_msgbuf()))
+        if verdict == Verdict.SIGNED:
+            self.signing_counters.accepted_signed += 1
+            return True
+        if not self.signing_require or message.get_msgId() in UNSIGNED_ALLOWED:
+            return True
+        counters = self.signing_counters
+        if verdict == Verdict.UNSIGNED:
+            counters.unsigned += 1
+        elif verdict == Verdict.REPLAYED:
+            counters.replayed += 1
+        else:
+            counters.bad_signature += 1
+        return False
+
+    def _use_key(self, key: bytes | None, initial_timestamp: int = 0) -> None:
+        signing = self.mav.signing
+        if key is None:
+            signing.secret_key, signing.sign_outgoing, self._checker = None, False, None
+            return
+        signing.secret_key, signing.sign_outgoing, signing.link_id = key, True, 0
+        signing.timestamp = max(signing.timestamp, signing_timestamp(), int(initial_timestamp))
+        self._checker = SignatureChecker(key)
+
+    async def _setup_signing(self, message) -> None:
+        key = bytes(message.secret_key)
+        if self.signing_key_path is None:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, "signing is not configured (no signing.key_path)")
+            return
+        try:
+            await asyncio.get_running_loop().run_in_executor(None, store_key, self.signing_key_path, key)
+        except (OSError, ValueError) as error:
+            log.error("signing key not stored: %s", getattr(error, "strerror", None) or error)
+            self.statustext(mavlink.MAV_SEVERITY_ERROR, "signing key not stored")
+            return
+        enabled = any(key)
+        self._use_key(key if enabled else None, message.initial_timestamp)
+        log.info("MAVLink signing %s by SETUP_SIGNING", "on" if enabled else "off")  # never the key
+        self.statustext(mavlink.MAV_SEVERITY_INFO, f"signing {'on' if enabled else 'off'}")
+
     def on_message(self, link: Link, message) -> None:
+        if self._checker is not None and not self._signature_ok(message):
+            return
         kind = message.get_type()
+        if kind == "SETUP_SIGNING":
+            if self._for_us(message):
+                asyncio.ensure_future(self._setup_signing(message))
+            return
         if kind == "HEARTBEAT":
             if message.type == mavlink.MAV_TYPE_GCS:
                 self._gcs_heard = True
@@ -211,6 +277,10 @@ class VehicleEndpoint:
                 if out is not None:
                     self._telemetry(out, now)
         finally:
+            c = self.signing_counters
+            log.info("mavlink: received %d, bad frames %d, for others %d, dropped unsigned %d, bad signature %d, "
+                     "replayed %d", sum(link.received for link in self.links), self.bad_frames,
+                     self.foreign_messages, c.unsigned, c.bad_signature, c.replayed)
             self.commands.close()
             self.params.close()
             self.mission.close()
