@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import subprocess
@@ -39,10 +40,13 @@ class VehicleProcess:
         More links for the config (e.g. a tcpin for another client).
     extra_config : str
         TOML appended to the config.
+    params : dict, optional
+        Parameter values to store before the first start (e.g. FS_GCS_ENABLE 0 for a client whose
+        heartbeats come at wall-clock rate while lockstep runs faster than real time).
     """
 
     def __init__(self, state_dir, extra_links=(), extra_config: str = "", pacing=("--lockstep",),
-                 source_system: int = 255) -> None:
+                 source_system: int = 255, params: dict | None = None) -> None:
         self.state_dir = state_dir
         self.port = free_udp_port()
         links = [f"udpout:127.0.0.1:{self.port}", *extra_links]
@@ -52,6 +56,8 @@ class VehicleProcess:
             f'[logs]\ndirectory = "{state_dir / "logs"}"\n'
             f'[params]\npath = "{state_dir / "params.json"}"\n'
             f'[mission]\npath = "{state_dir / "mission.json"}"\n' + extra_config)
+        if params:
+            (state_dir / "params.json").write_text(json.dumps({"format": "fcd-parameters/1", "values": params}))
         self.pacing = pacing
         self.source_system = source_system
         self.process = None
@@ -109,7 +115,11 @@ class VehicleProcess:
             pass
 
     def command(self, command: int, *params, timeout: float = 5.0) -> int:
-        """COMMAND_LONG; returns the COMMAND_ACK's result."""
+        """COMMAND_LONG; returns the COMMAND_ACK's result.
+
+        What was queued before is dropped first: a socket left unread fills up and loses the ACK.
+        """
+        self.drain()
         params = list(params) + [0.0] * (7 - len(params))
         self.mav.command_long_send(1, 1, command, 0, *params)
         ack = self.recv("COMMAND_ACK", lambda m: m.command == command, timeout)

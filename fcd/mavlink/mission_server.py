@@ -81,8 +81,8 @@ class MissionServer:
             self._spawn(self._count(link, peer))
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             self._spawn(self._send_item(link, peer, int(m.seq)))
-        elif kind == "MISSION_ACK":
-            if self.session is not None and peer == self._peer:
+        elif kind == "MISSION_ACK":  # the end of a download, or a station giving up its upload
+            if self.session is not None and not self.session.done and peer == self._peer:
                 self._act(self.session.cancel())
         elif kind == "MISSION_CLEAR_ALL":
             self._spawn(self._keep(link, peer, []))

@@ -108,6 +108,8 @@ class MissionExecutor:
                 else:
                     self._advance()
             elif command == MissionCommand.NAV_RETURN_TO_LAUNCH:
+                if not self.reached or self.reached[-1] != self.current:
+                    self.reached.append(self.current)  # reached when it begins: the mission is done (MAVSDK waits for it)
                 self.event = MissionEvent.RTL
                 break
             else:

@@ -1,0 +1,221 @@
+"""End to end with unmodified ground tools from PyPI: MAVSDK (its bundled C++ library) and MAVProxy.
+
+Each test starts ``fcd run --sitl`` as a process on free loopback ports.  The
+MAVSDK flight runs in lockstep, so the client's wall-clock heartbeats arrive
+rarely in simulated time: the GCS failsafe is off for it (its own tests are in
+test_daemon_failsafes.py).  MAVProxy is driven by typed commands at a
+person's pace, so its session runs at 3x real time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import glob
+import math
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from mavlink_helpers import VehicleProcess, free_udp_port, mavutil
+
+mavsdk = pytest.importorskip("mavsdk.asyncio")
+from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
+from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync  # noqa: E402
+from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
+from mavsdk.plugins.mission_raw import MissionItem  # noqa: E402
+
+M = mavutil.mavlink
+BIN = Path(sys.executable).parent
+
+
+async def _until(stream, condition, timeout_s):
+    async def wait():
+        async for value in stream:
+            if condition(value):
+                return value
+    return await asyncio.wait_for(wait(), timeout_s)
+
+
+def _item(seq, frame, command, x=0, y=0, z=0.0):
+    return MissionItem(seq, frame, command, 1 if seq == 0 else 0, 1, 0.0, 0.0, 0.0, 0.0, x, y, z, 0)
+
+
+async def _mavsdk_flight(port: int, vehicle: VehicleProcess) -> dict:
+    config = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
+    report = {}
+    async with mavsdk.Mavsdk(config) as sdk:
+        await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
+        system = await sdk.first_autopilot(timeout_s=20.0)
+        assert system is not None
+        telemetry, action = TelemetryAsync(system), ActionAsync(system)
+        mission, param = MissionRawAsync(system), ParamAsync(system)
+        await _until(telemetry.subscribe_health(),
+                     lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable, 60)
+        home = await telemetry.home()
+
+        await action.arm()
+        await action.set_takeoff_altitude(5.0)
+        await action.takeoff()
+        await _until(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 4.7, 60)
+        lat, lon = home.latitude_deg + 0.0001, home.longitude_deg  # 11 m north
+        await action.goto_location(lat, lon, home.absolute_altitude_m + 6.0, 0.0)
+        await _until(telemetry.subscribe_position(),
+                     lambda p: abs(p.latitude_deg - lat) < 3e-6 and abs(p.relative_altitude_m - 6.0) < 0.5, 90)
+
+        h = (int(round(home.latitude_deg * 1e7)), int(round(home.longitude_deg * 1e7)))
+        items = [_item(0, 0, 16, *h), _item(1, 6, 22, z=5.0)]
+        for i, (dn, de) in enumerate([(150, 150), (150, -150), (-150, -150), (-150, 150)]):  # a 33 m square
+            items.append(_item(2 + i, 6, 16, h[0] + dn, h[1] + de, 5.0))
+        items.append(_item(6, 2, 20))
+        await mission.upload_mission(items)
+        await mission.start_mission()
+        progress = []
+        async for step in mission.subscribe_mission_progress():
+            progress.append(step.current)
+            if step.current == step.total:
+                break
+        await _until(telemetry.subscribe_in_air(), lambda flying: not flying, 180)
+        await _until(telemetry.subscribe_armed(), lambda armed: not armed, 60)
+        report["progress"] = progress
+        report["sent"] = items
+        report["downloaded"] = await mission.download_mission()
+
+        await param.set_param_float("WPNAV_SPEED", 150.0)
+        report["WPNAV_SPEED"] = await param.get_param_float("WPNAV_SPEED")
+        report["FRAME_CLASS"] = await param.get_param_int("FRAME_CLASS")
+
+        # return_to_launch from Loiter, in the air again.  MAVSDK 4 has no Loiter (its hold() is
+        # ArduCopter's Brake, which its arm() also asks for outside Stabilize and Guided): a second
+        # ground station (pymavlink) switches modes, as a pilot would.
+        assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 4) == 0  # Guided (RTL does not allow arming)
+        await _until(telemetry.subscribe_flight_mode(), lambda m: m.name != "RETURN_TO_LAUNCH", 10)
+        await action.arm()
+        await action.takeoff()
+        await _until(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 4.0, 60)
+        await action.hold()
+        await _until(telemetry.subscribe_flight_mode(), lambda m: m.name == "HOLD", 10)
+        assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 5) == 0
+        assert vehicle.recv("HEARTBEAT", lambda m: m.custom_mode == 5, 5.0) is not None
+        await action.return_to_launch()
+        await _until(telemetry.subscribe_flight_mode(), lambda m: m.name == "RETURN_TO_LAUNCH", 10)
+        await _until(telemetry.subscribe_armed(), lambda armed: not armed, 180)
+    return report
+
+
+def test_mavsdk_flies_takeoff_goto_mission_and_rtl(tmp_path):
+    port = free_udp_port()
+    with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"], params={"FS_GCS_ENABLE": 0}) as vehicle:
+        report = asyncio.run(asyncio.wait_for(_mavsdk_flight(port, vehicle), 600))
+    assert report["progress"][-1] == len(report["sent"]) and sorted(set(report["progress"])) == report["progress"]
+    downloaded = report["downloaded"]
+    assert len(downloaded) == len(report["sent"])
+    for sent, got in zip(report["sent"][1:], downloaded[1:]):  # item 0 comes back as the vehicle's home
+        assert (got.seq, got.command, got.x, got.y) == (sent.seq, sent.command, sent.x, sent.y)
+        assert got.z == pytest.approx(sent.z)
+    assert (downloaded[0].x, downloaded[0].y) == (report["sent"][0].x, report["sent"][0].y)
+    assert report["WPNAV_SPEED"] == 150.0 and report["FRAME_CLASS"] == 1
+
+    logs = sorted(glob.glob(str(tmp_path / "logs" / "*.tlog")))
+    assert logs, "no flight log"
+    dump = subprocess.run([sys.executable, str(BIN / "mavlogdump.py"), "--types", "HEARTBEAT,ATTITUDE", logs[0]],
+                          capture_output=True, text=True, timeout=120)
+    assert dump.returncode == 0 and "ATTITUDE" in dump.stdout and "HEARTBEAT" in dump.stdout
+
+
+class _MavProxy:
+    """MAVProxy as a user types into it: commands on stdin, its console on stdout."""
+
+    def __init__(self, port: int, state_dir: Path) -> None:
+        self.process = subprocess.Popen(
+            [sys.executable, str(BIN / "mavproxy.py"), f"--master=udpin:127.0.0.1:{port}", "--nowait",
+             "--state-basedir", str(state_dir), "--default-modules=mode,wp,param,arm,cmdlong,signing,misc"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=state_dir)
+        self.lines: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.process.stdout:
+            self.lines.append(line)
+
+    def type(self, command: str) -> None:
+        self.process.stdin.write(command + "\n")
+        self.process.stdin.flush()
+
+    def expect(self, text: str, timeout_s: float = 30.0, since: int = 0) -> int:
+        """Wait for a console line containing ``text``; returns the index after it."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for i in range(since, len(self.lines)):
+                if text in self.lines[i]:
+                    return i + 1
+            time.sleep(0.1)
+        raise AssertionError(f"MAVProxy never printed {text!r}:\n" + "".join(self.lines[-60:]))
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+
+
+def test_mavproxy_scripted_session_with_signing(tmp_path):
+    port = free_udp_port()
+    signing = f'[signing]\nkey_path = "{tmp_path / "signing.key"}"\nrequire = true\n'
+    (tmp_path / "mavproxy").mkdir()
+    waypoints = tmp_path / "square.txt"
+    with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"], extra_config=signing,
+                        pacing=("--speedup", "3")) as vehicle:
+        here = vehicle.recv("GLOBAL_POSITION_INT", timeout=10.0)
+        lat, lon = here.lat * 1e-7, here.lon * 1e-7
+        rows = [(0, 1, 0, 16, lat, lon, 0.0), (1, 0, 3, 22, 0.0, 0.0, 5.0),
+                (2, 0, 3, 16, lat + 0.0001, lon, 5.0), (3, 0, 3, 16, lat + 0.0001, lon + 0.0001, 5.0),
+                (4, 0, 3, 20, 0.0, 0.0, 0.0)]
+        waypoints.write_text("QGC WPL 110\n" + "".join(
+            f"{seq}\t{current}\t{frame}\t{command}\t0\t0\t0\t0\t{x:.8f}\t{y:.8f}\t{z:.2f}\t1\n"
+            for seq, current, frame, command, x, y, z in rows))
+        proxy = _MavProxy(port, tmp_path / "mavproxy")
+        try:
+            at = proxy.expect("Received 1", 60)  # the parameter download (after its FTP attempt is refused)
+            proxy.type("mode GUIDED")
+            at = proxy.expect("Mode GUIDED", since=at)
+            proxy.type("arm throttle")
+            at = proxy.expect("ARMED", since=at)
+            proxy.type("takeoff 5")
+            at = proxy.expect("NAV_TAKEOFF: ACCEPTED", since=at)
+            assert vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 4000, 30.0) is not None
+            proxy.type("mode LOITER")
+            at = proxy.expect("Mode LOITER", since=at)
+            proxy.type(f"wp load {waypoints}")
+            at = proxy.expect("Sent all 5 waypoints", since=at)
+            proxy.type("wp list")
+            at = proxy.expect("Saved 5 waypoints", since=at)
+            proxy.type("param set WPNAV_SPEED 200")
+            for _ in range(20):  # MAVProxy shows its copy, updated when the vehicle's echo arrives
+                proxy.type("param show WPNAV_SPEED")
+                try:
+                    at = proxy.expect("WPNAV_SPEED      200", 0.5, since=at)
+                    break
+                except AssertionError:
+                    continue
+            else:
+                raise AssertionError("MAVProxy never showed the new WPNAV_SPEED")
+            proxy.type("mode RTL")
+            at = proxy.expect("Mode RTL", since=at)
+
+            proxy.type("signing setup fcd-e2e-passphrase")
+            at = proxy.expect("signing on", since=at)
+            proxy.type("mode LOITER")  # signed now: still obeyed
+            at = proxy.expect("Mode LOITER", since=at)
+            vehicle.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)  # unsigned: dropped
+            assert vehicle.recv("COMMAND_ACK", timeout=2.0) is None
+            proxy.type("mode LAND")
+            at = proxy.expect("Mode LAND", since=at)
+            at = proxy.expect("DISARMED", 60, since=at)
+        finally:
+            proxy.close()
+    assert (tmp_path / "signing.key").stat().st_mode & 0o777 == 0o600
+    assert "dropped unsigned" in vehicle.log_tail()
