@@ -55,7 +55,9 @@ class VehicleProcess:
             "[links]\nmavlink = [" + ", ".join(f'"{link}"' for link in links) + "]\n"
             f'[logs]\ndirectory = "{state_dir / "logs"}"\n'
             f'[params]\npath = "{state_dir / "params.json"}"\n'
-            f'[mission]\npath = "{state_dir / "mission.json"}"\n' + extra_config)
+            f'[mission]\npath = "{state_dir / "mission.json"}"\n'
+            + ("" if "[signing]" in extra_config else f'[signing]\nkey_path = "{state_dir / "signing.key"}"\n')
+            + extra_config)
         if params:
             (state_dir / "params.json").write_text(json.dumps({"format": "fcd-parameters/1", "values": params}))
         self.pacing = pacing

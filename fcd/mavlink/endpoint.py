@@ -74,6 +74,8 @@ class VehicleEndpoint:
         Messages addressed to another system or component, not acted on.
     signing_counters : SigningCounters
         Messages the signing check dropped, by reason.
+    handler_errors : int
+        Messages whose handling failed (a bug; logged once per message type).
     """
 
     def __init__(self, daemon, links: list[str], system_id: int = 1, mission_path=None, signing_key_path=None,
@@ -91,6 +93,8 @@ class VehicleEndpoint:
         self._status_due_s = 0.0
         self._status_pending = False
         self.foreign_messages = 0
+        self.handler_errors = 0
+        self._failed_kinds: set[str] = set()
         self.commands = CommandServer(self)
         self.params = ParamServer(self)
         self.mission = MissionServer(self, mission_path)
@@ -160,6 +164,17 @@ class VehicleEndpoint:
         self.statustext(mavlink.MAV_SEVERITY_INFO, f"signing {'on' if enabled else 'off'}")
 
     def on_message(self, link: Link, message) -> None:
+        """Route one received message; a handler's failure is logged and counted, never raised into the link."""
+        try:
+            self._route(link, message)
+        except Exception:  # a bug met by some input: the daemon keeps flying and says so once per kind
+            self.handler_errors += 1
+            kind = message.get_type()
+            if kind not in self._failed_kinds:
+                self._failed_kinds.add(kind)
+                log.exception("handling %s failed", kind)
+
+    def _route(self, link: Link, message) -> None:
         if self._checker is not None and not self._signature_ok(message):
             return
         kind = message.get_type()
@@ -279,8 +294,8 @@ class VehicleEndpoint:
         finally:
             c = self.signing_counters
             log.info("mavlink: received %d, bad frames %d, for others %d, dropped unsigned %d, bad signature %d, "
-                     "replayed %d", sum(link.received for link in self.links), self.bad_frames,
-                     self.foreign_messages, c.unsigned, c.bad_signature, c.replayed)
+                     "replayed %d, handler errors %d", sum(link.received for link in self.links), self.bad_frames,
+                     self.foreign_messages, c.unsigned, c.bad_signature, c.replayed, self.handler_errors)
             self.commands.close()
             self.params.close()
             self.mission.close()
