@@ -9,7 +9,7 @@ from typing import Callable
 __all__ = ["Benchmark", "benchmark", "registry", "percentile_us"]
 
 #: Modules whose import registers benchmarks; later issues append theirs here.
-BENCHMARK_MODULES = ("bench.plant", "bench.control", "bench.gateway")
+BENCHMARK_MODULES = ("bench.plant", "bench.control", "bench.gateway", "bench.mavlink")
 
 
 @dataclass(frozen=True)

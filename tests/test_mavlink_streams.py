@@ -176,3 +176,58 @@ def test_garbage_and_broken_frames_are_dropped_and_the_vehicle_still_answers(tmp
             s.sendto(ping, ("127.0.0.1", tcp))
         assert _ack(vehicle, M.MAV_CMD_REQUEST_MESSAGE, 148) == M.MAV_RESULT_ACCEPTED
         assert vehicle.recv("HEARTBEAT", timeout=3.0) is not None
+
+
+def test_the_hosts_own_battery_is_a_second_instance(tmp_path):
+    from fcd.mavlink.telemetry import host_battery
+
+    assert host_battery(tmp_path / "none") is None
+    (tmp_path / "AC").mkdir()
+    (tmp_path / "AC" / "type").write_text("Mains\n")
+    assert host_battery(tmp_path) is None
+    battery = tmp_path / "BAT0"
+    battery.mkdir()
+    (battery / "type").write_text("Battery\n")
+    (battery / "voltage_now").write_text("3987000\n")
+    (battery / "capacity").write_text("76\n")
+    message = host_battery(tmp_path)
+    assert message.id == 1 and message.voltages[0] == 3987 and message.battery_remaining == 76
+
+
+def test_a_replay_of_qgroundcontrols_connect_sequence(tmp_path):
+    """QGC's InitialConnectStateMachine order, with a lossy link: every answer arrives or is re-requested."""
+    with VehicleProcess(tmp_path) as vehicle:
+        vehicle.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        assert _ack(vehicle, M.MAV_CMD_REQUEST_MESSAGE, 148) == M.MAV_RESULT_ACCEPTED
+        assert vehicle.recv("AUTOPILOT_VERSION", timeout=5.0).capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        assert _ack(vehicle, M.MAV_CMD_REQUEST_MESSAGE, 435) == M.MAV_RESULT_UNSUPPORTED
+        assert _ack(vehicle, M.MAV_CMD_REQUEST_MESSAGE, 397) == M.MAV_RESULT_UNSUPPORTED  # COMPONENT_METADATA
+        # parameters, dropping every seventh PARAM_VALUE as a bad radio would, then re-requesting by index
+        vehicle.drain()
+        vehicle.mav.param_request_list_send(1, 1)
+        seen, count, received = {}, None, 0
+        while count is None or len(seen) < count:
+            m = vehicle.recv("PARAM_VALUE", timeout=3.0)
+            if m is None:
+                for index in sorted(set(range(count)) - set(seen)):
+                    vehicle.mav.param_request_read_send(1, 1, b"", index)
+                continue
+            received += 1
+            count = m.param_count
+            if received % 7 and m.param_index not in seen:
+                seen[m.param_index] = m.param_id
+            elif received % 7 == 0 and received > count:
+                seen[m.param_index] = m.param_id  # the re-requested ones are not dropped
+        assert {"FRAME_CLASS", "FRAME_TYPE", "PILOT_TKOFF_ALT", "WPNAV_SPEED", "RTL_ALT", "SYSID_THISMAV"} \
+            <= set(seen.values())
+        vehicle.mav.mission_request_list_send(1, 1, 0)
+        assert vehicle.recv("MISSION_COUNT", timeout=5.0).count == 1  # home only
+        vehicle.mav.mission_request_int_send(1, 1, 0, 0)
+        assert vehicle.recv("MISSION_ITEM_INT", timeout=5.0).seq == 0
+        vehicle.mav.mission_ack_send(1, 1, 0, 0)
+        for stream, rate in ((M.MAV_DATA_STREAM_EXTENDED_STATUS, 2), (M.MAV_DATA_STREAM_POSITION, 3),
+                             (M.MAV_DATA_STREAM_EXTRA1, 10), (M.MAV_DATA_STREAM_EXTRA2, 10),
+                             (M.MAV_DATA_STREAM_EXTRA3, 3)):
+            vehicle.mav.request_data_stream_send(1, 1, stream, rate, 1)
+        for kind in ("SYS_STATUS", "GPS_RAW_INT", "GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD", "BATTERY_STATUS"):
+            assert vehicle.recv(kind, timeout=3.0) is not None, kind
