@@ -4,7 +4,8 @@ Each test starts ``fcd run --sitl`` as a process on free loopback ports.  The
 MAVSDK flight runs in lockstep, so the client's wall-clock heartbeats arrive
 rarely in simulated time: the GCS failsafe is off for it (its own tests are in
 test_daemon_failsafes.py).  MAVProxy is driven by typed commands at a
-person's pace, so its session runs at 3x real time.
+person's pace, so its session runs at 3x real time, with the GCS failsafe's timeout
+stretched to 15 s (5 s of wall clock) so that a loaded machine's pause is not a lost link.
 """
 
 from __future__ import annotations
@@ -168,7 +169,7 @@ def test_mavproxy_scripted_session_with_signing(tmp_path):
     (tmp_path / "mavproxy").mkdir()
     waypoints = tmp_path / "square.txt"
     with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"], extra_config=signing,
-                        pacing=("--speedup", "3")) as vehicle:
+                        pacing=("--speedup", "3"), params={"FS_GCS_TIMEOUT": 15.0}) as vehicle:
         here = vehicle.recv("GLOBAL_POSITION_INT", timeout=10.0)
         lat, lon = here.lat * 1e-7, here.lon * 1e-7
         rows = [(0, 1, 0, 16, lat, lon, 0.0), (1, 0, 3, 22, 0.0, 0.0, 5.0),
