@@ -231,3 +231,30 @@ def test_a_replay_of_qgroundcontrols_connect_sequence(tmp_path):
             vehicle.mav.request_data_stream_send(1, 1, stream, rate, 1)
         for kind in ("SYS_STATUS", "GPS_RAW_INT", "GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD", "BATTERY_STATUS"):
             assert vehicle.recv(kind, timeout=3.0) is not None, kind
+
+
+def test_rc_override_is_pilot_input(tmp_path):
+    """RC_CHANNELS_OVERRIDE channels 1..4 (roll, pitch, throttle, yaw) fly Altitude Hold, as a transmitter would."""
+    # lockstep outruns the wall-clock 20 Hz of these sticks: the RC timeout is stretched to its longest
+    with VehicleProcess(tmp_path, params={"FS_GCS_ENABLE": 0, "FS_RC_TIMEOUT": 10.0}) as vehicle:
+
+        def sticks(throttle_us, seconds):
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                vehicle.mav.rc_channels_override_send(1, 1, 1500, 1500, throttle_us, 1500, 0, 0, 0, 0)
+                time.sleep(0.05)
+
+        sticks(1000, 0.3)
+        assert _ack(vehicle, M.MAV_CMD_DO_SET_MODE, 1, 2) == M.MAV_RESULT_ACCEPTED  # Altitude Hold
+        deadline = time.monotonic() + 60
+        while _ack(vehicle, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) != M.MAV_RESULT_ACCEPTED:
+            assert time.monotonic() < deadline, "never ready to arm"
+            sticks(1000, 0.2)
+        sticks(2000, 1.0)  # full throttle: climb at PILOT_CLIMB_MAX
+        vehicle.drain()
+        up = vehicle.recv("GLOBAL_POSITION_INT", timeout=2.0)
+        assert up.relative_alt > 1500, up
+        sticks(1500, 1.0)  # mid stick: hold
+        vehicle.drain()
+        held = vehicle.recv("GLOBAL_POSITION_INT", timeout=2.0)
+        assert held.relative_alt >= up.relative_alt - 300
