@@ -253,3 +253,6 @@ def test_a_mission_flies_with_current_and_reached_reports(tmp_path):
             assert m is not None, f"reached {sorted(reached)}, current {sorted(current)}"
             (reached if m.get_type() == "MISSION_ITEM_REACHED" else current).add(m.seq)
         assert {1, 2, 3} <= reached and {1, 2, 3} <= current
+        done = vehicle.recv("MISSION_CURRENT", lambda m: m.mission_state == mavutil.mavlink.MISSION_STATE_COMPLETE,
+                            60.0)
+        assert done is not None and done.seq == 4 and done.total == 5

@@ -253,11 +253,15 @@ class MissionServer:
         """MISSION_CURRENT for the period output ``out``."""
         if len(self.items) < 2:
             state = mavlink.MISSION_STATE_NO_MISSION
+        elif out.mission_reached_last and out.mission_reached_last[-1] == len(self.items) - 1 \
+                and out.mission_seq >= len(self.items) - 1:
+            state = mavlink.MISSION_STATE_COMPLETE  # the last item was reached (an RTL item: when it began)
         elif out.mode == "auto":
             state = mavlink.MISSION_STATE_ACTIVE
         else:
             state = mavlink.MISSION_STATE_NOT_STARTED
-        return mavlink.MAVLink_mission_current_message(out.mission_seq, len(self.items), state,
+        seq = min(out.mission_seq, max(len(self.items) - 1, 0))  # past the end: the last item
+        return mavlink.MAVLink_mission_current_message(seq, len(self.items), state,
                                                        1 if out.mode == "auto" else 0)
 
     def tick(self, now: float) -> None:
