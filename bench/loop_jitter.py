@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -24,6 +23,7 @@ import time
 from pathlib import Path
 
 from bench.registry import benchmark
+from sitl.loopback import free_udp_port
 
 #: Targets (issue: the daemon runtime): at 100 Hz, p99 start jitter <= 1 ms and no overruns; RSS <= 150 MB.
 TARGET_JITTER_P99_US = 1000.0
@@ -36,12 +36,6 @@ HOVER_ALTITUDE_M = 3.0
 #: As systemd/fcd.service runs the daemon (Nice=-10; the control thread takes SCHED_FIFO by itself).
 UNIT_NICE = -10
 ARM, TAKEOFF, SET_MODE, FORCE = 400, 22, 176, 21196.0
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _memory_mb(pid: int) -> dict[str, float]:
@@ -103,7 +97,7 @@ def _one_rate(rate_hz: int, seconds: float, workdir: Path, flood_rate_hz: float)
     from fcd.params.registry import ParameterSet
     from fcd.params.store import save_parameters
 
-    port = _free_udp_port()
+    port = free_udp_port()
     params = ParameterSet()
     params.set("LOOP_RATE_HZ", rate_hz)
     save_parameters(params, workdir / f"params-{rate_hz}.json")
@@ -162,4 +156,16 @@ def loop_jitter(seconds: float | None = None) -> dict:
     figures["met"] = bool(figures["jitter_p99_us_100hz"] <= TARGET_JITTER_P99_US
                           and figures["overruns_100hz"] <= TARGET_OVERRUNS
                           and max(figures[f"peak_rss_mb_{r}hz"] for r in RATES_HZ) <= TARGET_RSS_MB)
+    return figures
+
+
+@benchmark("loop-jitter-flood", "the MAVLink vehicle's check: loop-jitter's 100 Hz flooded run alone, against the same targets")
+def loop_jitter_flood(seconds: float | None = None) -> dict:
+    seconds = 60.0 if seconds is None else seconds
+    with tempfile.TemporaryDirectory(prefix="fcd-bench-") as tmp:
+        figures = {"flood_seconds": seconds, "flood_rate_hz": FLOOD_RATE_HZ,
+                   **_one_rate(100, seconds, Path(tmp), FLOOD_RATE_HZ)}
+    figures.update(target_jitter_p99_us_100hz=TARGET_JITTER_P99_US, target_overruns_100hz=TARGET_OVERRUNS)
+    figures["met"] = bool(figures["jitter_p99_us_100hz"] <= TARGET_JITTER_P99_US
+                          and figures["overruns_100hz"] <= TARGET_OVERRUNS)
     return figures

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import asyncio
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.registry import benchmark
+from sitl.loopback import free_udp_port, stop_process
 
 __all__ = ["MISSION_ITEMS", "TARGET_PARAMS_DOWNLOAD_S", "TARGET_MISSION_UPLOAD_S"]
 
@@ -37,12 +37,6 @@ MISSION_ITEMS = 200
 TARGET_PARAMS_DOWNLOAD_S = 3.0
 #: MAVSDK's per-item timeout is 250 ms with retries; 200 items well within a second each is the bar.
 TARGET_MISSION_UPLOAD_S = 10.0
-
-
-def _free_port(kind=socket.SOCK_DGRAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class _Daemon:
@@ -59,13 +53,7 @@ class _Daemon:
                                          str(config)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
     def close(self) -> None:
-        if self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        stop_process(self.process, 30.0)
 
 
 def _client(port: int):
@@ -105,7 +93,7 @@ def _download_params(client, silence_s: float = 1.0) -> tuple[int, int]:
 def run_params(seconds: float | None = None) -> dict:
     repeats = max(int(20 * (1.0 if seconds is None else seconds / 10.0)), 3)
     with tempfile.TemporaryDirectory() as state:
-        port = _free_port()
+        port = free_udp_port()
         daemon = _Daemon(Path(state), port)
         try:
             client = _client(port)
@@ -186,7 +174,7 @@ def run_mission_upload(seconds: float | None = None) -> dict:
     except ImportError:
         client_name = "pymavlink"
     with tempfile.TemporaryDirectory() as state:
-        port, sdk_port = _free_port(), _free_port()
+        port, sdk_port = free_udp_port(), free_udp_port()
         daemon = _Daemon(Path(state), port, sdk_port)
         try:
             client = _client(port)

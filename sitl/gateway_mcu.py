@@ -22,6 +22,7 @@ import subprocess
 import threading
 import time
 from dataclasses import dataclass
+from sitl.loopback import stop_process
 
 __all__ = ["ROOT", "FirmwareBuild", "build_firmware", "Pulses", "ScriptedMcu", "McuState", "PtyMcu"]
 
@@ -364,13 +365,7 @@ class PtyMcu:
 
     def close(self) -> None:
         """Stop the harness."""
-        if self._process.poll() is None:
-            self._process.terminate()
-            try:
-                self._process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self._process.kill()
-                self._process.wait()
+        stop_process(self._process, 5.0)
         for stream in (self._process.stdin, self._process.stdout, self._record):
             if stream is not None:
                 try:

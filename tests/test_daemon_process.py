@@ -17,22 +17,17 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
+from sitl.loopback import free_udp_port
 
 ARM, TAKEOFF, SET_MODE = 400, 22, 176
 GUIDED = 4
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Vehicle:
     """A daemon process and a pymavlink client connected to it."""
 
     def __init__(self, tmp_path, pacing=("--lockstep",), env=None) -> None:
-        port = _free_udp_port()
+        port = free_udp_port()
         self.logs = tmp_path / "logs"
         config = tmp_path / "fcd.toml"
         config.write_text(f'[links]\nmavlink = ["udpout:127.0.0.1:{port}"]\n[logs]\ndirectory = "{self.logs}"\n'

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -25,6 +24,7 @@ from sitl.gateway_mcu import PtyMcu, build_firmware
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
+from sitl.loopback import free_udp_port
 
 #: The failsafe bound checked in the gateway's time [us]: 100 ms and the PWM period, with margin.
 FAILSAFE_BOUND_US = 120_000
@@ -108,12 +108,6 @@ def test_the_driver_reconnects_to_a_new_board_behind_the_same_path(firmware, tmp
 # -- fcd run --sitl, killed in flight ----------------------------------------------------------------
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _command(client, command, *params, timeout=5.0):
     params = list(params) + [0.0] * (7 - len(params))
     client.mav.command_long_send(1, 1, command, 0, *params)
@@ -138,7 +132,7 @@ def _read_record(path):
 @pytest.mark.parametrize("gateway", ["simavr", "emulator-process"])
 def test_sigkill_in_flight_makes_the_simulated_gateway_stop_every_motor_within_its_bound(tmp_path, gateway,
                                                                                          firmware):
-    port = _free_udp_port()
+    port = free_udp_port()
     logs = tmp_path / "logs"
     config = tmp_path / "fcd.toml"
     config.write_text(f'[links]\nmavlink = ["udpout:127.0.0.1:{port}"]\n[logs]\ndirectory = "{logs}"\n'
@@ -219,7 +213,7 @@ def test_fcd_run_sitl_flies_a_gateway_on_a_serial_port_and_ignores_its_corrupt_f
     from fcd.gateway.codec import crc16_ccitt_false, encode
     from sitl.gateway_emulator import emulator_process
 
-    port = _free_udp_port()
+    port = free_udp_port()
     with emulator_process(battery_pin_mv=2900) as board:
         config = tmp_path / "fcd.toml"
         config.write_text(f'[links]\nmavlink = ["udpout:127.0.0.1:{port}"]\n[logs]\ndirectory = "{tmp_path}"\n'
