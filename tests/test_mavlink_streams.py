@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import socket
@@ -10,6 +11,7 @@ import time
 import pytest
 
 from fcd.mavlink.streams import DEFAULT_RATES_HZ, MESSAGE_IDS, STREAM_GROUPS, StreamSchedule
+from fcd.mavlink.dialect import mavlink
 from fcd.mavlink.telemetry import CAPABILITIES, flight_sw_version
 from mavlink_helpers import VehicleProcess, free_udp_port, mavutil
 
@@ -258,3 +260,17 @@ def test_rc_override_is_pilot_input(tmp_path):
         vehicle.drain()
         held = vehicle.recv("GLOBAL_POSITION_INT", timeout=2.0)
         assert held.relative_alt >= up.relative_alt - 300
+
+
+def test_gps_raw_int_is_the_receivers_fix_not_the_estimate():
+    from daemon_helpers import ready_vehicle
+    from fcd.mavlink.telemetry import gps_raw_int
+
+    core, _ = ready_vehicle(noise="thesis-phone")  # the receiver's error makes its fix differ from the estimate
+    out, fix = core.last, core.last.gnss
+    message = gps_raw_int(out, core.status(), core.projection)
+    assert (message.lat, message.lon) == (round(fix.lat_deg * 1e7), round(fix.lon_deg * 1e7))
+    assert message.alt == round(fix.alt_amsl_m * 1000) and message.satellites_visible == fix.satellites
+    assert message.fix_type == fix.fix_type == 3 and message.eph == int(fix.h_acc_m * 100)
+    stale = dataclasses.replace(out, t_s=fix.t_s + 10.0)
+    assert gps_raw_int(stale, core.status(), core.projection).fix_type == mavlink.GPS_FIX_TYPE_NO_FIX

@@ -82,6 +82,8 @@ class CoreOutput:
     #: How many items Auto has reached since the daemon started, and the last few of them (MISSION_ITEM_REACHED).
     mission_reached_total: int = 0
     mission_reached_last: tuple[int, ...] = ()
+    #: The receiver's last fix as it came (GPS_RAW_INT), None before the first.
+    gnss: GnssSample | None = None
 
 
 @dataclass(frozen=True)
@@ -140,6 +142,7 @@ class _Links:
     pilot: PilotInput | None = None
     battery: BatterySample | None = None
     gnss_fix_s: float = -math.inf
+    gnss: GnssSample | None = None
     gateway_heard_s: float = 0.0
     events: deque = field(default_factory=lambda: deque(maxlen=200))
 
@@ -472,8 +475,10 @@ class FlightCore:
                 if math.isfinite(sample.voltage_v):
                     self.links.battery = sample
                 continue
-            if isinstance(sample, GnssSample) and sample.fix_type >= 3 and math.isfinite(sample.lat_deg):
-                self.links.gnss_fix_s = sample.t_s
+            if isinstance(sample, GnssSample):
+                self.links.gnss = sample
+                if sample.fix_type >= 3 and math.isfinite(sample.lat_deg):
+                    self.links.gnss_fix_s = sample.t_s
             rest.append(sample)
         return rest
 
@@ -545,7 +550,7 @@ class FlightCore:
         self._reached_total = self._reached_before + len(reached)
         self.last = CoreOutput(t_s, self.armed, self.modes.name, commands, self._estimate, reference, u,
                                self._saturated, landed, self.health(), auto.current_item, self._reached_total,
-                               tuple(reached[-8:]))
+                               tuple(reached[-8:]), self.links.gnss)
         return self.last
 
     _landed_at_s: float | None = None

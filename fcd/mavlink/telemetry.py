@@ -5,8 +5,9 @@ the last :class:`fcd.daemon.core.VehicleStatus` and the projection of the
 estimate's frame, and returns a pymavlink message.  Conventions: the estimate
 is ENU in the thesis's state order (eq. 2.30); MAVLink wants NED and
 FRD, heading clockwise from North; altitudes in mm, speeds in cm/s where the
-message says so.  GPS_RAW_INT reports the fused position with the fix type
-of the last GNSS sample's age (the raw sample does not cross to the I/O side).
+message says so.  GPS_RAW_INT reports the receiver's last fix as it came (its
+position, altitude, accuracy and satellites; a fix older than
+:data:`GNSS_FIX_FRESH_S` is reported as no fix), not the filter's estimate.
 """
 
 from __future__ import annotations
@@ -128,14 +129,16 @@ def local_position_ned(out, status, projection):
 
 
 def gps_raw_int(out, status, projection):
-    lat, lon, _ = _geodetic(out, projection)
-    fresh = out.health.gnss_fix_age_s <= GNSS_FIX_FRESH_S
-    sigma_cm = min(int(out.health.position_sigma_m * 100), 65534)
-    speed = math.hypot(out.estimate[1], out.estimate[3])
+    fix = out.gnss
+    if fix is None or not all(math.isfinite(v) for v in (fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)):
+        return mavlink.MAVLink_gps_raw_int_message(int(time.time() * 1e6), mavlink.GPS_FIX_TYPE_NO_FIX, 0, 0, 0,
+                                                   _UNUSED_U16, _UNUSED_U16, _UNUSED_U16, _UNUSED_U16, 255)
+    fresh = out.t_s - fix.t_s <= GNSS_FIX_FRESH_S
+    h_acc_cm = min(int(fix.h_acc_m * 100), 65534) if math.isfinite(fix.h_acc_m) else _UNUSED_U16
     return mavlink.MAVLink_gps_raw_int_message(
-        int(time.time() * 1e6), 3 if fresh else 1, int(round(lat * 1e7)), int(round(lon * 1e7)),
-        int(_amsl_m(out, status) * 1000), sigma_cm, _UNUSED_U16, int(speed * 100), int(_heading_deg(out) * 100),
-        255)
+        int(time.time() * 1e6), fix.fix_type if fresh else mavlink.GPS_FIX_TYPE_NO_FIX,
+        int(round(fix.lat_deg * 1e7)), int(round(fix.lon_deg * 1e7)), int(round(fix.alt_amsl_m * 1000)),
+        h_acc_cm, _UNUSED_U16, _UNUSED_U16, _UNUSED_U16, min(max(fix.satellites, 0), 254))
 
 
 def vfr_hud(out, status, projection):
