@@ -23,7 +23,7 @@ import pytest
 
 from mavlink_helpers import VehicleProcess, free_udp_port, mavutil
 
-mavsdk = pytest.importorskip("mavsdk.asyncio")
+import mavsdk.asyncio as mavsdk  # noqa: E402  (a test dependency: missing, the test fails, never skips)
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync  # noqa: E402
 from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
