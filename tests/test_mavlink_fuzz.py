@@ -65,9 +65,10 @@ def vehicle(tmp_path_factory):
             v.fuzz.close()
 
 
-def _alive(vehicle) -> None:
-    assert vehicle.process.poll() is None, "the daemon died:\n" + vehicle.log_tail()
-    assert vehicle.command(M.MAV_CMD_REQUEST_MESSAGE, 148) == M.MAV_RESULT_ACCEPTED
+def _still_answers(vehicle) -> bool:
+    """The daemon is running and still accepts a command (REQUEST_MESSAGE for AUTOPILOT_VERSION)."""
+    return vehicle.process.poll() is None and \
+        vehicle.command(M.MAV_CMD_REQUEST_MESSAGE, 148) == M.MAV_RESULT_ACCEPTED
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -76,7 +77,7 @@ def _alive(vehicle) -> None:
 def test_random_bytes_are_dropped(vehicle, chunks):
     for chunk in chunks:
         vehicle.fuzz.sendto(b"\xfd" + chunk if chunk[0] & 1 else chunk, ("127.0.0.1", vehicle.fuzz_port))
-    _alive(vehicle)
+    assert _still_answers(vehicle), "the daemon died or stopped answering:\n" + vehicle.log_tail()
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -90,7 +91,7 @@ def test_random_well_formed_messages_never_crash_it(vehicle, batch):
         except Exception:  # a value the message cannot carry: not a frame anyone could send
             continue
         vehicle.fuzz.sendto(packet, ("127.0.0.1", vehicle.fuzz_port))
-    _alive(vehicle)
+    assert _still_answers(vehicle), "the daemon died or stopped answering:\n" + vehicle.log_tail()
 
 
 def test_after_the_fuzz_it_still_flies_a_mission(vehicle):
