@@ -31,10 +31,12 @@ class VehicleProcess:
     params : dict, optional
         Parameter values to store before the first start (e.g. FS_GCS_ENABLE 0 for a client whose
         heartbeats come at wall-clock rate while lockstep runs faster than real time).
+    client : bool
+        Open our pymavlink client on :attr:`port` (False: another ground station listens there).
     """
 
     def __init__(self, state_dir, extra_links=(), extra_config: str = "", pacing=("--lockstep",),
-                 source_system: int = 255, params: dict | None = None) -> None:
+                 source_system: int = 255, params: dict | None = None, client: bool = True) -> None:
         self.state_dir = state_dir
         self.port = free_udp_port()
         links = [f"udpout:127.0.0.1:{self.port}", *extra_links]
@@ -50,6 +52,7 @@ class VehicleProcess:
             (state_dir / "params.json").write_text(json.dumps({"format": "fcd-parameters/1", "values": params}))
         self.pacing = pacing
         self.source_system = source_system
+        self.with_client = client
         self.process = None
         self.client = None
 
@@ -58,11 +61,16 @@ class VehicleProcess:
         return self
 
     def start(self) -> None:
-        self.client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=self.source_system)
+        """Start the daemon; with a client, wait for its first heartbeat.
+
+        Without one (``client=False``) another ground station listens on :attr:`port`.
+        """
+        if self.with_client:
+            self.client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=self.source_system)
         self.stderr = open(self.state_dir / "stderr.log", "a")
         self.process = subprocess.Popen([sys.executable, "-m", "fcd", "run", "--sitl", *self.pacing, "--config",
                                          str(self.config)], stderr=self.stderr, stdout=subprocess.DEVNULL)
-        if self.client.wait_heartbeat(timeout=60) is None:
+        if self.with_client and self.client.wait_heartbeat(timeout=60) is None:
             raise AssertionError("no heartbeat from the daemon:\n" + self.log_tail())
 
     def log_tail(self) -> str:

@@ -1,0 +1,227 @@
+"""Parameters, ground-station side: download with progress, checked edits, set with read-back.
+
+Values travel as floats with a MAV_PARAM_TYPE (the "C cast" encoding ArduPilot and
+fcd use).  A value is checked before it is sent: an integer type takes integers in
+its type's range; where parameter metadata is loaded (ArduPilot's ``apm.pdef.json``
+layout: ``{group: {NAME: {"Range": {"low", "high"}, "Units", "Default", ...}}}``,
+which ``fcd params-metadata`` writes for fcd) the value must also lie in the
+declared range, and the screen shows the differences from the defaults.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import struct
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from pymavlink import mavutil
+
+from gcs_tui.link.errors import LinkError, ParamRefused
+
+__all__ = ["ParamEntry", "ParamInfo", "ParamTransfer", "check_param_value", "load_metadata", "INTEGER_RANGES"]
+
+M = mavutil.mavlink
+#: Silence that ends a stream of PARAM_VALUE and triggers re-requests of the missing ones [s].
+STREAM_GAP_S = 1.0
+#: Re-request rounds before a download gives up, and the read-back wait of a set [s].
+DOWNLOAD_ROUNDS, SET_TIMEOUT_S, SET_ATTEMPTS = 5, 1.5, 3
+#: MAV_PARAM_TYPE -> (low, high) of the integer types.
+INTEGER_RANGES = {
+    M.MAV_PARAM_TYPE_UINT8: (0, 255), M.MAV_PARAM_TYPE_INT8: (-128, 127),
+    M.MAV_PARAM_TYPE_UINT16: (0, 65535), M.MAV_PARAM_TYPE_INT16: (-32768, 32767),
+    M.MAV_PARAM_TYPE_UINT32: (0, 2**32 - 1), M.MAV_PARAM_TYPE_INT32: (-2**31, 2**31 - 1),
+}
+TYPE_NAMES = {k: v.name.replace("MAV_PARAM_TYPE_", "") for k, v in M.enums["MAV_PARAM_TYPE"].items()}
+
+
+@dataclass(frozen=True)
+class ParamInfo:
+    """What the metadata says of one parameter."""
+
+    low: float = -math.inf
+    high: float = math.inf
+    default: float | None = None
+    units: str = ""
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class ParamEntry:
+    """One parameter as the vehicle reported it."""
+
+    name: str
+    value: float
+    param_type: int
+    index: int
+
+    @property
+    def type_name(self) -> str:
+        return TYPE_NAMES.get(self.param_type, str(self.param_type))
+
+    @property
+    def is_integer(self) -> bool:
+        return self.param_type in INTEGER_RANGES
+
+
+def _float32(value: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", value))[0]
+
+
+def load_metadata(path: str | Path) -> dict[str, ParamInfo]:
+    """Parameter metadata from an ``apm.pdef.json``-style file.
+
+    Raises
+    ------
+    LinkError
+        The file is missing or is not such a document (naming the problem).
+    """
+    try:
+        document = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as e:
+        raise LinkError(f"parameter metadata {path}: {e}") from None
+    if not isinstance(document, dict):
+        raise LinkError(f"parameter metadata {path}: expected an object of groups")
+    metadata = {}
+    for group in document.values():
+        if not isinstance(group, dict):
+            continue
+        for name, fields in group.items():
+            if not isinstance(fields, dict):
+                continue
+            bounds = fields.get("Range") or {}
+            try:
+                default = fields.get("Default")
+                metadata[name] = ParamInfo(float(bounds.get("low", -math.inf)), float(bounds.get("high", math.inf)),
+                                           None if default is None else float(default), str(fields.get("Units", "")),
+                                           str(fields.get("Description", fields.get("DisplayName", ""))))
+            except (TypeError, ValueError):
+                raise LinkError(f"parameter metadata {path}: {name} has a non-numeric range or default") from None
+    return metadata
+
+
+def check_param_value(entry: ParamEntry, text: str, info: ParamInfo | None = None) -> float:
+    """The value to send for ``entry`` from the pilot's ``text``.
+
+    Raises
+    ------
+    ValueError
+        Not a number, not an integer for an integer type, outside the type's range
+        or outside the metadata's range; the message names the rule.
+
+    Examples
+    --------
+    >>> e = ParamEntry("FS_GCS_ENABLE", 1.0, M.MAV_PARAM_TYPE_INT8, 0)
+    >>> check_param_value(e, "2")
+    2.0
+    >>> check_param_value(e, "1.5")
+    Traceback (most recent call last):
+    ...
+    ValueError: FS_GCS_ENABLE is INT8: 1.5 is not an integer
+    """
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"{entry.name}: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{entry.name}: {text!r} is not a finite number")
+    if entry.is_integer:
+        low, high = INTEGER_RANGES[entry.param_type]
+        if not value.is_integer():
+            raise ValueError(f"{entry.name} is {entry.type_name}: {text} is not an integer")
+        if not low <= value <= high:
+            raise ValueError(f"{entry.name} is {entry.type_name}: {value:g} outside {low}..{high}")
+    if info is not None and not info.low <= value <= info.high:
+        unit = f" {info.units}" if info.units else ""
+        raise ValueError(f"{entry.name} {value:g} outside {info.low:g}..{info.high:g}{unit}")
+    return value
+
+
+class ParamTransfer:
+    """PARAM_REQUEST_LIST with gap filling, PARAM_SET with read-back."""
+
+    def __init__(self, connection) -> None:
+        self.connection = connection
+        self.table: dict[str, ParamEntry] = {}
+
+    async def download(self, progress: Callable[[int, int], None] | None = None) -> dict[str, ParamEntry]:
+        """Every parameter, by name; ``progress(received, count)`` as they come."""
+        c = self.connection
+        target = c.target_system
+        by_index: dict[int, ParamEntry] = {}
+        count = None
+        with c.subscribe("PARAM_VALUE") as values:
+            c.send(c.mav.param_request_list_encode(target, 1))
+            for _ in range(DOWNLOAD_ROUNDS + 1):
+                while count is None or len(by_index) < count:
+                    try:
+                        m = await values.get(STREAM_GAP_S)
+                    except asyncio.TimeoutError:
+                        break
+                    count = m.param_count
+                    if 0 <= m.param_index < count:
+                        by_index[m.param_index] = _entry(m)
+                        if progress is not None:
+                            progress(len(by_index), count)
+                if count is not None and len(by_index) >= count:
+                    break
+                if count is None:
+                    c.send(c.mav.param_request_list_encode(target, 1))
+                    continue
+                for index in sorted(set(range(count)) - set(by_index))[:50]:
+                    c.send(c.mav.param_request_read_encode(target, 1, b"", index))
+        if count is None or len(by_index) < count:
+            raise LinkError(f"parameter download: {len(by_index)} of {count if count is not None else '?'} received")
+        self.table = {e.name: e for e in by_index.values()}
+        return self.table
+
+    async def set(self, name: str, value: float) -> ParamEntry:
+        """Set ``name`` and return the vehicle's read-back.
+
+        Raises
+        ------
+        ParamRefused
+            The read-back kept another value (the vehicle's STATUSTEXT as the reason).
+        LinkError
+            No read-back after every attempt, or ``name`` was never downloaded.
+        """
+        c = self.connection
+        entry = self.table.get(name)
+        if entry is None:
+            raise LinkError(f"{name}: not a parameter of this vehicle (download the parameters first)")
+        with c.subscribe("PARAM_VALUE", "STATUSTEXT") as answers:
+            for _ in range(SET_ATTEMPTS):
+                c.send(c.mav.param_set_encode(c.target_system, 1, name.encode(), value, entry.param_type))
+                reason, deadline = "", time.monotonic() + SET_TIMEOUT_S
+                while (left := deadline - time.monotonic()) > 0:
+                    try:
+                        m = await answers.get(left)
+                    except asyncio.TimeoutError:
+                        break
+                    if m.get_type() == "STATUSTEXT":
+                        reason = reason or (m.text if isinstance(m.text, str) else m.text.decode(errors="replace"))
+                        continue
+                    if m.param_id != name:
+                        continue
+                    readback = _entry(m)
+                    self.table[name] = readback
+                    if readback.value == _float32(value):
+                        return readback
+                    if not reason:
+                        try:
+                            s = await answers.get(0.3)
+                            if s.get_type() == "STATUSTEXT":
+                                reason = s.text if isinstance(s.text, str) else s.text.decode(errors="replace")
+                        except asyncio.TimeoutError:
+                            pass
+                    raise ParamRefused(name, value, readback.value, reason.rstrip("\0"))
+        raise LinkError(f"{name}: no read-back after {SET_ATTEMPTS} attempts")
+
+
+def _entry(m) -> ParamEntry:
+    name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode(errors="replace")
+    return ParamEntry(name.rstrip("\0"), float(m.param_value), int(m.param_type), int(m.param_index))
