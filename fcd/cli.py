@@ -23,6 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     from fcd.control import cli as design_cli
     from fcd.daemon import cli as run_cli
     from fcd.identify import cli as identify_cli
+    from fcd.params import cli as params_cli
     from sitl import cli as sim_cli
     from sitl.campaign import cli as campaign_cli
     from sitl import comparison as compare_cli
@@ -30,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fcd", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"fcd {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module in (run_cli, sim_cli, campaign_cli, design_cli, compare_cli, identify_cli, bench_cli):
+    for module in (run_cli, sim_cli, campaign_cli, design_cli, compare_cli, identify_cli, params_cli, bench_cli):
         module.add_parser(sub)
     return parser
 

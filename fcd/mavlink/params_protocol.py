@@ -226,6 +226,31 @@ class ParamTable:
         """Every PARAM_VALUE, in index order."""
         return [self.value(i, values) for i in range(len(self.entries))]
 
+    def metadata(self) -> dict:
+        """The table as ArduPilot's ``apm.pdef.json`` lays out parameter metadata, in wire names and units.
+
+        Ground stations read it for ranges, units, descriptions and defaults
+        (``fcd params-metadata`` writes it; ``gcs-tui --param-metadata`` reads it).
+
+        >>> from fcd.params.registry import declared
+        >>> ParamTable(declared()).metadata()["fcd"]["WPNAV_SPEED"]["Units"]
+        'cm/s'
+        """
+        entries = {}
+        for entry in self.entries:
+            if entry.internal is None:
+                entries[entry.name] = {"DisplayName": entry.name, "Description": entry.read_only,
+                                       "Default": entry.constant, "ReadOnly": True}
+                continue
+            p = self.table[entry.internal]
+            low, high = sorted((entry.to_wire(p.minimum), entry.to_wire(p.maximum)))
+            fields = {"DisplayName": entry.name, "Description": p.description, "Units": entry.unit,
+                      "Range": {"low": low, "high": high}, "Default": float32(float(entry.to_wire(p.default)))}
+            if entry.read_only:
+                fields["ReadOnly"] = True
+            entries[entry.name] = fields
+        return {"fcd": entries}
+
     def decode_set(self, name: str, wire_value: float) -> tuple[str, float | int]:
         """(declared name, value) a PARAM_SET of ``name`` to ``wire_value`` asks for.
 

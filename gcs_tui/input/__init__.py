@@ -1,0 +1,1 @@
+"""Pilot input: keyboard sticks and a game controller, both ending in MANUAL_CONTROL."""

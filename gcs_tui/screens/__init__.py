@@ -1,0 +1,1 @@
+"""The ground station's screens: Fly (the thesis's panels), Parameters, Plots, and the confirmation dialog."""

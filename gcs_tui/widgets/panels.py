@@ -1,0 +1,215 @@
+"""The thesis's panels (5.2): connection, flight modes, status and console, vehicle state.
+
+Attributes down, messages up: the screen calls each panel's ``show(...)`` with the
+vehicle's state every 100 ms; a panel posts a message when the pilot asks for
+something (connect, a mode, arm) and the screen does it, after a confirmation.
+"""
+
+from __future__ import annotations
+
+import math
+
+from rich.text import Text
+from textual.app import ComposeResult
+from textual.containers import Grid, Horizontal, Vertical
+from textual.message import Message
+from textual.widgets import Button, Input, Label, Static
+
+from gcs_tui.link.modes import PANEL_MODES
+from gcs_tui.link.state import BATTERY_COMPANION, BATTERY_VEHICLE
+
+__all__ = ["ConnectionPanel", "ModePanel", "StatusPanel", "StatePanel", "ConsolePanel", "LinkBanner",
+           "FIX_NAMES", "SEVERITY_STYLES"]
+
+#: GPS_FIX_TYPE names.
+FIX_NAMES = {0: "no GPS", 1: "no fix", 2: "2D fix", 3: "3D fix", 4: "DGPS", 5: "RTK float", 6: "RTK fixed",
+             7: "static", 8: "PPP"}
+#: STATUSTEXT severity -> style (EMERGENCY .. DEBUG).
+SEVERITY_STYLES = ("bold white on red", "bold red", "bold red", "red", "yellow", "cyan", "", "dim")
+_MAV_TYPES = {1: "fixed wing", 2: "quadrotor", 13: "hexarotor", 14: "octorotor", 6: "GCS"}
+_MODE_LABELS = {"ALT_HOLD": "Alt Hold", "RTL": "RTL"}
+_AUTOPILOTS = {3: "ArduPilot", 12: "PX4", 0: "generic", 8: "none"}
+
+
+def _number(value: float, fmt: str, unit: str = "") -> str:
+    return f"{value:{fmt}}{unit}" if isinstance(value, (int, float)) and math.isfinite(value) else "-"
+
+
+class _Panel(Vertical):
+    """A bordered panel with a title."""
+
+    def __init__(self, title: str, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.border_title = title
+
+
+class LinkBanner(Static):
+    """Shown across the top while the link is lost: what is lost, since when, what happens now."""
+
+    def show(self, message: str) -> None:
+        self.display = bool(message)
+        if message:
+            self.update(message)
+
+
+class ConnectionPanel(_Panel):
+    """Link string, connect / disconnect, the vehicles heard."""
+
+    class ConnectRequested(Message):
+        def __init__(self, address: str) -> None:
+            super().__init__()
+            self.address = address
+
+    class DisconnectRequested(Message):
+        pass
+
+    def __init__(self, address: str, **kwargs) -> None:
+        super().__init__("Connection", **kwargs)
+        self.address = address
+
+    def compose(self) -> ComposeResult:
+        yield Input(self.address, placeholder="udpin:0.0.0.0:14550 | tcp:HOST:5760 | serial:DEV:BAUD",
+                    id="link-address", compact=True)
+        with Horizontal(classes="buttons"):
+            yield Button("Connect", id="connect", variant="primary", compact=True)
+            yield Button("Disconnect", id="disconnect", compact=True)
+        yield Static("", id="vehicles-heard")
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        if event.button.id == "connect":
+            event.stop()
+            self.post_message(self.ConnectRequested(self.query_one("#link-address", Input).value.strip()))
+        elif event.button.id == "disconnect":
+            event.stop()
+            self.post_message(self.DisconnectRequested())
+
+    def show(self, link_state: str, vehicles: dict, target: int | None, now_s: float) -> None:
+        lines = [link_state]
+        for system_id, v in sorted(vehicles.items()):
+            marker = "▶" if system_id == target else " "
+            kind = _MAV_TYPES.get(v.vehicle_type, f"type {v.vehicle_type}")
+            pilot = _AUTOPILOTS.get(v.autopilot, f"autopilot {v.autopilot}")
+            lines.append(f"{marker} sys {system_id:3d} {kind}, {pilot}, {now_s - v.heard_s:4.1f} s ago")
+        if len(lines) == 1:
+            lines.append("no vehicle heard")
+        self.query_one("#vehicles-heard", Static).update("\n".join(lines))
+
+
+class ModePanel(_Panel):
+    """A button per flight mode; the mode shown is the one the vehicle's heartbeat reports."""
+
+    class ModeRequested(Message):
+        def __init__(self, mode: str) -> None:
+            super().__init__()
+            self.mode = mode
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("Flight modes", **kwargs)
+
+    def compose(self) -> ComposeResult:
+        yield Static("mode -", id="current-mode")
+        with Grid(id="mode-buttons"):
+            for mode in PANEL_MODES:
+                yield Button(_MODE_LABELS.get(mode, mode.title()), id=f"mode-{mode}", classes="mode", compact=True)
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        if event.button.id and event.button.id.startswith("mode-"):
+            event.stop()
+            self.post_message(self.ModeRequested(event.button.id.removeprefix("mode-")))
+
+    def show(self, mode: str, pending: str | None) -> None:
+        text = Text.assemble(("mode ", "dim"), (mode, "bold"))
+        if pending:
+            text.append(f"  → {pending} requested", "yellow")
+        self.query_one("#current-mode", Static).update(text)
+        for button in self.query(Button):
+            button.variant = "success" if button.id == f"mode-{mode}" else "default"
+
+
+class StatusPanel(_Panel):
+    """Armed state, mode, GNSS fix, link quality; arm and disarm."""
+
+    class ArmRequested(Message):
+        def __init__(self, arm: bool) -> None:
+            super().__init__()
+            self.arm = arm
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("Status", **kwargs)
+
+    def compose(self) -> ComposeResult:
+        yield Static("", id="status-lines")
+        with Horizontal(classes="buttons"):
+            yield Button("Arm", id="arm", variant="warning", compact=True)
+            yield Button("Disarm", id="disarm", compact=True)
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        if event.button.id in ("arm", "disarm"):
+            event.stop()
+            self.post_message(self.ArmRequested(event.button.id == "arm"))
+
+    def show(self, state, link_percent: float | None, sticks: str) -> None:
+        armed = Text("ARMED", "bold white on red") if state.armed else Text("disarmed", "green")
+        satellites = "-" if state.satellites is None else str(state.satellites)
+        lines = Text.assemble(armed, "  ", (state.mode, "bold"), "\n",
+                              f"GNSS {FIX_NAMES.get(state.fix_type, state.fix_type)}, {satellites} sats, "
+                              f"HDOP {_number(state.hdop, '.1f')}\n",
+                              f"link {_number(link_percent, '.0f', ' %')} of packets\n",
+                              f"sticks {sticks}")
+        self.query_one("#status-lines", Static).update(lines)
+
+
+class StatePanel(_Panel):
+    """Position, attitude, speeds and both batteries (the thesis's state panel, every 100 ms)."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("Vehicle state", **kwargs)
+
+    def compose(self) -> ComposeResult:
+        yield Static("", id="state-lines")
+
+    def show(self, state, local_en: tuple[float, float] | None) -> None:
+        vn, ve, vd = state.velocity_ned_mps
+        east, north = local_en if local_en is not None else (math.nan, math.nan)
+        volts, percent = state.battery(BATTERY_VEHICLE)
+        phone_v, phone_percent = state.battery(BATTERY_COMPANION)
+        lines = [
+            f"lat  {_number(state.lat_deg, '.7f')}",
+            f"lon  {_number(state.lon_deg, '.7f')}",
+            f"alt  {_number(state.alt_rel_m, '6.2f', ' m')} rel  {_number(state.alt_amsl_m, '.1f', ' m')} AMSL",
+            f"N {_number(north, '7.2f')}  E {_number(east, '7.2f')} m from home",
+            f"roll {_number(math.degrees(state.roll_rad), '6.1f')}  pitch {_number(math.degrees(state.pitch_rad), '6.1f')}"
+            f"  yaw {_number(math.degrees(state.yaw_rad) % 360 if math.isfinite(state.yaw_rad) else math.nan, '5.1f')}"
+            " deg",
+            f"ground {_number(state.groundspeed_mps, '5.2f', ' m/s')}  climb {_number(state.climb_mps, '5.2f', ' m/s')}",
+            f"vN {_number(vn, '5.2f')} vE {_number(ve, '5.2f')} vD {_number(vd, '5.2f')} m/s",
+            f"vehicle battery {_number(volts, '.2f', ' V')} {_number(percent, '.0f', ' %')}",
+            f"phone/SBC battery {_number(phone_v, '.2f', ' V')} {_number(phone_percent, '.0f', ' %')}",
+            f"mission item {state.mission_seq if state.mission_seq is not None else '-'}"
+            + (f" of {state.mission_total}" if state.mission_total else ""),
+        ]
+        self.query_one("#state-lines", Static).update("\n".join(lines))
+
+
+class ConsolePanel(_Panel):
+    """The vehicle's STATUSTEXT log with severities, newest last."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("Console", **kwargs)
+        self._shown: tuple | None = None
+
+    def compose(self) -> ComposeResult:
+        yield Label("", id="console-lines")
+
+    def show(self, lines: list) -> None:
+        """``lines``: (severity name, severity, text) tuples, oldest first."""
+        key = (len(lines), lines[-1] if lines else None)
+        if key == self._shown:
+            return
+        self._shown = key
+        text = Text()
+        for name, severity, line in lines[-max(self.content_size.height, 3):]:
+            style = SEVERITY_STYLES[severity] if 0 <= severity < len(SEVERITY_STYLES) else ""
+            text.append(f"{name[:4]:4} ", style or "dim")
+            text.append(line + "\n", style)
+        self.query_one("#console-lines", Label).update(text)
