@@ -17,8 +17,9 @@ import time
 from collections import deque
 from typing import Callable
 
-from textual.app import App
+from textual.app import App, ScreenStackError
 from textual.binding import Binding
+from textual.css.query import NoMatches
 
 from gcs_tui.input.gamepad import EvdevGamepad, find_gamepad
 from gcs_tui.input.sticks import SEND_RATE_HZ, Sticks
@@ -134,9 +135,12 @@ class GcsApp(App):
         self.history.sample(state, self.frame, now)
         if self.pending_mode is not None and state.mode == self.pending_mode:
             self.pending_mode = None
-        screen = self.screen
-        if hasattr(screen, "refresh_from_vehicle"):
-            screen.refresh_from_vehicle(now)
+        try:
+            screen = self.screen
+            if hasattr(screen, "refresh_from_vehicle"):
+                screen.refresh_from_vehicle(now)
+        except (NoMatches, ScreenStackError):  # a screen still composing, or the app shutting down
+            pass
 
     def link_banner(self, now_s: float) -> str:
         """The banner's text: empty while the vehicle is heard."""

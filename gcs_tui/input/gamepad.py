@@ -81,9 +81,10 @@ def find_gamepad():
     """The first evdev device with a gamepad's buttons, or None (also when evdev is not installed)."""
     try:
         import evdev
-    except ImportError:
+        paths = evdev.list_devices()
+    except (ImportError, AttributeError, OSError):  # not installed, or no /dev/input
         return None
-    for path in evdev.list_devices():
+    for path in paths:
         try:
             device = evdev.InputDevice(path)
         except OSError:

@@ -1,0 +1,205 @@
+"""gcs-tui against a live ``fcd run --sitl``: the pilot's clicks and keys through Textual's Pilot.
+
+The daemon runs as a subprocess faster than real time; the ground station listens
+where it sends, exactly as with ``gcs-tui --connect udpin:...``.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import pytest
+
+from gcs_tui.app import GcsApp
+from gcs_tui.link.params import load_metadata
+from gcs_tui.screens.confirm import ConfirmScreen
+from gcs_tui.widgets.panels import LinkBanner
+from mavlink_helpers import VehicleProcess
+
+SIZE = (140, 44)
+#: The daemon's pace: simulated seconds per wall second.
+SPEEDUP = "3"
+#: Ground-station heartbeats come at wall-clock rate while the simulation runs faster.
+PARAMS = {"FS_GCS_ENABLE": 0, "WP_SPEED": 4.0}
+
+
+async def until(pilot, condition, timeout_s: float, what: str):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        await pilot.pause(0.1)
+    state = pilot.app.connection.state
+    raise AssertionError(f"not within {timeout_s} s: {what}; errors: {pilot.app.errors}; vehicle: {state.mode}, "
+                         f"armed {state.armed}, item {state.mission_seq}, alt {state.alt_rel_m:.1f} m, "
+                         f"console {[line.text for line in state.console][-5:]}")
+
+
+def shown(app, selector: str) -> str:
+    return str(app.screen.query_one(selector).render())
+
+
+async def confirm(pilot, button: str) -> None:
+    """Click ``button``, check the confirmation came up, answer Yes."""
+    await pilot.click(button)
+    await pilot.pause(0.2)
+    assert isinstance(pilot.app.screen, ConfirmScreen)
+    await pilot.click("#confirm-yes")
+    await pilot.pause(0.1)
+
+
+@pytest.fixture
+def vehicle(tmp_path):
+    with VehicleProcess(tmp_path, pacing=("--speedup", SPEEDUP), client=False, params=PARAMS) as process:
+        yield process
+
+
+async def test_connect_mode_arm_map_mission_rtl_landed(vehicle):
+    app = GcsApp(f"udpin:127.0.0.1:{vehicle.port}")
+    async with app.run_test(size=SIZE) as pilot:
+        state = app.connection.state
+        await until(pilot, lambda: app.connection.connected() and state.has_home and state.fix_type >= 3, 60,
+                    "connected with home and a 3-D fix")
+        await until(pilot, lambda: "sys   1 quadrotor, ArduPilot" in shown(app, "#vehicles-heard"), 2,
+                    "the vehicle in the connection panel")
+
+        # A mode change waits for the confirmation, then for the heartbeat.
+        await pilot.click("#mode-GUIDED")
+        await pilot.pause(0.2)
+        assert isinstance(app.screen, ConfirmScreen)
+        await pilot.click("#confirm-no")
+        await pilot.pause(0.5)
+        assert state.mode == "STABILIZE" and app.pending_mode is None
+        await confirm(pilot, "#mode-GUIDED")
+        await until(pilot, lambda: "GUIDED" in shown(app, "#current-mode") and app.pending_mode is None, 10,
+                    "GUIDED shown from the heartbeat")
+
+        # Four waypoints by clicking the map around home (2 m per cell east, 4 m per row north).
+        map_widget = app.screen.query_one("#map")
+        centre_x, centre_y = map_widget.size.width // 2, (map_widget.size.height - 1) // 2
+        for dx, dy in ((4, -2), (4, 2), (-4, 2), (-4, -2)):
+            await pilot.click("#map", offset=(centre_x + dx, centre_y + dy))
+        await pilot.pause(0.2)
+        assert len(app.waypoints) == 4
+        assert all(abs(w.lat_deg - state.home_lat_deg) < 2e-4 and abs(w.lon_deg - state.home_lon_deg) < 2e-4
+                   for w in app.waypoints)
+        assert "4" in str(map_widget.render())  # the fourth waypoint's label is drawn
+
+        await pilot.click("#mission-upload")
+        await until(pilot, lambda: app.screen.query_one("#mission-progress").percentage == 1.0, 20,
+                    "upload progress complete")
+        await pilot.pause(0.3)
+        assert app.errors == []
+        stored = await app.vehicle.download_mission()
+        assert [(round(w.lat_deg, 6), round(w.lon_deg, 6), w.alt_m) for w in stored] == \
+            [(round(w.lat_deg, 6), round(w.lon_deg, 6), w.alt_m) for w in app.waypoints]
+
+        # Armed last: on the ground an armed vehicle that does not take off disarms by itself.
+        await until(pilot, lambda: "disarmed" in shown(app, "#status-lines"), 5, "disarmed shown")
+        await confirm(pilot, "#arm")
+        await until(pilot, lambda: state.armed and "ARMED" in shown(app, "#status-lines"), 30, "armed")
+        await confirm(pilot, "#mission-start")
+        await until(pilot, lambda: state.mode == "AUTO", 10, "AUTO")
+        seen = set()
+
+        def mission_item_on_screen():
+            text = shown(app, "#state-lines")
+            line = next(line for line in text.splitlines() if line.startswith("mission item"))
+            value = line.split()[2]
+            if value.isdigit():
+                seen.add(int(value))
+            return {3, 4} <= seen
+
+        await until(pilot, mission_item_on_screen, 90, "MISSION_CURRENT advancing on screen")
+        assert min(seen) < 4 and state.alt_rel_m > 5.0
+
+        await confirm(pilot, "#mode-RTL")
+        await until(pilot, lambda: "RTL" in shown(app, "#current-mode"), 10, "RTL shown")
+        await until(pilot, lambda: not state.armed and state.landed_state == 1, 120, "landed and disarmed")
+        assert abs(state.alt_rel_m) < 0.5
+        assert app.errors == []
+
+
+async def test_refused_command_shows_the_vehicle_reason(vehicle):
+    app = GcsApp(f"udpin:127.0.0.1:{vehicle.port}")
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: app.connection.connected(), 60, "connected")
+        await confirm(pilot, "#mode-RTL")  # on the ground: nothing to return from
+        await until(pilot, lambda: app.errors, 10, "a refusal")
+        assert app.errors[0].startswith("DO_SET_MODE refused (DENIED): ")
+        assert "landed" in app.errors[0]  # the vehicle's own words, from its STATUSTEXT
+        await pilot.pause(0.3)
+        assert app.pending_mode is None and "STABILIZE" in shown(app, "#current-mode")
+
+
+async def test_invalid_waypoint_is_refused_inline_and_nothing_is_sent(vehicle):
+    app = GcsApp(f"udpin:127.0.0.1:{vehicle.port}")
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: app.connection.connected(), 60, "connected")
+        panel = app.screen.query_one("#waypoints")
+        for field, value in (("#wp-lat", "95"), ("#wp-lon", "-76.5"), ("#wp-alt", "10"), ("#wp-hold", "0")):
+            app.screen.query_one(field).value = value
+        await pilot.click("#wp-add")
+        await pilot.pause(0.2)
+        assert panel.waypoints == []
+        assert "lat: 95 outside -90..90 deg" in shown(app, "#wp-error")
+        assert app.screen.query_one("#wp-lat").has_class("-invalid")
+        await pilot.click("#mission-upload")
+        await pilot.pause(0.3)
+        assert "nothing to upload" in shown(app, "#wp-error")
+        assert await app.vehicle.download_mission() == []
+
+
+async def test_edit_a_parameter_and_read_it_back(vehicle, tmp_path):
+    metadata_path = tmp_path / "pdef.json"
+    subprocess.run([sys.executable, "-m", "fcd", "params-metadata", "--out", str(metadata_path)], check=True)
+    app = GcsApp(f"udpin:127.0.0.1:{vehicle.port}", metadata=load_metadata(metadata_path))
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: app.connection.connected(), 60, "connected")
+        await pilot.press("f2")
+        await pilot.pause(0.2)
+        await pilot.click("#params-download")
+        table = app.screen.query_one("#params-table")
+        await until(pilot, lambda: table.row_count > 100, 30, "parameters downloaded")
+        assert app.screen.query_one("#params-progress").percentage == 1.0
+
+        app.screen.query_one("#params-filter").value = "WPNAV_SPEED"
+        await pilot.pause(0.2)
+        assert table.row_count == 1
+        assert "cm/s" in str(table.get_row_at(0)) and "10..2000" in str(table.get_row_at(0))
+
+        editor = app.screen.query_one("#params-value")
+        editor.value = "5000"  # outside the metadata's 10..2000 cm/s: refused here, nothing sent
+        await pilot.click("#params-set")
+        await pilot.pause(0.2)
+        assert "not sent: WPNAV_SPEED 5000 outside 10..2000 cm/s" in shown(app, "#params-result")
+
+        editor.value = "350"
+        await pilot.click("#params-set")
+        await until(pilot, lambda: "WPNAV_SPEED = 350 (read back)" in shown(app, "#params-result"), 10, "read back")
+        assert "350*" in str(table.get_row_at(0))  # differs from the default, marked
+
+        again = await app.vehicle.params.download()
+        assert again["WPNAV_SPEED"].value == 350.0
+
+
+async def test_link_loss_banner_and_recovery(vehicle):
+    app = GcsApp(f"udpin:127.0.0.1:{vehicle.port}")
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: app.connection.connected(), 60, "connected")
+        banner = app.screen.query_one(LinkBanner)
+        assert not banner.display
+        vehicle.stop()
+        stopped = time.monotonic()
+        await until(pilot, lambda: banner.display, 10, "the banner")
+        # Shown once 3 s pass without a heartbeat: at most 3 s after the last one (which came at most
+        # one simulated period before the stop) plus one 100 ms refresh.
+        assert time.monotonic() - stopped <= 3.0 + 0.5
+        assert "LINK LOST: no heartbeat from system 1" in shown(app, "#banner")
+        vehicle.start()
+        await until(pilot, lambda: not banner.display and app.connection.connected(), 60, "recovered")
+        before = app.connection.state.messages_received
+        await until(pilot, lambda: app.connection.state.messages_received > before + 20, 10, "telemetry again")
+        assert "STABILIZE" in shown(app, "#current-mode")
