@@ -7,7 +7,7 @@ import pkgutil
 
 import pytest
 
-PACKAGES = ("fcd", "sitl", "bench")
+PACKAGES = ("fcd", "sitl", "bench", "gcs_tui")
 
 
 def modules():

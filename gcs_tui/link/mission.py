@@ -106,7 +106,7 @@ def mission_items(mav, target: int, waypoints: list[Waypoint], home: tuple[float
 
 def waypoints_of(items: list) -> list[Waypoint]:
     """The NAV_WAYPOINT items after home, as waypoints (take-off and other commands are not shown)."""
-    return [Waypoint(m.x * 1e-7, m.y * 1e-7, m.z, m.param1) for m in items[1:]
+    return [Waypoint(round(m.x * 1e-7, 7), round(m.y * 1e-7, 7), m.z, m.param1) for m in items[1:]
             if m.command == M.MAV_CMD_NAV_WAYPOINT]
 
 

@@ -89,7 +89,7 @@ class ConnectionPanel(_Panel):
             marker = "▶" if system_id == target else " "
             kind = _MAV_TYPES.get(v.vehicle_type, f"type {v.vehicle_type}")
             pilot = _AUTOPILOTS.get(v.autopilot, f"autopilot {v.autopilot}")
-            lines.append(f"{marker} sys {system_id:3d} {kind}, {pilot}, {now_s - v.heard_s:4.1f} s ago")
+            lines.append(f"{marker} sys {system_id} {kind} {pilot} {now_s - v.heard_s:.1f} s ago")
         if len(lines) == 1:
             lines.append("no vehicle heard")
         self.query_one("#vehicles-heard", Static).update("\n".join(lines))
