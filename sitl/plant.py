@@ -21,6 +21,15 @@ Motors
     ``motor_time_constant_s`` (0 = none, the thesis's assumption; about 0.03 s is
     typical of a 2216-size motor with a 10" propeller) is discretised exactly at
     each step.  Commands are held constant over a step (zero-order hold).
+Centre of gravity
+    The rigid body is written about the centre of mass; the motors are placed
+    around the geometric centre, ``vehicle.cg_offset_flu_m`` from it (default 0).
+    Each motor's thrust acts at (motor position - offset), so a horizontal offset
+    adds the moment -offset x T e_z (a forward CG pitches the nose down,
+    theta > 0); a vertical one adds nothing, the thrust being parallel to it.
+    Disturbance forces act at the centre of mass, and the accelerometer is taken
+    to sit there.  The offset enters through the input matrix, so with zero
+    offset the plant is exactly the plant without one.
 """
 
 from __future__ import annotations
@@ -179,7 +188,9 @@ class Plant:
         self.dt_s = 1.0 / self.config.rate_hz
         tau = self.config.motor_time_constant_s
         self._alpha = 1.0 if tau == 0.0 else 1.0 - math.exp(-self.dt_s / tau)
-        self._mix = input_matrix(vehicle.frame, vehicle.arm_length_m, vehicle.yaw_torque_constant_m)
+        # The true lever arms, about the centre of mass: a CG offset costs the kernel nothing.
+        self._mix = input_matrix(vehicle.frame, vehicle.arm_length_m, vehicle.yaw_torque_constant_m,
+                                 vehicle.cg_offset_flu_m)
         self._params = rb.pack_params(vehicle.mass_kg, vehicle.gravity_mps2, *vehicle.inertia_diag_kgm2)
         tc = vehicle.thrust
         self._curve = np.array([tc.a_n, tc.b_n, tc.c_n])

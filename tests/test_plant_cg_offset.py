@@ -1,4 +1,4 @@
-"""The plant's trajectories stay bit-for-bit those recorded before it had a centre-of-gravity offset.
+"""The plant's centre-of-gravity offset: r x F physics, and bit-for-bit the old plant at zero offset.
 
 ``tests/data/plant_reference.npz`` holds trajectories flown by the plant as it was
 before it had a CG offset (regenerate with ``python tests/test_plant_cg_offset.py``
@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fcd.models.vehicle import VehicleParameters
+from fcd.errors import ParameterError
+from fcd.models.vehicle import VehicleParameters, load_vehicle
 from sitl.disturbances import Disturbances, Gusts, Push
 from sitl.plant import Plant, PlantConfig
 
@@ -53,8 +54,95 @@ def reference_trajectory(model: str, frame: str, motor_time_constant_s: float, v
 def test_with_zero_offset_the_plant_flies_bit_for_bit_as_before_it_had_one(model, frame, tau_s):
     with np.load(REFERENCE) as stored:
         expected = stored[f"{model}-{frame}-{tau_s}"]
-    trajectory = reference_trajectory(model, frame, tau_s)
-    assert np.array_equal(trajectory, expected), np.abs(trajectory - expected).max()
+    explicit_zero = VehicleParameters(frame=frame, cg_offset_x_m=0.0, cg_offset_y_m=-0.0, cg_offset_z_m=0.0)
+    for vehicle in (None, explicit_zero):
+        trajectory = reference_trajectory(model, frame, tau_s, vehicle)
+        assert np.array_equal(trajectory, expected), np.abs(trajectory - expected).max()
+
+
+def _pitch_roll_acceleration(vehicle: VehicleParameters, model: str) -> tuple[float, float, float]:
+    """Right-handed body angular accelerations (p', q', r') [rad/s^2] over the first 1 ms at hover commands."""
+    x0 = np.zeros(12)
+    x0[4] = 10.0
+    plant = Plant(vehicle, PlantConfig(model=model), x0)
+    plant.set_motor_commands([_hover_command(vehicle)] * 4)
+    plant.step(1)
+    rates = plant.truth().rate_flu_rads
+    return tuple(r / plant.dt_s for r in rates)
+
+
+@pytest.mark.parametrize("model", ("newton-euler", "euler-lagrange"))
+@pytest.mark.parametrize("frame", ("X", "+"))
+@pytest.mark.parametrize("offset", ((0.02, 0.0, 0.0), (0.0, -0.015, 0.0), (0.01, 0.01, 0.03)))
+def test_an_offset_cg_gives_the_moment_r_cross_f_of_the_thrust(model, frame, offset):
+    """Equal motors at hover, controller off: the only moment is (p_i - c) x F_i summed, i.e. -c x T e_z."""
+    vehicle = VehicleParameters(frame=frame, cg_offset_x_m=offset[0], cg_offset_y_m=offset[1],
+                                cg_offset_z_m=offset[2])
+    thrust_n = 4.0 * vehicle.thrust.force_n(_hover_command(vehicle))
+    moment = np.cross(-np.asarray(offset), [0.0, 0.0, thrust_n])  # FLU, right-handed [N m]
+    p_dot, q_dot, r_dot = _pitch_roll_acceleration(vehicle, model)
+    assert p_dot == pytest.approx(moment[0] / vehicle.jxx_kgm2, rel=1e-3, abs=1e-9)
+    assert q_dot == pytest.approx(moment[1] / vehicle.jyy_kgm2, rel=1e-3, abs=1e-9)
+    # No yaw moment: only the gyroscopic product of the growing roll and pitch rates (~1e-4 rad/s^2).
+    assert r_dot == pytest.approx(0.0, abs=1e-3)
+
+
+def test_a_forward_cg_pitches_the_nose_down_and_the_vehicle_moves_forward():
+    """CG ahead of the motors' centre: the thrust acts behind it, theta grows and the vehicle goes +x."""
+    vehicle = VehicleParameters(cg_offset_x_m=0.02)
+    x0 = np.zeros(12)
+    x0[4] = 10.0
+    plant = Plant(vehicle, PlantConfig(), x0)
+    plant.set_motor_commands([_hover_command(vehicle)] * 4)
+    plant.advance(0.5)
+    x = plant.thesis_state()
+    expected_theta = 0.5 * (0.02 * vehicle.hover_thrust_n / vehicle.jyy_kgm2) * 0.5 ** 2
+    assert x[8] == pytest.approx(expected_theta, rel=0.02)
+    assert x[1] > 0.0 and abs(x[10]) < 1e-12
+
+
+def test_a_vertical_offset_alone_changes_nothing_for_pure_thrust():
+    """The thrust is parallel to body z, so r_z contributes nothing to r x F: same flight as zero offset."""
+    level = reference_trajectory("newton-euler", "X", 0.0)
+    low_cg = reference_trajectory("newton-euler", "X", 0.0, VehicleParameters(frame="X", cg_offset_z_m=-0.05))
+    assert np.array_equal(level, low_cg)
+
+
+@pytest.mark.parametrize("key", ("cg_offset_x_m", "cg_offset_y_m", "cg_offset_z_m"))
+def test_an_offset_beyond_half_the_arm_is_refused_naming_the_key(key):
+    with pytest.raises(ParameterError) as err:
+        VehicleParameters(**{key: 0.13})
+    assert err.value.name == key
+    assert "0.122" in str(err.value)
+    assert VehicleParameters(**{key: -0.12}).cg_offset_flu_m == tuple(-0.12 if k == key else 0.0
+                                                                      for k in ("cg_offset_x_m", "cg_offset_y_m",
+                                                                                "cg_offset_z_m"))
+    with pytest.raises(ParameterError) as err:
+        VehicleParameters(**{key: math.nan})
+    assert err.value.name == key
+
+
+def test_a_vehicle_file_sets_the_offset_and_names_a_bad_one(tmp_path):
+    good = tmp_path / "good.toml"
+    good.write_text("[vehicle]\narm_length_m = 0.3\ncg_offset_x_m = 0.01\ncg_offset_y_m = -0.005\n")
+    assert load_vehicle(str(good)).cg_offset_flu_m == (0.01, -0.005, 0.0)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[vehicle]\ncg_offset_y_m = 0.2\n")
+    with pytest.raises(ParameterError) as err:
+        load_vehicle(str(bad))
+    assert err.value.name == "vehicle.cg_offset_y_m"
+
+
+def test_a_cg_offset_does_not_change_the_controller_design(tmp_path, monkeypatch):
+    """The designs are for the geometric centre: an offset vehicle reuses the cached design."""
+    from fcd.control.designer import design_controller
+
+    monkeypatch.setenv("FCD_CACHE_DIR", str(tmp_path))
+    first = design_controller("stabilize", "lqi", VehicleParameters(), design="thesis")
+    offset = design_controller("stabilize", "lqi", VehicleParameters(cg_offset_x_m=0.03, cg_offset_z_m=-0.02),
+                               design="thesis")
+    assert not first.report["cached"] and offset.report["cached"]
+    assert np.array_equal(first.d_c, offset.d_c)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """An on-disk cache of controller designs, keyed by a hash of everything they depend on.
 
-The key hashes the mode, the controller kind, every physical parameter, the
+The key hashes the mode, the controller kind, every physical parameter a design
+depends on (fields marked ``design_input = False`` are left out), the
 weights, the sample time, :data:`DESIGN_VERSION`, the source of the design code
 itself (:data:`DESIGN_SOURCES`) and the versions of the numerical libraries, so a
 change to any of them is a miss.  Entries are written atomically
@@ -47,7 +48,10 @@ def cache_dir() -> Path:
 
 def _plain(value):
     if dataclasses.is_dataclass(value):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        # Fields marked design_input = False (the CG offset, which only the plant sees) do not
+        # decide a design: leaving them out keeps the keys, and the cache, of designs made before them.
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if f.metadata.get("design_input", True)}
     if isinstance(value, dict):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):

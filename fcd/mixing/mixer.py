@@ -28,32 +28,61 @@ __all__ = ["input_matrix", "compensate_thrust", "Mixer", "MixResult"]
 MAX_COMPENSATED_TILT_RAD = math.radians(60.0)
 
 
-def input_matrix(frame: str, arm_length_m: float, yaw_torque_constant_m: float) -> np.ndarray:
+def input_matrix(frame: str, arm_length_m: float, yaw_torque_constant_m: float,
+                 cg_offset_flu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
     """The 4x4 matrix M with u = M F (eq. 2.7 for '+', eq. 2.12 for 'X').
+
+    Parameters
+    ----------
+    frame : {'+', 'X'}
+    arm_length_m : float
+        Distance L from the geometric centre to each motor [m].
+    yaw_torque_constant_m : float
+        K_m [m].
+    cg_offset_flu_m : tuple of float
+        The centre of mass relative to the geometric centre, body FLU [m].  Motor
+        i's thrust F_i e_z then acts at r_i = p_i - c from the centre of mass, and
+        its moment r_i x F_i e_z = (r_iy F_i, -r_ix F_i, 0): the roll and pitch rows
+        gain c_y and c_x times the total thrust (tau_phi = -tau_x).  The z component
+        is parallel to the thrust and changes nothing; the reaction torques are
+        couples, independent of where they act.  The plant uses the true offset;
+        the mixer the default zero, not knowing its vehicle's CG.
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+        Rows T, tau_psi, tau_theta, tau_phi [N, N m] per motor force [N].
 
     Examples
     --------
     >>> input_matrix("+", 0.244, 0.021)[2]
     array([ 0.   , -0.244,  0.   ,  0.244])
+    >>> input_matrix("+", 0.244, 0.021, cg_offset_flu_m=(0.01, 0.0, 0.0))[2]
+    array([ 0.01 , -0.234,  0.01 ,  0.254])
     """
     km = yaw_torque_constant_m
     if frame == "+":
         arm = arm_length_m
-        return np.array([
+        matrix = np.array([
             [1.0, 1.0, 1.0, 1.0],
             [-km, km, -km, km],
             [0.0, -arm, 0.0, arm],
             [-arm, 0.0, arm, 0.0],
         ])
-    if frame == "X":
+    elif frame == "X":
         lx = arm_length_m * math.cos(math.pi / 4.0)
-        return np.array([
+        matrix = np.array([
             [1.0, 1.0, 1.0, 1.0],
             [-km, km, -km, km],
             [-lx, -lx, lx, lx],
             [-lx, lx, lx, -lx],
         ])
-    raise ValueError(f"frame must be '+' or 'X', not {frame!r}")
+    else:
+        raise ValueError(f"frame must be '+' or 'X', not {frame!r}")
+    # Adding a zero offset leaves every entry exactly as it was (no entry is -0.0).
+    matrix[2] += cg_offset_flu_m[0]
+    matrix[3] += cg_offset_flu_m[1]
+    return matrix
 
 
 def compensate_thrust(thrust_n: float, theta_rad: float, phi_rad: float) -> float:

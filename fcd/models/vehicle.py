@@ -32,6 +32,11 @@ _LIMITS: dict[str, tuple[float, float, str]] = {
     "arm_length_m": (0.0, 5.0, "m"),
     "yaw_torque_constant_m": (0.0, 1.0, "m"),
 }
+#: The centre-of-gravity offset's components; each |offset| <= this fraction of the arm length L.
+CG_OFFSET_FIELDS = ("cg_offset_x_m", "cg_offset_y_m", "cg_offset_z_m")
+CG_OFFSET_MAX_ARM_FRACTION = 0.5
+#: Marks fields the controller designs do not depend on (left out of the design cache's key).
+NOT_A_DESIGN_INPUT = {"design_input": False}
 
 
 @dataclass(frozen=True)
@@ -48,13 +53,26 @@ class VehicleParameters:
         Principal moments of inertia [kg m^2]; thesis Table 3.4 (bifilar
         pendulum, eq. 3.3): 0.0135, 0.0124, 0.0336.
     arm_length_m : float
-        Distance L from the centre of gravity to each motor [m]; thesis 3.1.1: 0.244.
+        Distance L from the geometric centre (the centre of gravity unless
+        ``cg_offset_*`` say otherwise) to each motor [m]; thesis 3.1.1: 0.244.
     yaw_torque_constant_m : float
         K_m in tau_Mi = K_m F_Mi (eq. 2.3) [m]; thesis eq. 3.8: 0.021.
     frame : {'+', 'X'}
         Motor geometry: '+' uses eq. 2.7, 'X' eq. 2.12 with L_X = L cos(pi/4).
     thrust : ThrustCurve
         Per-motor thrust curve (eq. 3.5 / 3.6).
+    cg_offset_x_m, cg_offset_y_m, cg_offset_z_m : float
+        Where the centre of mass sits relative to the geometric centre the motors
+        are placed around, body FLU (:mod:`fcd.frames`) [m]; each within
+        +-0.5 L; default 0 (the thesis's assumption).  Only the plant uses it:
+        each motor's thrust acts at (motor position - offset) from the centre of
+        mass, adding the moment -offset x T e_z, i.e. tau_theta += x T and
+        tau_phi += y T (:func:`fcd.mixing.input_matrix`).  The z component adds
+        nothing to that moment (the thrust is parallel to it), and the plant's
+        other forces act at the centre of mass, so in this plant it has no effect;
+        it is accepted so that a vehicle can state it.  The controllers are
+        designed, and the mixer mixes, for the geometric centre, as an autopilot
+        that does not know its vehicle's CG would: the offset is a disturbance.
 
     Examples
     --------
@@ -75,6 +93,9 @@ class VehicleParameters:
     yaw_torque_constant_m: float = 0.021
     frame: Frame = "X"
     thrust: ThrustCurve = field(default_factory=ThrustCurve)
+    cg_offset_x_m: float = field(default=0.0, metadata=NOT_A_DESIGN_INPUT)
+    cg_offset_y_m: float = field(default=0.0, metadata=NOT_A_DESIGN_INPUT)
+    cg_offset_z_m: float = field(default=0.0, metadata=NOT_A_DESIGN_INPUT)
 
     def __post_init__(self) -> None:
         for name, (low, high, unit) in _LIMITS.items():
@@ -82,6 +103,13 @@ class VehicleParameters:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or not low < value <= high:
                 raise ParameterError(name, value, f"{low:g} < {name} <= {high:g} {unit}")
+        limit_m = CG_OFFSET_MAX_ARM_FRACTION * self.arm_length_m
+        for name in CG_OFFSET_FIELDS:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or not abs(value) <= limit_m:
+                raise ParameterError(name, value, f"|{name}| <= {CG_OFFSET_MAX_ARM_FRACTION:g} arm_length_m"
+                                                  f" = {limit_m:g} m")
         if self.frame not in ("+", "X"):
             raise ParameterError("frame", self.frame, "'+' or 'X'")
         if not isinstance(self.thrust, ThrustCurve):
@@ -100,6 +128,11 @@ class VehicleParameters:
     def inertia_diag_kgm2(self) -> tuple[float, float, float]:
         """(Jxx, Jyy, Jzz) [kg m^2]."""
         return (self.jxx_kgm2, self.jyy_kgm2, self.jzz_kgm2)
+
+    @property
+    def cg_offset_flu_m(self) -> tuple[float, float, float]:
+        """The centre of mass relative to the motors' geometric centre, body FLU [m]."""
+        return (self.cg_offset_x_m, self.cg_offset_y_m, self.cg_offset_z_m)
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> "VehicleParameters":
         """Return a copy with some fields replaced, validated like the original.
@@ -137,6 +170,7 @@ def load_vehicle(path: str) -> VehicleParameters:
         [vehicle]
         mass_kg = 1.7
         frame = "+"
+        cg_offset_x_m = 0.01    # centre of mass 1 cm ahead of the motors' centre
 
         [vehicle.thrust]
         b_n = 0.0162
