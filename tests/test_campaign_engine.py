@@ -30,6 +30,7 @@ duration_s = 12.0
 [uncertainty]
 mass_kg = {{ relative = 0.2 }}
 motor_time_constant_s = {{ low = 0.0, high = 0.04 }}
+cg_offset_x_m = {{ low = -0.01, high = 0.01 }}
 """
 
 
@@ -52,6 +53,8 @@ def test_a_local_cluster_runs_the_campaign_and_a_restart_resumes_without_loss(tm
     table = rows(first.table_path)
     assert sorted(r["run_id"] for r in table) == sorted(j.run_id for j in jobs(spec))
     assert all(r["status"] == "ok" for r in table), table
+    offsets = {float(r["in_cg_offset_x_m"]) for r in table}
+    assert len(offsets) == 3 and all(-0.01 <= x <= 0.01 for x in offsets)
 
     # An interruption: two rows kept, then a torn line from a write cut short.
     lines = Path(first.table_path).read_text().splitlines(keepends=True)

@@ -31,6 +31,11 @@ def spec_of(campaign=None, uncertainty=None):
     ('[campaign]\nscenarios=["althold-step"]\ncontrollers=["lqi"]\ndesigns=["tuned"]\nsamples=2\n'
      '[uncertainty]\ncg_offset_m={low=0.0,high=0.01}\n', "uncertainty.cg_offset_m"),
     ('[campaign]\nscenarios=["althold-step"]\ncontrollers=["lqi"]\ndesigns=["tuned"]\nsamples=2\n'
+     '[uncertainty]\ncg_offset_x_m={relative=0.1}\n', "uncertainty.cg_offset_x_m"),
+    ('[campaign]\nscenarios=["althold-step"]\ncontrollers=["lqi"]\ndesigns=["tuned"]\nsamples=2\n'
+     '[uncertainty]\narm_length_m={low=0.2,high=0.3}\ncg_offset_y_m={low=-0.02,high=0.11}\n',
+     "uncertainty.cg_offset_y_m"),
+    ('[campaign]\nscenarios=["althold-step"]\ncontrollers=["lqi"]\ndesigns=["tuned"]\nsamples=2\n'
      '[uncertainty]\nnoise=["loud"]\n', "uncertainty.noise"),
     ('[campaign]\nscenarios=["althold-step"]\ncontrollers=["lqi"]\ndesigns=["tuned"]\nsamples=2\nwind=3\n',
      "campaign.wind"),
@@ -119,5 +124,38 @@ def test_a_heavier_plant_really_flies_differently():
     (light, *_) = jobs(spec_of({"samples": 1, "controllers": ["lqi"], "duration_s": 13.0}, {"mass_kg": 1.3}))
     (heavy, *_) = jobs(spec_of({"samples": 1, "controllers": ["lqi"], "duration_s": 13.0}, {"mass_kg": 2.0}))
     a, b = run_job(light), run_job(heavy)
+    assert a["status"] == b["status"] == "ok"
+    assert a["overshoot_pct"] != b["overshoot_pct"]
+
+
+def test_cg_offsets_are_signed_intervals_sampled_with_the_others_and_recorded_as_inputs():
+    spec = spec_of({"samples": 8}, {"mass_kg": {"relative": 0.1}, "cg_offset_x_m": {"low": -0.02, "high": 0.02},
+                                    "cg_offset_y_m": {"low": -0.01, "high": 0.03}, "cg_offset_z_m": -0.01})
+    samples = draw_samples(spec)
+    xs = sorted(s["cg_offset_x_m"] for s in samples)
+    assert [int((x + 0.02) / 0.04 * 8) for x in xs] == list(range(8))   # a stratum each: Latin hypercube
+    assert all(-0.01 <= s["cg_offset_y_m"] <= 0.03 for s in samples)
+    assert {s["cg_offset_z_m"] for s in samples} == {-0.01}
+    for sample in range(8):
+        assert len({j.inputs for j in jobs(spec) if j.sample == sample}) == 1   # paired across controllers
+    seen = {}
+
+    def simulate(name, **kw):
+        seen.update(kw)
+        return _result()
+
+    (job, *_) = jobs(spec)
+    row = run_job(job, simulate=simulate)
+    inputs = dict(job.inputs)
+    assert (row["in_cg_offset_x_m"], row["in_cg_offset_y_m"], row["in_cg_offset_z_m"]) == \
+        (inputs["cg_offset_x_m"], inputs["cg_offset_y_m"], -0.01)
+    assert seen["plant_vehicle"].cg_offset_flu_m == (inputs["cg_offset_x_m"], inputs["cg_offset_y_m"], -0.01)
+
+
+def test_a_cg_offset_really_changes_the_flight():
+    base = {"samples": 1, "controllers": ["lqi"], "duration_s": 13.0}
+    (centred, *_) = jobs(spec_of(base, {"cg_offset_x_m": 0.0}))
+    (forward, *_) = jobs(spec_of(base, {"cg_offset_x_m": 0.01}))
+    a, b = run_job(centred), run_job(forward)
     assert a["status"] == b["status"] == "ok"
     assert a["overshoot_pct"] != b["overshoot_pct"]

@@ -1,4 +1,4 @@
-"""The plant's centre-of-gravity offset: r x F physics, and bit-for-bit the old plant at zero offset.
+"""The centre-of-gravity offset: r x F in the plant, bit for bit the old plant at zero, trimmed in closed loop.
 
 ``tests/data/plant_reference.npz`` holds trajectories flown by the plant as it was
 before it had a CG offset (regenerate with ``python tests/test_plant_cg_offset.py``
@@ -143,6 +143,33 @@ def test_a_cg_offset_does_not_change_the_controller_design(tmp_path, monkeypatch
                                design="thesis")
     assert not first.report["cached"] and offset.report["cached"]
     assert np.array_equal(first.d_c, offset.d_c)
+
+
+def test_althold_lqi_trims_a_forward_cg_out_with_the_moment_balance_r_x_f_asks_for():
+    """The transient pitches the nose down; then the theta integrator holds it level, with the front
+    motors carrying more: F_front (L_x - c) = F_rear (L_x + c), so the thrust's moment about the CG is zero."""
+    from fcd.models.linearization import STATE_NAMES
+    from sitl.scenarios import run_scenario
+
+    offset_m = 0.03
+    vehicle = VehicleParameters(cg_offset_x_m=offset_m)
+    result = run_scenario("althold-step", controller="lqi", estimator="truth", plant_vehicle=vehicle,
+                          duration_s=9.0)
+    assert result.passed
+    theta = result.state[:, STATE_NAMES.index("theta")]
+    settled = result.t_s >= 8.0
+    assert theta.max() > 0.003                          # nose down first, as r x F says
+    assert np.abs(theta[settled]).max() < 1e-4          # then level: the integrator absorbed it
+    assert np.abs(result.state[settled, STATE_NAMES.index("z")] - 2.0).max() < 1e-3
+    forces = np.array([[vehicle.thrust.force_n(c) for c in row] for row in result.motor_command[settled]])
+    front = forces[:, 0] + forces[:, 1]                 # 'X': M1 front-left, M2 front-right
+    rear = forces[:, 2] + forces[:, 3]
+    lx = vehicle.arm_length_m * math.cos(math.pi / 4)
+    np.testing.assert_allclose(front / rear, (lx + offset_m) / (lx - offset_m), rtol=1e-3)
+    np.testing.assert_allclose(front + rear, vehicle.hover_thrust_n, rtol=1e-3)
+    # What the offset cannot be trimmed out of: the tilt of the transient left a forward speed
+    # (althold holds no position).
+    assert result.state[-1, STATE_NAMES.index("dx")] > 0.1
 
 
 if __name__ == "__main__":

@@ -43,7 +43,8 @@ def _plant_of(inputs: dict, scenario: str):
 
     nominal = VehicleParameters()
     overrides = {k: inputs[k] for k in ("mass_kg", "jxx_kgm2", "jyy_kgm2", "jzz_kgm2", "arm_length_m",
-                                        "yaw_torque_constant_m") if k in inputs}
+                                        "yaw_torque_constant_m", "cg_offset_x_m", "cg_offset_y_m",
+                                        "cg_offset_z_m") if k in inputs}
     if "thrust_scale" in inputs:
         k = float(inputs["thrust_scale"])
         t = nominal.thrust

@@ -15,10 +15,12 @@ A spec is a TOML file (read with :mod:`tomllib`)::
     [uncertainty]
     mass_kg = { relative = 0.3 }              # uniform on nominal * (1 +- 0.3)
     motor_time_constant_s = { low = 0.0, high = 0.05 }
+    cg_offset_x_m = { low = -0.02, high = 0.02 }   # nominal 0: absolute bounds only
     noise = ["ideal", "thesis-phone"]         # one profile drawn per sample
 
 Every uncertain parameter is uniform on its interval; ``relative`` is a fraction
-of the thesis's nominal value; a bare number fixes the parameter.  The controller
+of the thesis's nominal value (refused for the centre-of-gravity offsets, whose
+nominal is zero); a bare number fixes the parameter.  The controller
 is always designed for the nominal vehicle; the plant flies the sampled one.
 Every problem raises :class:`SpecError` naming the key.
 """
@@ -55,17 +57,19 @@ UNCERTAIN_PARAMETERS: dict[str, str] = {
     "motor_time_constant_s": "the plant's first-order motor lag [s]",
     "gust_scale": "factor on the scenario's gusts and pushes [1]",
     "gust_period_s": "period of the scenario's gusts [s] (scenarios with gusts)",
+    "cg_offset_x_m": "the plant's centre of mass ahead of the motors' centre, body x [m]",
+    "cg_offset_y_m": "the plant's centre of mass left of the motors' centre, body y [m]",
+    "cg_offset_z_m": "the plant's centre of mass above the motors' centre, body z [m] (no effect on thrust moments)",
 }
-#: Parameters the issue names that the plant cannot represent: refused with the reason.
-UNSUPPORTED_PARAMETERS: dict[str, str] = {
-    "cg_offset_m": "the plant has no centre-of-gravity offset (its rigid body is about the CG); not supported",
-}
+#: Parameters whose nominal is zero and may be negative: given as { low, high } only, in their unit.
+SIGNED_PARAMETERS = ("cg_offset_x_m", "cg_offset_y_m", "cg_offset_z_m")
 #: Nominal values: the thesis's prototype (fcd.models.vehicle), unit factors, no lag, the
-#: gnss-square's 12 s gust period.
+#: gnss-square's 12 s gust period, the centre of mass at the motors' centre.
 NOMINAL: dict[str, float] = {
     "mass_kg": 1.568, "jxx_kgm2": 0.0135, "jyy_kgm2": 0.0124, "jzz_kgm2": 0.0336,
     "arm_length_m": 0.244, "yaw_torque_constant_m": 0.021, "thrust_scale": 1.0,
     "motor_time_constant_s": 0.0, "gust_scale": 1.0, "gust_period_s": 12.0,
+    "cg_offset_x_m": 0.0, "cg_offset_y_m": 0.0, "cg_offset_z_m": 0.0,
 }
 SAMPLINGS = ("lhs", "random")
 
@@ -131,6 +135,8 @@ def _interval(name: str, value: object) -> Interval:
     if not isinstance(value, dict):
         raise SpecError(key, "a number, { relative = r } or { low = a, high = b }")
     if set(value) == {"relative"}:
+        if name in SIGNED_PARAMETERS:
+            raise SpecError(key, "relative is a fraction of a nominal of 0: give { low = a, high = b } in metres")
         r = value["relative"]
         if not _number(r) or not 0.0 <= r < 1.0:
             raise SpecError(key, f"relative must be a number in [0, 1), got {r!r}")
@@ -140,10 +146,26 @@ def _interval(name: str, value: object) -> Interval:
         low, high = value["low"], value["high"]
         if not (_number(low) and _number(high)) or low > high:
             raise SpecError(key, f"low <= high, both numbers, got {low!r} and {high!r}")
+        if name in SIGNED_PARAMETERS:
+            return Interval(float(low), float(high))
         if low < 0.0 or (low <= 0.0 and name != "motor_time_constant_s"):
             raise SpecError(key, f"must be positive, got low = {low!r}")
         return Interval(float(low), float(high))
     raise SpecError(key, f"keys must be 'relative' or 'low' and 'high', got {', '.join(sorted(value))}")
+
+
+def _check_cg_offsets(intervals: dict[str, Interval]) -> None:
+    """Refuse an offset interval the shortest sampled arm cannot carry (|offset| <= 0.5 L)."""
+    from fcd.models.vehicle import CG_OFFSET_MAX_ARM_FRACTION
+
+    arm = intervals.get("arm_length_m", Interval(NOMINAL["arm_length_m"], NOMINAL["arm_length_m"]))
+    limit_m = CG_OFFSET_MAX_ARM_FRACTION * arm.low
+    for name in SIGNED_PARAMETERS:
+        if name in intervals:
+            iv = intervals[name]
+            if max(abs(iv.low), abs(iv.high)) > limit_m:
+                raise SpecError(f"uncertainty.{name}", f"|offset| <= {CG_OFFSET_MAX_ARM_FRACTION:g} x the shortest "
+                                f"arm length = {limit_m:.4g} m, got [{iv.low:g}, {iv.high:g}]")
 
 
 def parse_spec(document: dict) -> CampaignSpec:
@@ -206,8 +228,6 @@ def parse_spec(document: dict) -> CampaignSpec:
     intervals = []
     noise: tuple[str, ...] = ("ideal",)
     for key, value in table.items():
-        if key in UNSUPPORTED_PARAMETERS:
-            raise SpecError(f"uncertainty.{key}", UNSUPPORTED_PARAMETERS[key])
         if key == "noise":
             values = [value] if isinstance(value, str) else value
             if not isinstance(values, list) or not values or any(v not in PROFILE_NAMES for v in values):
@@ -219,6 +239,7 @@ def parse_spec(document: dict) -> CampaignSpec:
             raise SpecError(f"uncertainty.{key}", "unknown parameter; known: "
                             + ", ".join(list(UNCERTAIN_PARAMETERS) + ["noise"]))
         intervals.append((key, _interval(key, value)))
+    _check_cg_offsets(dict(intervals))
     return CampaignSpec(name=name, scenarios=scenarios, controllers=controllers, designs=designs,
                         samples=samples, seed=seed, sampling=sampling, uncertainty=tuple(intervals),
                         noise_profiles=noise, duration_s=None if duration is None else float(duration),
