@@ -62,7 +62,7 @@ async def test_connect_mode_arm_map_mission_rtl_landed(vehicle):
         state = app.connection.state
         await until(pilot, lambda: app.connection.connected() and state.has_home and state.fix_type >= 3, 60,
                     "connected with home and a 3-D fix")
-        await until(pilot, lambda: "sys 1 quadrotor ArduPilot" in shown(app, "#vehicles-heard"), 2,
+        await until(pilot, lambda: "▶ 1 quadrotor ArduPilot" in shown(app, "#vehicles-heard"), 2,
                     "the vehicle in the connection panel")
 
         # A mode change waits for the confirmation, then for the heartbeat.

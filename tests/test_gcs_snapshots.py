@@ -33,6 +33,7 @@ def telemetry_app() -> GcsApp:
     """A ground station showing a vehicle in Auto at 10 m, 30 s into its mission."""
     app = GcsApp("udpin:127.0.0.1:14550", connect=False, clock=lambda: NOW_S)
     state = app.connection.state
+    state.system_id = 1  # as the connection sets it on the first heartbeat
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     lat = HOME[0] + 9e-5
     lon = HOME[1] + 4e-5

@@ -56,9 +56,14 @@ class MapWidget(Widget, can_focus=True):
         self.view.resize(width, height)
         text = Text(no_wrap=True, overflow="crop")
         for row in self.view.render(self.map_layers):
-            for char, style in row:
-                text.append(char, style or None)
-            text.append("\n")
+            run, run_style = [], None
+            for char, style in row:  # one append per run of a style: a row is mostly blank
+                if style != run_style and run:
+                    text.append("".join(run), run_style or None)
+                    run = []
+                run_style = style
+                run.append(char)
+            text.append("".join(run) + "\n", run_style or None)
         footer = self.view.scale_bar()
         if self.note:
             footer += "   " + self.note

@@ -13,10 +13,11 @@ from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Grid, Horizontal, Vertical
 from textual.message import Message
-from textual.widgets import Button, Input, Label, Static
+from textual.widgets import Button, Input
 
 from gcs_tui.link.modes import PANEL_MODES
 from gcs_tui.link.state import BATTERY_COMPANION, BATTERY_VEHICLE
+from gcs_tui.widgets.readout import Readout
 
 __all__ = ["ConnectionPanel", "ModePanel", "StatusPanel", "StatePanel", "ConsolePanel", "LinkBanner",
            "FIX_NAMES", "SEVERITY_STYLES"]
@@ -43,13 +44,14 @@ class _Panel(Vertical):
         self.border_title = title
 
 
-class LinkBanner(Static):
+class LinkBanner(Readout):
     """Shown across the top while the link is lost: what is lost, since when, what happens now."""
 
     def show(self, message: str) -> None:
-        self.display = bool(message)
+        if self.display != bool(message):
+            self.display = bool(message)
         if message:
-            self.update(message)
+            super().show(message)
 
 
 class ConnectionPanel(_Panel):
@@ -73,7 +75,7 @@ class ConnectionPanel(_Panel):
         with Horizontal(classes="buttons"):
             yield Button("Connect", id="connect", variant="primary", compact=True)
             yield Button("Disconnect", id="disconnect", compact=True)
-        yield Static("", id="vehicles-heard")
+        yield Readout("", id="vehicles-heard")
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
         if event.button.id == "connect":
@@ -89,10 +91,10 @@ class ConnectionPanel(_Panel):
             marker = "▶" if system_id == target else " "
             kind = _MAV_TYPES.get(v.vehicle_type, f"type {v.vehicle_type}")
             pilot = _AUTOPILOTS.get(v.autopilot, f"autopilot {v.autopilot}")
-            lines.append(f"{marker} sys {system_id} {kind} {pilot} {now_s - v.heard_s:.1f} s ago")
+            lines.append(f"{marker} {system_id} {kind} {pilot} {now_s - v.heard_s:.1f} s")
         if len(lines) == 1:
             lines.append("no vehicle heard")
-        self.query_one("#vehicles-heard", Static).update("\n".join(lines))
+        self.query_one("#vehicles-heard", Readout).show("\n".join(lines))
 
 
 class ModePanel(_Panel):
@@ -107,7 +109,7 @@ class ModePanel(_Panel):
         super().__init__("Flight modes", **kwargs)
 
     def compose(self) -> ComposeResult:
-        yield Static("mode -", id="current-mode")
+        yield Readout("mode -", id="current-mode")
         with Grid(id="mode-buttons"):
             for mode in PANEL_MODES:
                 yield Button(_MODE_LABELS.get(mode, mode.title()), id=f"mode-{mode}", classes="mode", compact=True)
@@ -121,7 +123,7 @@ class ModePanel(_Panel):
         text = Text.assemble(("mode ", "dim"), (mode, "bold"))
         if pending:
             text.append(f"  → {pending} requested", "yellow")
-        self.query_one("#current-mode", Static).update(text)
+        self.query_one("#current-mode", Readout).show(text)
         for button in self.query(Button):
             button.variant = "success" if button.id == f"mode-{mode}" else "default"
 
@@ -138,7 +140,7 @@ class StatusPanel(_Panel):
         super().__init__("Status", **kwargs)
 
     def compose(self) -> ComposeResult:
-        yield Static("", id="status-lines")
+        yield Readout("", id="status-lines")
         with Horizontal(classes="buttons"):
             yield Button("Arm", id="arm", variant="warning", compact=True)
             yield Button("Disarm", id="disarm", compact=True)
@@ -156,7 +158,7 @@ class StatusPanel(_Panel):
                               f"HDOP {_number(state.hdop, '.1f')}\n",
                               f"link {_number(link_percent, '.0f', ' %')} of packets\n",
                               f"sticks {sticks}")
-        self.query_one("#status-lines", Static).update(lines)
+        self.query_one("#status-lines", Readout).show(lines)
 
 
 class StatePanel(_Panel):
@@ -166,7 +168,7 @@ class StatePanel(_Panel):
         super().__init__("Vehicle state", **kwargs)
 
     def compose(self) -> ComposeResult:
-        yield Static("", id="state-lines")
+        yield Readout("", id="state-lines")
 
     def show(self, state, local_en: tuple[float, float] | None) -> None:
         vn, ve, vd = state.velocity_ned_mps
@@ -176,19 +178,19 @@ class StatePanel(_Panel):
         lines = [
             f"lat  {_number(state.lat_deg, '.7f')}",
             f"lon  {_number(state.lon_deg, '.7f')}",
-            f"alt  {_number(state.alt_rel_m, '6.2f', ' m')} rel  {_number(state.alt_amsl_m, '.1f', ' m')} AMSL",
-            f"N {_number(north, '7.2f')}  E {_number(east, '7.2f')} m from home",
-            f"roll {_number(math.degrees(state.roll_rad), '6.1f')}  pitch {_number(math.degrees(state.pitch_rad), '6.1f')}"
-            f"  yaw {_number(math.degrees(state.yaw_rad) % 360 if math.isfinite(state.yaw_rad) else math.nan, '5.1f')}"
+            f"alt  {_number(state.alt_rel_m, '.2f', ' m')} rel, {_number(state.alt_amsl_m, '.1f', ' m')} AMSL",
+            f"N {_number(north, '.2f')} E {_number(east, '.2f')} m from home",
+            f"roll {_number(math.degrees(state.roll_rad), '.1f')} pitch {_number(math.degrees(state.pitch_rad), '.1f')}"
+            f" yaw {_number(math.degrees(state.yaw_rad) % 360 if math.isfinite(state.yaw_rad) else math.nan, '.1f')}"
             " deg",
-            f"ground {_number(state.groundspeed_mps, '5.2f', ' m/s')}  climb {_number(state.climb_mps, '5.2f', ' m/s')}",
-            f"vN {_number(vn, '5.2f')} vE {_number(ve, '5.2f')} vD {_number(vd, '5.2f')} m/s",
+            f"ground {_number(state.groundspeed_mps, '.2f', ' m/s')}, climb {_number(state.climb_mps, '.2f', ' m/s')}",
+            f"vN {_number(vn, '.2f')} vE {_number(ve, '.2f')} vD {_number(vd, '.2f')} m/s",
             f"vehicle battery {_number(volts, '.2f', ' V')} {_number(percent, '.0f', ' %')}",
             f"phone/SBC battery {_number(phone_v, '.2f', ' V')} {_number(phone_percent, '.0f', ' %')}",
             f"mission item {state.mission_seq if state.mission_seq is not None else '-'}"
             + (f" of {state.mission_total}" if state.mission_total else ""),
         ]
-        self.query_one("#state-lines", Static).update("\n".join(lines))
+        self.query_one("#state-lines", Readout).show("\n".join(lines))
 
 
 class ConsolePanel(_Panel):
@@ -199,7 +201,7 @@ class ConsolePanel(_Panel):
         self._shown: tuple | None = None
 
     def compose(self) -> ComposeResult:
-        yield Label("", id="console-lines")
+        yield Readout("", id="console-lines")
 
     def show(self, lines: list) -> None:
         """``lines``: (severity name, severity, text) tuples, oldest first."""
@@ -212,4 +214,4 @@ class ConsolePanel(_Panel):
             style = SEVERITY_STYLES[severity] if 0 <= severity < len(SEVERITY_STYLES) else ""
             text.append(f"{name[:4]:4} ", style or "dim")
             text.append(line + "\n", style)
-        self.query_one("#console-lines", Label).update(text)
+        self.query_one("#console-lines", Readout).show(text)

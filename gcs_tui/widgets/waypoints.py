@@ -50,7 +50,7 @@ class WaypointPanel(Vertical):
             yield Input("0", placeholder="hold s", id="wp-hold", validators=[Number(*HOLD_RANGE_S)], compact=True)
             yield Button("Apply", id="wp-apply", compact=True)
             yield Button("Add", id="wp-add", compact=True)
-            yield Button("Delete", id="wp-delete", compact=True)
+            yield Button("Del", id="wp-delete", compact=True)
         yield Static("", id="wp-error")
         with Horizontal(id="mission-buttons"):
             yield Button("Upload", id="mission-upload", variant="primary", compact=True)
