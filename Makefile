@@ -5,7 +5,7 @@ VENV   ?= .venv
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
 
-.PHONY: demo test bench thesis-comparison clean
+.PHONY: demo square test bench thesis-comparison clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -13,9 +13,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-## demo: set up, then fly the thesis's GNSS square in SITL (Kalman filter, tuned LQI, gusts);
-## prints its table and writes out/gnss-square.png
+## demo: set up, start `fcd run --sitl` in the background and open gcs-tui on it (quitting stops both)
 demo: $(STAMP)
+	$(BIN)/gcs-tui --sitl
+
+## square: set up, then fly the thesis's GNSS square in SITL (Kalman filter, tuned LQI, gusts);
+## prints its table and writes out/gnss-square.png
+square: $(STAMP)
 	$(BIN)/fcd sim gnss-square --plot out/gnss-square.png
 
 ## test: set up, then run the whole test suite (needs root on a fresh machine, for apt-get)

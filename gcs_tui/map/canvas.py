@@ -111,7 +111,7 @@ class MapView:
             c, r = x // 2, y // 4
             if 0 <= c < self.width and 0 <= r < self.height:
                 dots[r][c] |= _DOT_BITS[y % 4][x % 2]
-                dot_style[r][c] = dot_style[r][c] or style
+                dot_style[r][c] = style  # the later layer (the trail over the path) shows
 
         def line(a, b, style):
             (ca, ra), (cb, rb) = self.cell_of(a), self.cell_of(b)
