@@ -203,3 +203,34 @@ async def test_link_loss_banner_and_recovery(vehicle):
         before = app.connection.state.messages_received
         await until(pilot, lambda: app.connection.state.messages_received > before + 20, 10, "telemetry again")
         assert "STABILIZE" in shown(app, "#current-mode")
+
+
+async def test_keyboard_sticks_fly_alt_hold(vehicle):
+    app = GcsApp(f"udpin:127.0.0.1:{vehicle.port}")
+    async with app.run_test(size=SIZE) as pilot:
+        state = app.connection.state
+        await until(pilot, lambda: app.connection.connected() and state.fix_type >= 3, 60, "connected")
+        await confirm(pilot, "#mode-ALT_HOLD")
+        await until(pilot, lambda: state.mode == "ALT_HOLD", 10, "ALT_HOLD")
+        await pilot.pause(0.5)
+        assert app.vehicle.manual_controls_sent == 0  # nothing until the pilot turns the sticks on
+        await pilot.press("f5")
+        await until(pilot, lambda: "T0.5" in shown(app, "#status-lines"), 2, "sticks shown")
+        await confirm(pilot, "#arm")
+        await until(pilot, lambda: state.armed, 30, "armed")
+        for _ in range(3):
+            await pilot.press("i")  # throttle 0.8: climb
+        await until(pilot, lambda: state.alt_rel_m > 3.0, 60, "climbing on the throttle stick")
+        for _ in range(3):
+            await pilot.press("k")  # back to mid stick: hold the altitude
+        sent = app.vehicle.manual_controls_sent
+        await pilot.pause(1.0)
+        assert app.vehicle.manual_controls_sent > sent  # still streaming while enabled
+        held = state.alt_rel_m
+        await pilot.pause(3.0)
+        assert abs(state.alt_rel_m - held) < 1.5
+        await pilot.press("f5")
+        await pilot.pause(0.3)
+        stopped = app.vehicle.manual_controls_sent
+        await pilot.pause(0.5)
+        assert app.vehicle.manual_controls_sent == stopped

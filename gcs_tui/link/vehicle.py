@@ -44,6 +44,7 @@ class Vehicle:
         self.connection = connection
         self.mission = MissionTransfer(connection)
         self.params = ParamTransfer(connection)
+        self.manual_controls_sent = 0
 
     @property
     def state(self):
@@ -157,6 +158,7 @@ class Vehicle:
         self.connection.send(self.connection.mav.manual_control_encode(
             target, int(round(pitch * 1000)), int(round(roll * 1000)), int(round(throttle * 1000)),
             int(round(yaw * 1000)), 0))
+        self.manual_controls_sent += 1
 
     def request_streams(self, rates_hz: dict[int, float]) -> None:
         """SET_MESSAGE_INTERVAL for each message id (fire and forget; the vehicle ACKs)."""
