@@ -180,7 +180,7 @@ class GcsApp(App):
                 action(*args)
         self.push_screen(ConfirmScreen(question), answered)
 
-    def _run(self, what: str, coroutine, done: Callable | None = None) -> None:
+    def _run(self, what: str, coroutine, done: Callable | None = None, failed: Callable | None = None) -> None:
         async def attempt():
             try:
                 result = await coroutine
@@ -188,6 +188,8 @@ class GcsApp(App):
                 self.report(str(e))
                 if what == "mode":
                     self.pending_mode = None
+                if failed is not None:
+                    failed(e)
                 return
             if done is not None:
                 done(result)
@@ -226,7 +228,7 @@ class GcsApp(App):
         def done(entry):
             screen.result(f"{name} = {entry.value:g} (read back)")
             screen.show_table()
-        self._run("params", self.vehicle.params.set(name, value), done)
+        self._run("params", self.vehicle.params.set(name, value), done, lambda e: screen.result(f"refused: {e}"))
 
     # -- pilot input ------------------------------------------------------------------------
 

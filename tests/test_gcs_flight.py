@@ -184,6 +184,14 @@ async def test_edit_a_parameter_and_read_it_back(vehicle, tmp_path):
         again = await app.vehicle.params.download()
         assert again["WPNAV_SPEED"].value == 350.0
 
+        # A value the vehicle itself refuses comes back unchanged, with the vehicle's reason.
+        app.screen.query_one("#params-filter").value = "FRAME_CLASS"
+        await pilot.pause(0.2)
+        editor.value = "2"
+        await pilot.click("#params-set")
+        await until(pilot, lambda: "refused" in shown(app, "#params-result"), 10, "the vehicle's refusal")
+        assert "FRAME_CLASS = 2 refused, still 1: FRAME_CLASS is read-only" in shown(app, "#params-result")
+
 
 async def test_link_loss_banner_and_recovery(vehicle):
     app = GcsApp(f"udpin:127.0.0.1:{vehicle.port}")

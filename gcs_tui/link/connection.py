@@ -22,7 +22,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from gcs_tui.link.errors import LinkError  # noqa: E402
-from gcs_tui.link.state import VehicleState  # noqa: E402
+from gcs_tui.link.state import StatusTextAssembler, VehicleState  # noqa: E402
 
 __all__ = ["MavlinkConnection", "HeardVehicle", "parse_address", "DEFAULT_ADDRESS", "HEARTBEAT_TIMEOUT_S"]
 
@@ -104,6 +104,18 @@ class Subscription:
         """The next message; raises ``asyncio.TimeoutError`` after ``timeout_s``."""
         return await asyncio.wait_for(self._queue.get(), timeout_s)
 
+    async def first(self, wanted: Callable, timeout_s: float):
+        """The first message for which ``wanted(m)`` holds within ``timeout_s``, or None."""
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                m = await self.get(left)
+            except asyncio.TimeoutError:
+                return None
+            if wanted(m):
+                return m
+        return None
+
     def close(self) -> None:
         self._owner._subscribers.discard(self)
 
@@ -146,6 +158,7 @@ class MavlinkConnection:
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.clock = clock
         self.state = VehicleState()
+        self._statustexts = StatusTextAssembler()
         self.vehicles: dict[int, HeardVehicle] = {}
         self.port_error = ""
         self.reconnects = 0
@@ -282,6 +295,11 @@ class MavlinkConnection:
                 self.state.system_id = system_id
         if system_id != self.target_system:
             return
+        if kind == "STATUSTEXT":  # hand on only whole texts, the chunks of a long one joined
+            whole = self._statustexts.feed(m)
+            if whole is None:
+                return
+            m.text = whole
         self.state.system_id = system_id
         self.state.update(m, now)
         for subscriber in list(self._subscribers):

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import asyncio
 import math
-import time
 from dataclasses import dataclass
 from typing import Callable
 
@@ -181,12 +180,8 @@ class MissionTransfer:
     async def _ask(self, answers, request, wanted, what: str):
         for _ in range(STEP_RETRIES + 1):
             self.connection.send(request)
-            deadline = time.monotonic() + STEP_TIMEOUT_S
-            while (left := deadline - time.monotonic()) > 0:
-                try:
-                    m = await answers.get(left)
-                except asyncio.TimeoutError:
-                    break
-                if getattr(m, "mission_type", 0) == M.MAV_MISSION_TYPE_MISSION and wanted(m):
-                    return m
+            m = await answers.first(lambda m: getattr(m, "mission_type", 0) == M.MAV_MISSION_TYPE_MISSION and wanted(m),
+                                    STEP_TIMEOUT_S)
+            if m is not None:
+                return m
         raise MissionError(f"{what}: no answer after {STEP_RETRIES + 1} attempts")

@@ -14,7 +14,6 @@ import asyncio
 import json
 import math
 import struct
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -22,6 +21,7 @@ from typing import Callable
 from pymavlink import mavutil
 
 from gcs_tui.link.errors import LinkError, ParamRefused
+from gcs_tui.link.state import text_of
 
 __all__ = ["ParamEntry", "ParamInfo", "ParamTransfer", "check_param_value", "load_metadata", "INTEGER_RANGES"]
 
@@ -30,6 +30,8 @@ M = mavutil.mavlink
 STREAM_GAP_S = 1.0
 #: Re-request rounds before a download gives up, and the read-back wait of a set [s].
 DOWNLOAD_ROUNDS, SET_TIMEOUT_S, SET_ATTEMPTS = 5, 1.5, 3
+#: How long after a refused set the vehicle's reason (STATUSTEXT) is waited for [s].
+REASON_WAIT_S = 0.5
 #: MAV_PARAM_TYPE -> (low, high) of the integer types.
 INTEGER_RANGES = {
     M.MAV_PARAM_TYPE_UINT8: (0, 255), M.MAV_PARAM_TYPE_INT8: (-128, 127),
@@ -193,35 +195,34 @@ class ParamTransfer:
         entry = self.table.get(name)
         if entry is None:
             raise LinkError(f"{name}: not a parameter of this vehicle (download the parameters first)")
+        reasons: list[str] = []  # fcd sends its reason before the old value, others after it
+
+        def readback_of_name(m) -> bool:
+            if m.get_type() == "STATUSTEXT":
+                reasons.append(text_of(m))
+                return False
+            return _name(m) == name
+
         with c.subscribe("PARAM_VALUE", "STATUSTEXT") as answers:
             for _ in range(SET_ATTEMPTS):
                 c.send(c.mav.param_set_encode(c.target_system, 1, name.encode(), value, entry.param_type))
-                reason, deadline = "", time.monotonic() + SET_TIMEOUT_S
-                while (left := deadline - time.monotonic()) > 0:
-                    try:
-                        m = await answers.get(left)
-                    except asyncio.TimeoutError:
-                        break
-                    if m.get_type() == "STATUSTEXT":
-                        reason = reason or (m.text if isinstance(m.text, str) else m.text.decode(errors="replace"))
-                        continue
-                    if m.param_id != name:
-                        continue
-                    readback = _entry(m)
-                    self.table[name] = readback
-                    if readback.value == _float32(value):
-                        return readback
-                    if not reason:
-                        try:
-                            s = await answers.get(0.3)
-                            if s.get_type() == "STATUSTEXT":
-                                reason = s.text if isinstance(s.text, str) else s.text.decode(errors="replace")
-                        except asyncio.TimeoutError:
-                            pass
-                    raise ParamRefused(name, value, readback.value, reason.rstrip("\0"))
+                m = await answers.first(readback_of_name, SET_TIMEOUT_S)
+                if m is None:
+                    continue
+                readback = self.table[name] = _entry(m)
+                if readback.value == _float32(value):
+                    return readback
+                if not reasons:
+                    later = await answers.first(lambda m: m.get_type() == "STATUSTEXT", REASON_WAIT_S)
+                    reasons.extend([] if later is None else [text_of(later)])
+                raise ParamRefused(name, value, readback.value, reasons[-1] if reasons else "")
         raise LinkError(f"{name}: no read-back after {SET_ATTEMPTS} attempts")
 
 
-def _entry(m) -> ParamEntry:
+def _name(m) -> str:
     name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode(errors="replace")
-    return ParamEntry(name.rstrip("\0"), float(m.param_value), int(m.param_type), int(m.param_index))
+    return name.rstrip("\0")
+
+
+def _entry(m) -> ParamEntry:
+    return ParamEntry(_name(m), float(m.param_value), int(m.param_type), int(m.param_index))

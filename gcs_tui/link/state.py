@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 from gcs_tui.link.modes import mode_name
 
-__all__ = ["VehicleState", "StatusLine", "LinkQuality", "SEVERITY_NAMES", "BATTERY_VEHICLE", "BATTERY_COMPANION"]
+__all__ = ["VehicleState", "StatusLine", "text_of", "StatusTextAssembler", "LinkQuality", "SEVERITY_NAMES", "BATTERY_VEHICLE", "BATTERY_COMPANION"]
 
 #: MAV_SEVERITY names, 0..7.
 SEVERITY_NAMES = ("EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING", "NOTICE", "INFO", "DEBUG")
@@ -232,9 +232,47 @@ def _extended_sys_state(s: VehicleState, m, now_s: float) -> None:
     s.landed_state = m.landed_state
 
 
-def _statustext(s: VehicleState, m, now_s: float) -> None:
+def text_of(m) -> str:
+    """A STATUSTEXT's text as a string (pymavlink gives bytes or str by version)."""
     text = m.text.decode(errors="replace") if isinstance(m.text, bytes) else m.text
-    s.console.append(StatusLine(now_s, m.severity, text.rstrip("\0")))
+    return text.rstrip("\0")
+
+
+class StatusTextAssembler:
+    """Joins the chunks of a long STATUSTEXT (MAVLink 2: the same ``id``, ``chunk_seq`` 0, 1, ...).
+
+    A chunk shorter than the field's 50 characters ends its text; a text with ``id``
+    0 is whole.  :meth:`feed` returns the whole text when it is complete, else None.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as Chunk
+    >>> a = StatusTextAssembler()
+    >>> a.feed(Chunk(text="x" * 50, id=7, chunk_seq=0)) is None
+    True
+    >>> len(a.feed(Chunk(text="tail", id=7, chunk_seq=1)))
+    54
+    """
+
+    FIELD_CHARS = 50
+
+    def __init__(self) -> None:
+        self._pending: dict[int, list[str]] = {}
+
+    def feed(self, m) -> str | None:
+        text, key = text_of(m), getattr(m, "id", 0)
+        if not key:
+            return text
+        chunks = self._pending.setdefault(key, [])
+        chunks.append(text)
+        if len(text) < self.FIELD_CHARS or len(chunks) > 20:
+            del self._pending[key]
+            return "".join(chunks)
+        return None
+
+
+def _statustext(s: VehicleState, m, now_s: float) -> None:
+    s.console.append(StatusLine(now_s, m.severity, text_of(m)))
 
 
 _HANDLERS = {

@@ -9,9 +9,6 @@ new mode: an ACK says the vehicle took the request, the heartbeat says it flies 
 
 from __future__ import annotations
 
-import asyncio
-import time
-
 from pymavlink import mavutil
 
 from gcs_tui.link.connection import MavlinkConnection, Subscription
@@ -19,6 +16,7 @@ from gcs_tui.link.errors import CommandRefused, CommandTimeout, LinkError
 from gcs_tui.link.mission import MissionTransfer, Waypoint
 from gcs_tui.link.modes import MODE_NUMBERS
 from gcs_tui.link.params import ParamTransfer
+from gcs_tui.link.state import text_of
 
 __all__ = ["Vehicle", "COMMAND_TIMEOUT_S", "COMMAND_ATTEMPTS"]
 
@@ -85,19 +83,10 @@ class Vehicle:
 
     @staticmethod
     async def _ack(answers: Subscription, command: int, timeout_s: float):
-        deadline = time.monotonic() + timeout_s
-        while (left := deadline - time.monotonic()) > 0:
-            try:
-                m = await answers.get(left)
-            except asyncio.TimeoutError:
-                return None
-            if m.get_type() != "COMMAND_ACK" or m.command != command:
-                continue
-            if m.result == M.MAV_RESULT_IN_PROGRESS:  # a long command: keep waiting
-                deadline = time.monotonic() + timeout_s
-                continue
-            return m
-        return None
+        while True:
+            m = await answers.first(lambda m: m.get_type() == "COMMAND_ACK" and m.command == command, timeout_s)
+            if m is None or m.result != M.MAV_RESULT_IN_PROGRESS:
+                return m  # IN_PROGRESS: a long command; wait again
 
     async def set_mode(self, mode: str, confirm_timeout_s: float = MODE_CONFIRM_S) -> None:
         """Ask for ``mode`` (ArduCopter's names) and return once a HEARTBEAT shows it.
@@ -116,14 +105,8 @@ class Vehicle:
                 await self.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HEARTBEAT, attempts=1)
             except LinkError:
                 pass  # the next regular heartbeat confirms it
-            deadline = time.monotonic() + confirm_timeout_s
-            while (left := deadline - time.monotonic()) > 0:
-                try:
-                    m = await heartbeats.get(left)
-                except asyncio.TimeoutError:
-                    break
-                if m.custom_mode == number:
-                    return
+            if await heartbeats.first(lambda m: m.custom_mode == number, confirm_timeout_s) is not None:
+                return
         raise LinkError(f"{mode} accepted but the vehicle's heartbeat still shows {self.state.mode}")
 
     async def arm(self) -> None:
@@ -170,12 +153,6 @@ class Vehicle:
 
 async def _reason(answers: Subscription) -> str:
     """The first warning-or-worse STATUSTEXT that arrives within :data:`REASON_WAIT_S`."""
-    deadline = time.monotonic() + REASON_WAIT_S
-    while (left := deadline - time.monotonic()) > 0:
-        try:
-            m = await answers.get(left)
-        except asyncio.TimeoutError:
-            break
-        if m.get_type() == "STATUSTEXT" and m.severity <= M.MAV_SEVERITY_WARNING:
-            return m.text.rstrip("\0") if isinstance(m.text, str) else m.text.decode(errors="replace")
-    return ""
+    m = await answers.first(lambda m: m.get_type() == "STATUSTEXT" and m.severity <= M.MAV_SEVERITY_WARNING,
+                            REASON_WAIT_S)
+    return "" if m is None else text_of(m)
