@@ -81,6 +81,7 @@ class GcsApp(App):
         self.history = TelemetryHistory()
         self.frame: LocalFrame | None = None
         self.pending_mode: str | None = None
+        self.disconnected = False  # the pilot pressed Disconnect
         self.sticks = Sticks()
         self.sticks_enabled = False
         self.gamepad = None
@@ -115,10 +116,12 @@ class GcsApp(App):
             self.address, self.connection = address, connection
             self.vehicle = Vehicle(connection)
             self.frame = None
+            self.disconnected = False
             await connection.open()
         self.run_worker(reconnect(), group="link")
 
     def disconnect(self) -> None:
+        self.disconnected = True
         self.run_worker(self.connection.close(), group="link")
 
     # -- the 100 ms refresh -------------------------------------------------------------------
@@ -146,13 +149,15 @@ class GcsApp(App):
         """The banner's text: empty while the vehicle is heard."""
         c = self.connection
         age = c.state.heartbeat_age_s(now_s)
-        if c.state.heartbeat_s is None or age <= c.heartbeat_timeout_s:
+        if self.disconnected or c.state.heartbeat_s is None or age <= c.heartbeat_timeout_s:
             return ""
         return (f"LINK LOST: no heartbeat from system {c.target_system} for {age:.1f} s; "
                 f"reconnecting to {c.address}" + (f" ({c.port_error})" if c.port_error else ""))
 
     def link_summary(self, now_s: float) -> str:
         c = self.connection
+        if self.disconnected:
+            return "disconnected"
         if c.connected():
             return f"connected to {c.address}"
         if c.state.heartbeat_s is None:

@@ -212,6 +212,13 @@ async def test_link_loss_banner_and_recovery(vehicle):
         await until(pilot, lambda: app.connection.state.messages_received > before + 20, 10, "telemetry again")
         assert "STABILIZE" in shown(app, "#current-mode")
 
+        await pilot.click("#disconnect")  # a chosen disconnection is no link loss
+        await until(pilot, lambda: shown(app, "#vehicles-heard").startswith("disconnected"), 5, "disconnected")
+        await pilot.pause(3.5)
+        assert not banner.display
+        await pilot.click("#connect")
+        await until(pilot, lambda: app.connection.connected(), 10, "connected again")
+
 
 async def test_keyboard_sticks_fly_alt_hold(vehicle):
     app = GcsApp(f"udpin:127.0.0.1:{vehicle.port}")
