@@ -65,8 +65,8 @@ def _script(name: str) -> str:
 def test_console_scripts_are_installed():
     out = subprocess.run([_script("fcd"), "--version"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.startswith("fcd ")
-    gcs = subprocess.run([_script("gcs-tui")], capture_output=True, text=True, timeout=60)
-    assert gcs.returncode == 1 and "not yet available" in gcs.stderr
+    gcs = subprocess.run([_script("gcs-tui"), "--help"], capture_output=True, text=True, timeout=60)
+    assert gcs.returncode == 0 and "--connect" in gcs.stdout and "--sitl" in gcs.stdout
 
 
 def test_sim_refuses_a_bad_vehicle_file_in_one_line(tmp_path, capsys):
