@@ -57,7 +57,14 @@ class BaroSample:
 
 @dataclass(frozen=True, slots=True)
 class GnssSample:
-    """GNSS fix in WGS84 with the receiver's own accuracy estimates (1-sigma)."""
+    """GNSS fix in WGS84 with the receiver's own accuracy estimates.
+
+    ``h_acc_m`` is the horizontal accuracy as receivers report it (u-blox hAcc,
+    Android's accuracy: a radius of about 68 %, sqrt(sigma_N^2 + sigma_E^2)),
+    ``v_acc_m`` the vertical 1-sigma.  ``time_utc_s`` is the receiver's time of the
+    fix, seconds since the UNIX epoch in UTC, NaN where the source does not know
+    it (SITL); ``t_s`` is when the sample arrived, on the monotonic clock.
+    """
 
     t_s: float
     lat_deg: float
@@ -67,6 +74,7 @@ class GnssSample:
     v_acc_m: float
     fix_type: int  # 0 no fix, 2 2D, 3 3D (MAVLink GPS_FIX_TYPE numbering)
     satellites: int
+    time_utc_s: float = float("nan")
 
 
 @dataclass(frozen=True, slots=True)
