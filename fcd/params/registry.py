@@ -122,6 +122,7 @@ def _import_declaring_modules() -> None:
     import fcd.daemon.failsafe  # noqa: F401
     import fcd.daemon.design_params  # noqa: F401
     import fcd.modes  # noqa: F401
+    import fcd.sensors.gnss.stream  # noqa: F401
 
 
 class ParameterSet:
