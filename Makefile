@@ -35,6 +35,10 @@ thesis-comparison: $(STAMP)
 clean:
 	rm -rf $(VENV) out build *.egg-info
 
+# Debian packages the tests need besides the AVR toolchain: gpsd and gpsfake
+# (tests/test_gnss_gpsd.py runs a real gpsd through gpsfake).
+TEST_PACKAGES := gpsd gpsd-clients
+
 # toolchain (apt-get, only what is missing) and firmware (the sketch, the simavr
 # harness and the host C tests, into build/)
 include firmware/arduino/firmware.mk

@@ -23,9 +23,10 @@ HOST_CFLAGS := -std=c99 -g -O1 -Wall -Wextra -Werror -pedantic -fsanitize=addres
 
 .PHONY: toolchain firmware
 
-## toolchain: install the AVR compiler and simavr with apt-get, only what is missing
+## toolchain: install the AVR compiler and simavr (and the top Makefile's TEST_PACKAGES) with apt-get,
+## only what is missing
 toolchain:
-	@missing=""; for p in $(AVR_PACKAGES); do \
+	@missing=""; for p in $(AVR_PACKAGES) $(TEST_PACKAGES); do \
 	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q 'install ok installed' || missing="$$missing $$p"; \
 	done; \
 	if [ -n "$$missing" ]; then \
