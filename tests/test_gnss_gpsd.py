@@ -9,9 +9,9 @@ import json
 import math
 import shutil
 import subprocess
-import time
 
 import pytest
+from gnss_helpers import wait_status, watch_loss
 
 from fcd.geodesy.projection import THESIS_HOME, make_projection
 from fcd.sensors.gnss.gpsd import GST_MAX_AGE_S, GpsdDecoder, GpsdSource
@@ -89,18 +89,6 @@ def _gpsfake(port: int, path) -> subprocess.Popen:
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
-def _wait(source, condition, timeout_s: float):
-    deadline = time.monotonic() + timeout_s
-    samples = []
-    while time.monotonic() < deadline:
-        samples += source.poll(time.monotonic())
-        status = source.status(time.monotonic())
-        if condition(status):
-            return status, samples
-        time.sleep(0.02)
-    raise AssertionError(f"timed out; last status {source.status(time.monotonic())}")
-
-
 def test_gpsd_through_gpsfake_positions_loss_and_recovery(flight_log):
     log, path = flight_log
     port = free_tcp_port()
@@ -110,23 +98,14 @@ def test_gpsd_through_gpsfake_positions_loss_and_recovery(flight_log):
     fakes = []
     try:
         # No gpsd yet: absent, with the reason, and nothing delivered.
-        status, samples = _wait(source, lambda s: "refused" in s.reason, 5.0)
+        status, samples = wait_status(source, lambda s: "refused" in s.reason, 5.0)
         assert not status.present and not status.healthy and samples == []
 
         fakes.append(_gpsfake(port, path))
-        status, samples = _wait(source, lambda s: s.healthy, 30.0)
-        # Collect until the replay ends; take a status every few ms to see the loss as it happens.
-        previous_now_s = time.monotonic()
-        while True:
-            samples += source.poll(time.monotonic())
-            now_s = time.monotonic()
-            status = source.status(now_s)
-            if not status.healthy:
-                break
-            previous_now_s = now_s
-            assert now_s < previous_now_s + 60.0
-            time.sleep(0.005)
-        samples += source.poll(time.monotonic())
+        status, samples = wait_status(source, lambda s: s.healthy, 30.0)
+        # Collect until the replay ends, with a status every few ms to see the loss as it happens.
+        previous_now_s, now_s, status, more = watch_loss(source)
+        samples += more
         fixes = [s for s in samples if s.fix_type >= 2]
         last_fix_s = fixes[-1].t_s
         # The loss is reported by the first status after the bound, and not before.
@@ -165,10 +144,10 @@ def test_gpsd_through_gpsfake_positions_loss_and_recovery(flight_log):
 
         # gpsd goes away: absent; a new gpsd on the same port: back by itself.
         stop_process(fakes.pop(), 5.0)
-        status, _ = _wait(source, lambda s: not s.present, 10.0)
+        status, _ = wait_status(source, lambda s: not s.present, 10.0)
         assert not status.healthy
         fakes.append(_gpsfake(port, path))
-        status, samples = _wait(source, lambda s: s.healthy, 30.0)
+        status, samples = wait_status(source, lambda s: s.healthy, 30.0)
         assert status.present and status.reason == "" and source.connections == 2
         assert any(s.fix_type >= 2 for s in samples)
     finally:

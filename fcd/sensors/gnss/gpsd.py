@@ -70,7 +70,7 @@ from datetime import datetime
 
 from fcd.errors import ParameterError
 from fcd.messages import GnssSample
-from fcd.sensors.gnss.stream import (DEFAULT_LOSS_TIMEOUT_S, Backoff, StreamGnssSource, TcpTransport,
+from fcd.sensors.gnss.stream import (DEFAULT_LOSS_TIMEOUT_S, Backoff, LineDecoder, StreamGnssSource, TcpTransport,
                                      horizontal_accuracy_m)
 
 __all__ = ["GpsdDecoder", "GpsdSource", "WATCH_REQUEST", "DEFAULT_PORT", "Z95", "GST_MAX_AGE_S"]
@@ -108,7 +108,7 @@ def _utc_s(text) -> float:
         return _NAN
 
 
-class GpsdDecoder:
+class GpsdDecoder(LineDecoder):
     """gpsd's JSON reports -> :class:`GnssSample`, pure (no socket, no clock).
 
     Attributes
@@ -120,33 +120,10 @@ class GpsdDecoder:
     """
 
     def __init__(self) -> None:
-        self.errors = 0
+        super().__init__(MAX_LINE_BYTES)
         self.reports = 0
-        self._buffer = b""
         self._satellites = 0
         self._gst: tuple[float, float, float, float] | None = None  # t_s, sigma lat, lon, alt [m]
-
-    def reset(self) -> None:
-        """Forget a partial line (a new connection)."""
-        self._buffer = b""
-
-    def feed(self, data: bytes, t_s: float) -> list[GnssSample]:
-        """The samples of the TPV reports completed by ``data``, stamped ``t_s``."""
-        buffer = self._buffer + data
-        *lines, rest = buffer.split(b"\n")
-        if len(rest) > MAX_LINE_BYTES:
-            self.errors += 1
-            rest = b""
-        self._buffer = rest
-        out = []
-        for line in lines:
-            line = line.strip()
-            if not line:
-                continue
-            sample = self._line(line, t_s)
-            if sample is not None:
-                out.append(sample)
-        return out
 
     def _line(self, line: bytes, t_s: float) -> GnssSample | None:
         try:

@@ -50,7 +50,7 @@ from fcd.params.registry import declare
 from fcd.sensors.source import SourceStatus
 
 __all__ = ["DEFAULT_LOSS_TIMEOUT_S", "READ_TIMEOUT_S", "MIN_FIX_TYPE", "GnssDecoder", "Transport", "Connection",
-           "TcpTransport", "SerialTransport", "Backoff", "FixWatch", "StreamGnssSource", "horizontal_accuracy_m",
+           "TcpTransport", "SerialTransport", "Backoff", "FixWatch", "LineDecoder", "StreamGnssSource", "horizontal_accuracy_m",
            "check_loss_timeout_s"]
 
 log = logging.getLogger(__name__)
@@ -87,6 +87,55 @@ def horizontal_accuracy_m(sigma_north_m: float, sigma_east_m: float) -> float:
     return math.hypot(sigma_north_m, sigma_east_m)
 
 
+class LineDecoder:
+    """The framing of the text protocols (gpsd's JSON, NMEA): newline-terminated lines, one decoded at a time.
+
+    A subclass implements ``_line(line, t_s)`` returning a sample or None (and
+    counting its own refusals in :attr:`errors`).  A partial line waits for the
+    next :meth:`feed`; one longer than ``max_line_bytes`` without a newline is
+    garbage: dropped and counted in :attr:`errors`.
+
+    Examples
+    --------
+    >>> class Echo(LineDecoder):
+    ...     def _line(self, line, t_s):
+    ...         return (t_s, line)
+    >>> d = Echo(16)
+    >>> d.feed(b"$A*00\\r\\n$B", 1.0), d.feed(b"*01\\n\\n", 2.0)
+    ([(1.0, b'$A*00')], [(2.0, b'$B*01')])
+    >>> d.feed(b"x" * 17, 3.0), d.errors
+    ([], 1)
+    """
+
+    def __init__(self, max_line_bytes: int) -> None:
+        self.max_line_bytes = max_line_bytes
+        self.errors = 0
+        self._rest = b""
+
+    def reset(self) -> None:
+        """Forget a partial line (a new connection)."""
+        self._rest = b""
+
+    def feed(self, data: bytes, t_s: float) -> list:
+        """The samples of the lines completed by ``data``, stamped ``t_s``, oldest first."""
+        *lines, rest = (self._rest + data).split(b"\n")
+        if len(rest) > self.max_line_bytes:
+            self.errors += 1
+            rest = b""
+        self._rest = rest
+        out = []
+        for raw in lines:
+            line = raw.strip()
+            if line:
+                sample = self._line(line, t_s)
+                if sample is not None:
+                    out.append(sample)
+        return out
+
+    def _line(self, line: bytes, t_s: float):
+        raise NotImplementedError
+
+
 class GnssDecoder(Protocol):
     """A pure decoder: bytes in, samples out; counts what it refused."""
 
@@ -120,21 +169,23 @@ class Transport(Protocol):
         """Open the stream (and say what the peer needs to start sending)."""
 
 
-class _SocketConnection:
-    def __init__(self, sock: socket.socket) -> None:
-        self._sock = sock
+class _Connection:
+    """An open stream as two functions: ``read`` (bytes, b'' after a quiet READ_TIMEOUT_S) and ``close``."""
 
-    def read(self) -> bytes:
+    def __init__(self, read: Callable[[], bytes], close: Callable[[], None]) -> None:
+        self.read, self.close = read, close
+
+
+def _socket_reader(sock: socket.socket) -> Callable[[], bytes]:
+    def read() -> bytes:
         try:
-            data = self._sock.recv(4096)
+            data = sock.recv(4096)
         except (socket.timeout, BlockingIOError):
             return b""
         if not data:
             raise ConnectionResetError("closed by the peer")
         return data
-
-    def close(self) -> None:
-        self._sock.close()
+    return read
 
 
 class TcpTransport:
@@ -167,23 +218,18 @@ class TcpTransport:
         except OSError:
             sock.close()
             raise
-        return _SocketConnection(sock)
+        return _Connection(_socket_reader(sock), sock.close)
 
 
-class _SerialConnection:
-    def __init__(self, port) -> None:
-        self._port = port
+def _serial_reader(port) -> Callable[[], bytes]:
+    import serial
 
-    def read(self) -> bytes:
-        import serial
-
+    def read() -> bytes:
         try:
-            return self._port.read(max(1, self._port.in_waiting))
+            return port.read(max(1, port.in_waiting))
         except serial.SerialException as error:  # unplugged: pyserial's own exception, an OSError for us
             raise OSError(str(error)) from None
-
-    def close(self) -> None:
-        self._port.close()
+    return read
 
 
 class SerialTransport:
@@ -210,7 +256,7 @@ class SerialTransport:
             handle = serial.Serial(self.port, self.baud, timeout=READ_TIMEOUT_S)
         except (serial.SerialException, ValueError) as error:
             raise OSError(str(error)) from None
-        return _SerialConnection(handle)
+        return _Connection(_serial_reader(handle), handle.close)
 
 
 class Backoff:
