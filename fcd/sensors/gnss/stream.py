@@ -41,12 +41,12 @@ import math
 import socket
 import threading
 import time
-from collections import deque
 from typing import Callable, Protocol
 
 from fcd.errors import ParameterError
 from fcd.messages import GnssSample
 from fcd.params.registry import declare
+from fcd.sensors.queue import SampleQueue
 from fcd.sensors.source import SourceStatus
 
 __all__ = ["DEFAULT_LOSS_TIMEOUT_S", "READ_TIMEOUT_S", "MIN_FIX_TYPE", "GnssDecoder", "Transport", "Connection",
@@ -341,28 +341,26 @@ class StreamGnssSource:
     ----------
     connections : int
         Successful opens since start (1 + reconnections).
-    dropped : int
-        Samples dropped because nobody polled (the queue keeps :data:`QUEUE_SAMPLES`).
     """
 
     def __init__(self, name: str, transport: Transport, decoder: GnssDecoder,
                  loss_timeout_s: float = DEFAULT_LOSS_TIMEOUT_S, clock: Callable[[], float] = time.monotonic,
                  backoff: Backoff | None = None) -> None:
-        self.name = name
-        self.transport = transport
-        self.decoder = decoder
-        self.clock = clock
+        self.name, self.transport, self.decoder, self.clock = name, transport, decoder, clock
         self._watch = FixWatch(loss_timeout_s)
         self._backoff = backoff or Backoff()
-        self._queue: deque[GnssSample] = deque()
+        self._queue = SampleQueue(QUEUE_SAMPLES)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._connection: Connection | None = None
         self._connected = False
         self._absent_reason = "not started"
         self._samples = 0
         self.connections = 0
-        self.dropped = 0
+
+    @property
+    def dropped(self) -> int:
+        """Samples dropped because nobody polled (the queue keeps :data:`QUEUE_SAMPLES`)."""
+        return self._queue.dropped
 
     @property
     def loss_timeout_s(self) -> float:
@@ -382,11 +380,7 @@ class StreamGnssSource:
 
     def poll(self, now_s: float) -> list[GnssSample]:
         """The samples that arrived since the last call, oldest first (never blocks)."""
-        queue = self._queue
-        out = []
-        while queue:
-            out.append(queue.popleft())
-        return out
+        return self._queue.drain()
 
     def status(self, now_s: float) -> SourceStatus:
         """Present while connected; healthy while the last fix is at most ``loss_timeout_s`` old."""
@@ -407,14 +401,10 @@ class StreamGnssSource:
     # -- the reader thread ------------------------------------------------------------------
 
     def _deliver(self, samples: list[GnssSample]) -> None:
-        queue = self._queue
+        self._queue.put(samples)
         for sample in samples:
-            if len(queue) >= QUEUE_SAMPLES:
-                queue.popleft()
-                self.dropped += 1
-            queue.append(sample)
             self._watch.seen(sample.t_s, sample.fix_type)
-            self._samples += 1
+        self._samples += len(samples)
 
     def _run(self) -> None:
         stop = self._stop
