@@ -36,6 +36,7 @@ __all__ = [
     "quaternion_from_thesis_euler",
     "thesis_euler_from_quaternion",
     "mavlink_attitude",
+    "thesis_euler_from_mavlink",
     "wrap_pi",
 ]
 
@@ -83,3 +84,15 @@ def thesis_euler_from_quaternion(q_xyzw: tuple[float, float, float, float]) -> t
 def mavlink_attitude(psi_rad: float, theta_rad: float, phi_rad: float) -> tuple[float, float, float]:
     """Aviation (roll, pitch, yaw) [rad] in NED/FRD from the thesis's angles; yaw in [-pi, pi)."""
     return (-phi_rad, -theta_rad, wrap_pi(math.pi / 2.0 - psi_rad))
+
+
+def thesis_euler_from_mavlink(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[float, float, float]:
+    """The thesis's (psi, theta, phi) [rad] from aviation (roll, pitch, yaw) in NED/FRD: the inverse of
+    :func:`mavlink_attitude`.
+
+    Examples
+    --------
+    >>> [round(a, 12) for a in thesis_euler_from_mavlink(*mavlink_attitude(0.3, -0.2, 0.1))]
+    [0.3, -0.2, 0.1]
+    """
+    return (wrap_pi(math.pi / 2.0 - yaw_rad), -pitch_rad, -roll_rad)

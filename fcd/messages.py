@@ -18,6 +18,7 @@ __all__ = [
     "BaroSample",
     "GnssSample",
     "AttitudeSample",
+    "PositionSample",
     "SensorSample",
     "PlantTruth",
 ]
@@ -85,7 +86,30 @@ class AttitudeSample:
     quat_xyzw: tuple[float, float, float, float]
 
 
-SensorSample = Union[AccelSample, GyroSample, MagSample, BaroSample, GnssSample, AttitudeSample]
+@dataclass(frozen=True, slots=True)
+class PositionSample:
+    """A position (and attitude, when given) from an external system: motion capture, visual odometry.
+
+    ``position_enu_m`` is in the external system's local frame, converted to ENU
+    (x East, y North, z Up) from MAVLink's local NED; its origin is the external
+    system's, which is home only if that system was set up so.  ``quat_xyzw`` is
+    body FLU to that ENU frame, scalar-last as :class:`AttitudeSample`, or None.
+    ``position_variance_enu_m2`` is the variance per axis (E, N, U) [m^2], NaN
+    where the sender gave none.  ``source`` names the message ("mocap" for
+    ATT_POS_MOCAP, "vision" for VISION_POSITION_ESTIMATE); ``reset_counter``
+    changes when the external estimate jumped (a loop closure, a re-initialised
+    tracker).
+    """
+
+    t_s: float
+    position_enu_m: tuple[float, float, float]
+    quat_xyzw: tuple[float, float, float, float] | None
+    position_variance_enu_m2: tuple[float, float, float]
+    source: str
+    reset_counter: int = 0
+
+
+SensorSample = Union[AccelSample, GyroSample, MagSample, BaroSample, GnssSample, AttitudeSample, PositionSample]
 
 
 @dataclass(frozen=True, slots=True)

@@ -12,6 +12,8 @@ events, and the streams of :mod:`fcd.mavlink.streams` built by
   RC_CHANNELS_OVERRIDE, REQUEST_DATA_STREAM, TIMESYNC;
 * :mod:`fcd.mavlink.params_server`: the parameter protocol (and FTP's NAK);
 * :mod:`fcd.mavlink.mission_server`: the mission protocol;
+* :class:`fcd.sensors.injection.InjectionSource`, when one is given: the injected
+  sensors (HIL_SENSOR, HIL_GPS, GPS_INPUT, ATT_POS_MOCAP, VISION_POSITION_ESTIMATE);
 * SETUP_SIGNING, here: the key is stored (:mod:`fcd.mavlink.signing`), outgoing
   frames are signed from then on, and with ``require`` every unsigned, badly
   signed or replayed message is dropped and counted before anything reads it.
@@ -38,6 +40,7 @@ from fcd.mavlink.signing import (UNSIGNED_ALLOWED, SignatureChecker, SigningCoun
                                  signing_timestamp, store_key)
 from fcd.mavlink.streams import StreamSchedule
 from fcd.mavlink.telemetry import BUILDERS, host_battery
+from fcd.sensors.injection import MESSAGES as INJECTED_MESSAGES
 
 __all__ = ["VehicleEndpoint", "FORCE_MAGIC", "STATUS_PERIOD_S", "LOOP_PERIOD_S"]
 
@@ -67,6 +70,8 @@ class VehicleEndpoint:
         Where SETUP_SIGNING's key is kept (None: signing is not offered).
     signing_require : bool
         Once a key exists, drop unsigned, badly signed and replayed messages (RADIO_STATUS excepted).
+    sensor_injection : InjectionSource, optional
+        Where injected sensor messages go (None: they are ignored).
 
     Attributes
     ----------
@@ -79,8 +84,9 @@ class VehicleEndpoint:
     """
 
     def __init__(self, daemon, links: list[str], system_id: int = 1, mission_path=None, signing_key_path=None,
-                 signing_require: bool = False) -> None:
+                 signing_require: bool = False, sensor_injection=None) -> None:
         self.daemon = daemon
+        self.sensor_injection = sensor_injection
         self.link_specs = links
         self.system_id = system_id
         self.mav = encoder(system_id, 1)
@@ -195,6 +201,8 @@ class VehicleEndpoint:
             self.params.on_message(link, message)
         elif kind in MissionServer.MESSAGES:
             self.mission.on_message(link, message)
+        elif kind in INJECTED_MESSAGES and self.sensor_injection is not None:
+            self.sensor_injection.offer(message)
 
     # -- sending ----------------------------------------------------------------------------
 
