@@ -15,9 +15,9 @@ HIL_GPS -> GnssSample
     ``fix_type`` below 2 is a sample without a fix; ``lat``, ``lon`` [degE7],
     ``alt`` [mm above MSL]; ``eph``, ``epv`` are HDOP and VDOP x 100 (the common.xml
     definition; 65535 = unknown), turned into accuracies with the assumed range
-    error ``uere_m`` as for NMEA (PX4 reads eph as cm of accuracy instead, so a
-    PX4-style simulator's h_acc comes out ``uere_m`` times too large: configure
-    it to send HDOP, or use GPS_INPUT); ``satellites_visible`` (255 = unknown -> 0).
+    error ``uere_m`` as for NMEA (some PX4-style simulators put an accuracy in cm
+    there instead: with them prefer GPS_INPUT, whose accuracies are explicit);
+    ``satellites_visible`` (255 = unknown -> 0).
 GPS_INPUT -> GnssSample
     ``ignore_flags`` honoured: ALT ignored gives a NaN altitude (and at most a 2-D
     fix), HORIZONTAL_ACCURACY ignored falls back to ``hdop`` x ``uere_m`` unless
