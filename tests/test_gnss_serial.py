@@ -71,6 +71,8 @@ def test_nmea_no_fix_and_midnight():
                              + nmea_sentence("GPGGA,000000.50,0322.5,N,07632.0,W,1,05,1.0,900.0,M,,M,,")).encode(), 1.5)
     assert nofix.fix_type == 1 and math.isnan(nofix.lat_deg)
     assert after.fix_type == 3 and after.time_utc_s - nofix.time_utc_s == pytest.approx(1.0)
+    [dead_reckoning] = d.feed(nmea_sentence("GPGGA,000001.50,0322.5,N,07632.0,W,6,05,1.0,900.0,M,,M,,").encode(), 2.0)
+    assert dead_reckoning.fix_type == 1 and d.errors == 0
 
 
 def test_nmea_receiver_on_a_pty_counts_corrupt_sentences_detects_loss_and_comes_back(tmp_path):

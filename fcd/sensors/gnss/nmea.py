@@ -4,7 +4,8 @@
 reads four sentences, from any talker (GP, GN, GL, GA, BD, ...):
 
 GGA (position, one sample each)
-    Quality 0 -> ``fix_type`` 1 (no fix) with NaN position; otherwise latitude,
+    Quality 0 (invalid), 6 (dead reckoning) and 7 (manual input) -> ``fix_type`` 1
+    (no fix) with NaN position: none is a satellite fix; otherwise latitude,
     longitude, altitude above mean sea level (GGA's altitude field is MSL; the
     geoid separation beside it is not needed), satellites used.
 GSA (fix mode and DOPs)
@@ -69,6 +70,8 @@ CONTEXT_MAX_AGE_S = 2.0
 #: NMEA 0183 allows 82 characters; receivers' high-precision modes go a little beyond.
 MAX_SENTENCE_CHARS = 120
 _NAN = float("nan")
+#: GGA qualities that are no satellite fix: invalid, dead reckoning, manual input.
+_NOT_A_FIX = (0, 6, 7)
 
 
 def _float(text) -> float:
@@ -161,7 +164,7 @@ class NmeaDecoder(LineDecoder):
         if quality < 0 or not 0 <= satellites <= 255:
             raise ValueError("impossible GGA")
         utc_s = self._utc_s(m, t_s)
-        if quality == 0:
+        if quality in _NOT_A_FIX:
             return GnssSample(t_s, _NAN, _NAN, _NAN, _NAN, _NAN, 1, satellites, utc_s)
         if not (m.lat and m.lon and m.lat_dir in ("N", "S") and m.lon_dir in ("E", "W")):
             raise ValueError("GGA fix without a position")

@@ -411,7 +411,9 @@ class StreamGnssSource:
         while not stop.is_set():
             try:
                 connection = self.transport.open()
-            except OSError as error:
+            except Exception as error:  # OSError: the device is not there; anything else is logged, then retried
+                if not isinstance(error, OSError):
+                    log.exception("%s: opening %s failed", self.name, self.transport.where)
                 self._absent_reason = f"{self.transport.where}: {getattr(error, 'strerror', None) or error}"
                 stop.wait(self._backoff.next_s())
                 continue
