@@ -60,6 +60,17 @@ class Receiver:
         os.symlink(os.ttyname(slave), temporary)
         os.replace(temporary, self.link)
 
+    def read(self, size: int, timeout_s: float) -> bytes:
+        """What the source wrote to the receiver: ``size`` bytes, or fewer after ``timeout_s``."""
+        import select
+
+        data = b""
+        deadline = time.monotonic() + timeout_s
+        while len(data) < size and time.monotonic() < deadline:
+            if select.select([self._fds[0]], [], [], 0.05)[0]:
+                data += os.read(self._fds[0], size - len(data))
+        return data
+
     def write(self, data: bytes) -> None:
         view = memoryview(data)
         while view:

@@ -5,16 +5,17 @@ pyserial; the test writes what a receiver would, corrupt sentences and frames
 included, then unplugs and plugs the receiver again.
 """
 
+import io
 import math
 from datetime import timedelta
 
 import pytest
-from pyubx2 import GET, UBXMessage
+from pyubx2 import GET, SET, UBXMessage, UBXReader
 
 from fcd.messages import GnssSample
 from fcd.sensors.gnss.nmea import NmeaDecoder, NmeaSource
 from fcd.sensors.gnss.stream import Backoff
-from fcd.sensors.gnss.ubx import UbxDecoder, UbxSource
+from fcd.sensors.gnss.ubx import UbxDecoder, UbxSource, nav_pvt_configuration
 from sitl.nmea_log import DEFAULT_START_UTC, epoch_sentences, nmea_sentence
 from gnss_helpers import Receiver, wait_status, watch_loss
 
@@ -176,6 +177,27 @@ def test_ubx_receiver_on_a_pty_counts_corrupt_frames_detects_loss_and_comes_back
         receiver.write(_pvt(fixes[0], 10))
         status, _ = wait_status(source, lambda s: s.healthy, 5.0)
         assert source.connections == 2
+    finally:
+        source.close()
+        receiver.unplug()
+
+
+def test_ubx_source_configures_the_receiver_at_every_open(tmp_path):
+    receiver = Receiver(tmp_path / "ttyUBX")
+    source = UbxSource(str(receiver.link), 115200, backoff=Backoff(0.05, 0.2), configure_rate_hz=10.0)
+    expected = nav_pvt_configuration(10.0)
+    source.start()
+    try:
+        for opening in range(2):
+            wait_status(source, lambda s: s.present, 5.0)
+            sent = receiver.read(len(expected), 5.0)
+            assert sent == expected, f"opening {opening}"
+            messages = [m for _, m in UBXReader(io.BytesIO(sent), msgmode=SET)]
+            assert [m.identity for m in messages] == ["CFG-VALSET", "CFG-MSG", "CFG-RATE"]
+            assert messages[0].CFG_MSGOUT_UBX_NAV_PVT_UART1 == 1 and messages[0].CFG_RATE_MEAS == 100
+            receiver.unplug()
+            wait_status(source, lambda s: not s.present, 5.0)
+            receiver.plug()
     finally:
         source.close()
         receiver.unplug()

@@ -241,19 +241,23 @@ class SerialTransport:
         The device ("/dev/ttyAMA0", "/dev/ttyACM0", a pty in tests).
     baud : int
         Line rate [bit/s], 1200..4000000 (u-blox default 9600 or 38400).
+    greeting : bytes
+        Written once the port is open, at every (re)open (a receiver's configuration).
     """
 
-    def __init__(self, port: str, baud: int = 9600) -> None:
+    def __init__(self, port: str, baud: int = 9600, greeting: bytes = b"") -> None:
         if isinstance(baud, bool) or not isinstance(baud, int) or not 1200 <= baud <= 4_000_000:
             raise ParameterError("baud", baud, "an integer in 1200..4000000 bit/s")
-        self.port, self.baud = port, baud
+        self.port, self.baud, self.greeting = port, baud, greeting
         self.where = port
 
     def open(self) -> Connection:
         import serial
 
         try:
-            handle = serial.Serial(self.port, self.baud, timeout=READ_TIMEOUT_S)
+            handle = serial.Serial(self.port, self.baud, timeout=READ_TIMEOUT_S, write_timeout=1.0)
+            if self.greeting:
+                handle.write(self.greeting)
         except (serial.SerialException, ValueError) as error:
             raise OSError(str(error)) from None
         return _Connection(_serial_reader(handle), handle.close)

@@ -27,8 +27,10 @@ swallow good frames behind it.
 :class:`UbxSource` reads a serial port on its own thread
 (:class:`fcd.sensors.gnss.stream.StreamGnssSource`): unhealthy after
 ``GNSS_LOSS_S`` (1.5 s) without a fix, reopening the port with backoff when the
-receiver vanishes.  The receiver must output NAV-PVT on that port (docs/sensors-gnss.md
-has the configuration).
+receiver vanishes.  The receiver must output NAV-PVT on that port: configured once
+and saved (docs/sensors-gnss.md), or at every open with ``configure_rate_hz``, which
+sends :func:`nav_pvt_configuration` (RAM only: nothing is written to the receiver's
+flash, and a receiver that lost power is configured again when the port reopens).
 
 Examples
 --------
@@ -50,14 +52,15 @@ import math
 import time
 from datetime import datetime, timezone
 
-from pyubx2 import UBXReader
+from pyubx2 import SET, SET_LAYER_RAM, TXN_NONE, UBXMessage, UBXReader
 from pyubx2.exceptions import UBXMessageError, UBXParseError, UBXTypeError
 from pyubx2.ubxhelpers import calc_checksum
 
+from fcd.errors import ParameterError
 from fcd.messages import GnssSample
 from fcd.sensors.gnss.stream import DEFAULT_LOSS_TIMEOUT_S, Backoff, SerialTransport, StreamGnssSource
 
-__all__ = ["UbxDecoder", "UbxSource", "MAX_PAYLOAD_BYTES", "NAV_PVT"]
+__all__ = ["UbxDecoder", "UbxSource", "MAX_PAYLOAD_BYTES", "NAV_PVT", "nav_pvt_configuration"]
 
 _SYNC = b"\xb5\x62"
 #: (class, id) of UBX-NAV-PVT.
@@ -66,6 +69,37 @@ _NAV_PVT_LENGTH = 92
 #: Longer payloads are taken as a corrupt length field (the largest common message, MON-VER, is a few hundred).
 MAX_PAYLOAD_BYTES = 2048
 _NAN = float("nan")
+
+
+def nav_pvt_configuration(rate_hz: float) -> bytes:
+    """The UBX frames that make a u-blox receiver send NAV-PVT at ``rate_hz`` on UART1 and USB, in RAM.
+
+    For generation 9 and 10 receivers a CFG-VALSET (``CFG_MSGOUT_UBX_NAV_PVT_UART1``,
+    ``..._USB``, ``CFG_RATE_MEAS``); for generation 8 and older the legacy CFG-MSG
+    and CFG-RATE.  A receiver acknowledges what it knows and refuses the rest with
+    ACK-NAK, so one sequence serves both.
+
+    Parameters
+    ----------
+    rate_hz : float
+        Solutions per second, 0.25..25 (a measurement period of 40..4000 ms).
+
+    Examples
+    --------
+    >>> import io
+    >>> frames = nav_pvt_configuration(5.0)
+    >>> [(m.identity, getattr(m, "measRate", None)) for _, m in UBXReader(io.BytesIO(frames), msgmode=SET)]
+    [('CFG-VALSET', None), ('CFG-MSG', None), ('CFG-RATE', 200)]
+    """
+    if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) or not 0.25 <= rate_hz <= 25.0:
+        raise ParameterError("rate_hz", rate_hz, "a number in 0.25..25 Hz")
+    period_ms = int(round(1000.0 / rate_hz))
+    valset = UBXMessage.config_set(SET_LAYER_RAM, TXN_NONE, [("CFG_MSGOUT_UBX_NAV_PVT_UART1", 1),
+                                                             ("CFG_MSGOUT_UBX_NAV_PVT_USB", 1),
+                                                             ("CFG_RATE_MEAS", period_ms)])
+    legacy_msg = UBXMessage("CFG", "CFG-MSG", SET, msgClass=NAV_PVT[0], msgID=NAV_PVT[1], rateUART1=1, rateUSB=1)
+    legacy_rate = UBXMessage("CFG", "CFG-RATE", SET, measRate=period_ms, navRate=1, timeRef=0)
+    return valset.serialize() + legacy_msg.serialize() + legacy_rate.serialize()
 
 
 class UbxDecoder:
@@ -178,8 +212,14 @@ class UbxSource(StreamGnssSource):
         The samples' clock [s] (default monotonic, the daemon's).
     backoff : Backoff, optional
         Delays between attempts to reopen the port (default 0.25 s doubling to 2 s).
+    configure_rate_hz : float, optional
+        Send :func:`nav_pvt_configuration` at this rate (0.25..25 Hz) at every
+        open; None (default) leaves the receiver as it is.
     """
 
     def __init__(self, port: str, baud: int = 38400, loss_timeout_s: float = DEFAULT_LOSS_TIMEOUT_S,
-                 clock=time.monotonic, backoff: Backoff | None = None) -> None:
-        super().__init__("ubx", SerialTransport(port, baud), UbxDecoder(), loss_timeout_s, clock, backoff)
+                 clock=time.monotonic, backoff: Backoff | None = None,
+                 configure_rate_hz: float | None = None) -> None:
+        greeting = b"" if configure_rate_hz is None else nav_pvt_configuration(configure_rate_hz)
+        super().__init__("ubx", SerialTransport(port, baud, greeting), UbxDecoder(), loss_timeout_s, clock,
+                         backoff)
