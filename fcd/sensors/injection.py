@@ -53,8 +53,10 @@ import time
 from collections import Counter
 from datetime import datetime, timedelta, timezone
 
+from fcd.errors import ParameterError
 from fcd.frames import quaternion_from_thesis_euler, thesis_euler_from_mavlink, thesis_euler_from_quaternion
 from fcd.messages import AccelSample, BaroSample, GnssSample, GyroSample, MagSample, PositionSample, SensorSample
+from fcd.sensors.gnss.stream import DEFAULT_UERE_M, check_uere_m
 from fcd.sensors.queue import SampleQueue
 from fcd.sensors.source import SourceStatus
 
@@ -65,8 +67,6 @@ __all__ = ["InjectionDecoder", "InjectionSource", "MESSAGES", "GPS_UTC_LEAP_S", 
 MESSAGES = frozenset({"HIL_SENSOR", "HIL_GPS", "GPS_INPUT", "ATT_POS_MOCAP", "VISION_POSITION_ESTIMATE"})
 #: GPS time is ahead of UTC by this many leap seconds (since 2017-01-01).
 GPS_UTC_LEAP_S = 18
-#: Assumed 1-sigma user range error [m] for accuracies from DOPs (as :mod:`fcd.sensors.gnss.nmea`).
-DEFAULT_UERE_M = 2.5
 #: A kind of message seen once and silent for longer than this [s] makes the source unhealthy.
 INJECTION_LOSS_TIMEOUT_S = 1.5
 
@@ -134,7 +134,7 @@ class InjectionDecoder:
     """
 
     def __init__(self, uere_m: float = DEFAULT_UERE_M) -> None:
-        self.uere_m = float(uere_m)
+        self.uere_m = check_uere_m(uere_m)
         self.decoded: Counter = Counter()
         self.refusals: Counter = Counter()
         self._decoders = {"HIL_SENSOR": self._hil_sensor, "HIL_GPS": self._hil_gps, "GPS_INPUT": self._gps_input,
@@ -289,7 +289,7 @@ class InjectionSource:
     def __init__(self, loss_timeout_s: float = INJECTION_LOSS_TIMEOUT_S, uere_m: float = DEFAULT_UERE_M,
                  clock=time.monotonic, max_queued: int = 1024) -> None:
         if not (_finite(loss_timeout_s) and 0.05 <= loss_timeout_s <= 10.0):
-            raise ValueError(f"loss_timeout_s {loss_timeout_s!r}: 0.05..10 s")
+            raise ParameterError("loss_timeout_s", loss_timeout_s, "a number in 0.05..10 s")
         self.loss_timeout_s = float(loss_timeout_s)
         self.decoder = InjectionDecoder(uere_m)
         self.clock = clock

@@ -56,15 +56,12 @@ from datetime import date, datetime, timedelta, timezone
 
 import pynmea2
 
-from fcd.errors import ParameterError
 from fcd.messages import GnssSample
-from fcd.sensors.gnss.stream import (DEFAULT_LOSS_TIMEOUT_S, Backoff, LineDecoder, SerialTransport,
-                                     StreamGnssSource, horizontal_accuracy_m)
+from fcd.sensors.gnss.stream import (DEFAULT_LOSS_TIMEOUT_S, DEFAULT_UERE_M, Backoff, LineDecoder, SerialTransport,
+                                     StreamGnssSource, check_uere_m, horizontal_accuracy_m)
 
 __all__ = ["NmeaDecoder", "NmeaSource", "DEFAULT_UERE_M", "CONTEXT_MAX_AGE_S", "MAX_SENTENCE_CHARS"]
 
-#: Assumed 1-sigma user range error [m] that turns DOPs into accuracies without GST.
-DEFAULT_UERE_M = 2.5
 #: A GSA, GST or RMC older than this [s] no longer applies to a GGA.
 CONTEXT_MAX_AGE_S = 2.0
 #: NMEA 0183 allows 82 characters; receivers' high-precision modes go a little beyond.
@@ -96,9 +93,7 @@ class NmeaDecoder(LineDecoder):
     """
 
     def __init__(self, uere_m: float = DEFAULT_UERE_M) -> None:
-        if isinstance(uere_m, bool) or not isinstance(uere_m, (int, float)) or not 0.1 <= uere_m <= 50.0:
-            raise ParameterError("uere_m", uere_m, "a number in 0.1..50 m")
-        self.uere_m = float(uere_m)
+        self.uere_m = check_uere_m(uere_m)
         super().__init__(MAX_SENTENCE_CHARS)
         self.ignored = 0
         self._gsa: tuple[float, int, float, float] | None = None  # t_s, mode, hdop, vdop

@@ -51,7 +51,7 @@ from fcd.sensors.source import SourceStatus
 
 __all__ = ["DEFAULT_LOSS_TIMEOUT_S", "READ_TIMEOUT_S", "MIN_FIX_TYPE", "GnssDecoder", "Transport", "Connection",
            "TcpTransport", "SerialTransport", "Backoff", "FixWatch", "LineDecoder", "StreamGnssSource", "horizontal_accuracy_m",
-           "check_loss_timeout_s"]
+           "check_loss_timeout_s", "DEFAULT_UERE_M", "check_uere_m"]
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +74,17 @@ def check_loss_timeout_s(loss_timeout_s: float) -> float:
             or not (math.isfinite(loss_timeout_s) and 0.2 <= loss_timeout_s <= 10.0):
         raise ParameterError("loss_timeout_s", loss_timeout_s, "a number in 0.2..10 s")
     return float(loss_timeout_s)
+
+
+#: Assumed 1-sigma user range error [m] that turns DOPs into accuracies when a receiver reports none.
+DEFAULT_UERE_M = 2.5
+
+
+def check_uere_m(uere_m: float) -> float:
+    """``uere_m`` as a float if it is a number in 0.1..50 m, else :class:`ParameterError`."""
+    if isinstance(uere_m, bool) or not isinstance(uere_m, (int, float)) or not 0.1 <= uere_m <= 50.0:
+        raise ParameterError("uere_m", uere_m, "a number in 0.1..50 m")
+    return float(uere_m)
 
 
 def horizontal_accuracy_m(sigma_north_m: float, sigma_east_m: float) -> float:
