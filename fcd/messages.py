@@ -73,7 +73,7 @@ class GnssSample:
     alt_amsl_m: float
     h_acc_m: float
     v_acc_m: float
-    fix_type: int  # 0 no fix, 2 2D, 3 3D (MAVLink GPS_FIX_TYPE numbering)
+    fix_type: int  # MAVLink GPS_FIX_TYPE: 0 no receiver, 1 no fix, 2 2D, 3 3D, 4..8 DGPS / RTK
     satellites: int
     time_utc_s: float = float("nan")
 
