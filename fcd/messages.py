@@ -18,6 +18,7 @@ __all__ = [
     "BaroSample",
     "GnssSample",
     "AttitudeSample",
+    "PositionSample",
     "SensorSample",
     "PlantTruth",
 ]
@@ -57,7 +58,14 @@ class BaroSample:
 
 @dataclass(frozen=True, slots=True)
 class GnssSample:
-    """GNSS fix in WGS84 with the receiver's own accuracy estimates (1-sigma)."""
+    """GNSS fix in WGS84 with the receiver's own accuracy estimates.
+
+    ``h_acc_m`` is the horizontal accuracy as receivers report it (u-blox hAcc,
+    Android's accuracy: a radius of about 68 %, sqrt(sigma_N^2 + sigma_E^2)),
+    ``v_acc_m`` the vertical 1-sigma.  ``time_utc_s`` is the receiver's time of the
+    fix, seconds since the UNIX epoch in UTC, NaN where the source does not know
+    it (SITL); ``t_s`` is when the sample arrived, on the monotonic clock.
+    """
 
     t_s: float
     lat_deg: float
@@ -65,8 +73,9 @@ class GnssSample:
     alt_amsl_m: float
     h_acc_m: float
     v_acc_m: float
-    fix_type: int  # 0 no fix, 2 2D, 3 3D (MAVLink GPS_FIX_TYPE numbering)
+    fix_type: int  # MAVLink GPS_FIX_TYPE: 0 no receiver, 1 no fix, 2 2D, 3 3D, 4..8 DGPS / RTK
     satellites: int
+    time_utc_s: float = float("nan")
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,7 +86,30 @@ class AttitudeSample:
     quat_xyzw: tuple[float, float, float, float]
 
 
-SensorSample = Union[AccelSample, GyroSample, MagSample, BaroSample, GnssSample, AttitudeSample]
+@dataclass(frozen=True, slots=True)
+class PositionSample:
+    """A position (and attitude, when given) from an external system: motion capture, visual odometry.
+
+    ``position_enu_m`` is in the external system's local frame, converted to ENU
+    (x East, y North, z Up) from MAVLink's local NED; its origin is the external
+    system's, which is home only if that system was set up so.  ``quat_xyzw`` is
+    body FLU to that ENU frame, scalar-last as :class:`AttitudeSample`, or None.
+    ``position_variance_enu_m2`` is the variance per axis (E, N, U) [m^2], NaN
+    where the sender gave none.  ``source`` names the message ("mocap" for
+    ATT_POS_MOCAP, "vision" for VISION_POSITION_ESTIMATE); ``reset_counter``
+    changes when the external estimate jumped (a loop closure, a re-initialised
+    tracker).
+    """
+
+    t_s: float
+    position_enu_m: tuple[float, float, float]
+    quat_xyzw: tuple[float, float, float, float] | None
+    position_variance_enu_m2: tuple[float, float, float]
+    source: str
+    reset_counter: int = 0
+
+
+SensorSample = Union[AccelSample, GyroSample, MagSample, BaroSample, GnssSample, AttitudeSample, PositionSample]
 
 
 @dataclass(frozen=True, slots=True)
