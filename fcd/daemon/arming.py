@@ -1,6 +1,7 @@
 """Pre-arm checks: each failure is one line a pilot can act on.
 
-The checks, as ArduCopter's: the estimator has converged, the attitude is sane,
+The checks, as ArduCopter's: every sensor is healthy (first, as the cause
+of most of the others: "gyro: stale: no sample for 0.30 s"), the estimator has converged, the attitude is sane,
 the ESC gateway answers, the battery is above ``ARMING_VOLT_MIN``, a position mode
 has a 3-D fix, a manual-throttle mode has the throttle low, no failsafe is active.
 ``ARMING_CHECK`` = 0 skips them (forced arming, as MAVLink's magic 21196 does).
@@ -29,7 +30,7 @@ GATEWAY_FRESH_S = 0.5
 
 def prearm_failures(health: Health, mode: FlightMode, params: ParameterSet, active_failsafes: list[str]) -> list[str]:
     """Every reason the vehicle may not arm now (empty: it may)."""
-    reasons: list[str] = []
+    reasons: list[str] = [f"{kind}: {reason}" for kind, reason in health.sensor_faults]
     if not health.estimate_aligned:
         reasons.append("estimator not aligned: waiting for GNSS, barometer and attitude")
     elif health.position_sigma_m > params["ARMING_POS_SIGMA"]:

@@ -40,6 +40,7 @@ from fcd.daemon.design_params import (CONTROLLER_KINDS, controller_kind, design_
 from fcd.daemon.failsafe import FailsafeMonitor
 from fcd.daemon.health import Health
 from fcd.daemon.land_detector import LandDetector
+from fcd.daemon.sensors import SensorFrontEnd
 from fcd.estimation.kalman import EstimateFlag, KalmanConfig, KalmanFilter
 from fcd.geodesy.projection import HomeLocation
 from fcd.messages import BatterySample, GnssSample, SensorSample
@@ -160,10 +161,14 @@ class FlightCore:
         Default: designed (or taken from the cache) from ``params``.
     kalman_config : KalmanConfig, optional
         Default: the IMU-aided filter at the loop period.
+    sensors : callable, optional
+        ``(params, event) -> SensorFrontEnd``: the plausibility checks, calibration
+        and attitude source (:mod:`fcd.daemon.sensors`); default the hardware's
+        attitude (rotation vector), every sensor watched from its first sample.
     """
 
     def __init__(self, params: ParameterSet, home: HomeLocation | None = None, bank: ControllerBank | None = None,
-                 kalman_config: KalmanConfig | None = None) -> None:
+                 kalman_config: KalmanConfig | None = None, sensors=None) -> None:
         self.params = params
         self.period_s = loop_period_s(params)
         self.vehicle = vehicle_from_params(params)
@@ -195,6 +200,8 @@ class FlightCore:
         self._indices = {model: np.array([STATE_NAMES.index(n) for n in MODES[model][0]]) for model in MODES}
         self.last: CoreOutput | None = None
         self.armed_since_s: float | None = None
+        self.sensors: SensorFrontEnd = (sensors or SensorFrontEnd)(params, event=self.event)
+        self.sensors.on_ground_pressure = self.kalman.set_ground_reference
 
     # -- inputs from the links, called between periods -------------------------------------
 
@@ -259,6 +266,7 @@ class FlightCore:
             gcs_age_s=None if self.links.gcs_heard_s is None else t - self.links.gcs_heard_s,
             rc_age_s=None if pilot is None else t - pilot.t_s,
             throttle=pilot.throttle if pilot is not None else 0.0,
+            sensor_faults=tuple(sorted(self.sensors.faults(t).items())),
         )
 
     def prearm_failures(self) -> list[str]:
@@ -438,6 +446,10 @@ class FlightCore:
         self.home_set = True
         return Outcome.accepted()
 
+    def calibrate(self, name: str) -> Outcome:
+        """Start sensor calibration ``name`` ('gyro', 'accel', 'mag', 'baro'); disarmed only."""
+        return self.sensors.start_calibration(name, self._t_s or 0.0, self.armed)
+
     def motor_test(self, motor: int, command: float, duration_s: float) -> Outcome:
         """Spin one motor (1..4) at ``command`` (0..255) for ``duration_s``; disarmed and landed only."""
         if self.armed or not self.land_detector.landed:
@@ -496,10 +508,18 @@ class FlightCore:
             else:
                 self.set_mode(action.action, f"failsafe {action.failsafe}")
 
-    def step(self, t_s: float, samples: list[SensorSample], gateway_heard_s: float | None = None) -> CoreOutput:
-        """One control period at time ``t_s`` [s] with the samples that arrived since the last."""
+    def step(self, t_s: float, samples: list[SensorSample], gateway_heard_s: float | None = None,
+             source_faults: dict[str, str] | None = None) -> CoreOutput:
+        """One control period at time ``t_s`` [s] with the samples that arrived since the last.
+
+        ``source_faults`` is what the hardware's sources report (sensor kind ->
+        reason), merged with the core's own checks of the samples.
+        """
         previous = self._t_s
         self._t_s = t_s
+        if source_faults is not None:
+            self.sensors.set_source_faults(source_faults)
+        samples = self.sensors.process(t_s, samples, self.armed)
         dt = self.period_s if previous is None else min(max(t_s - previous, 0.0), DT_CLAMP_PERIODS * self.period_s)
         self.links.gateway_heard_s = t_s if gateway_heard_s is None else gateway_heard_s
         estimate = self.kalman.step(t_s, self._du_applied, self._intake(samples))

@@ -14,7 +14,15 @@ gnss               no 3-D fix for ``FS_GNSS_TIMEOUT`` in a       Altitude Hold, 
 gateway            the ESC gateway silent ``FS_GW_TIMEOUT``      disarm (nothing else can drive the
                                                                  motors; the gateway stops them itself)
 estimator          the filter reset or went non-finite           Land
+inertial           the gyro, the accelerometer or the fused      Land (ArduCopter's EKF failsafe: the
+                   attitude unhealthy (stale, stuck, NaN, out    attitude runs on the model alone);
+                   of range)                                     disarm if landed
+baro               the barometer unhealthy                       Land (the height runs on the
+                                                                 accelerometer alone and drifts)
 =================  ===========================================  =======================================
+
+A magnetometer failure has no failsafe of its own: the AHRS holds the heading
+on the gyro alone (:mod:`fcd.daemon.sensors`), and arming is refused.
 
 RTL falls back to Land where it cannot be entered (no position).  A failsafe is
 reported in the active set until its condition clears; the battery ones stay
@@ -122,6 +130,11 @@ class FailsafeMonitor:
         fire("gateway", health.gateway_age_s > params["FS_GW_TIMEOUT"], "disarm",
              f"ESC gateway silent for {params['FS_GW_TIMEOUT']:g} s")
         fire("estimator", health.estimator_failed, "land", "estimator failed")
+        inertial = next((f"{kind} {reason}" for kind, reason in health.sensor_faults
+                         if kind in ("gyro", "accel", "attitude")), "")
+        fire("inertial", bool(inertial), "land", inertial)
+        baro = health.sensor_fault("baro")
+        fire("baro", bool(baro), "land", f"baro {baro}")
         for action in actions:
             self.fired.append((t, action))
         return actions

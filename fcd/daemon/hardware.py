@@ -36,3 +36,6 @@ class Hardware(Protocol):
 
     def close(self) -> None:
         """Stop every motor and release the hardware."""
+
+    # Optional: ``sensor_faults() -> dict[str, str]``, what the hardware's sensor sources report by
+    # sensor kind ('gyro', 'baro', ...: a vanished device, a stuck register); read once per period.

@@ -34,6 +34,9 @@ class Health:
         Time since the last pilot input [s] (None: none yet).
     throttle : float
         The pilot's throttle 0..1 (0.5 without a pilot).
+    sensor_faults : tuple of (str, str)
+        Every unhealthy sensor as (kind, one-line reason), kinds of
+        :data:`fcd.sensors.plausibility.KINDS` (empty: all healthy).
     """
 
     t_s: float
@@ -47,3 +50,11 @@ class Health:
     gcs_age_s: float | None
     rc_age_s: float | None
     throttle: float
+    sensor_faults: tuple[tuple[str, str], ...] = ()
+
+    def sensor_fault(self, kind: str) -> str:
+        """Why sensor ``kind`` is unhealthy ('' when it is not)."""
+        for name, reason in self.sensor_faults:
+            if name == kind:
+                return reason
+        return ""

@@ -11,6 +11,7 @@ __all__ = ["run_period"]
 def run_period(core: FlightCore, hardware: Hardware) -> CoreOutput:
     """Read the fresh samples, step the core, write the motors (stopped unless armed or testing)."""
     samples = hardware.read()
-    out = core.step(hardware.now_s(), samples, hardware.gateway_heard_s())
+    faults = getattr(hardware, "sensor_faults", None)
+    out = core.step(hardware.now_s(), samples, hardware.gateway_heard_s(), faults() if faults is not None else None)
     hardware.write(out.motor_commands, out.armed or core.motor_test_active)
     return out

@@ -11,6 +11,12 @@ SET_POSITION_TARGET messages fly to a position in Guided only; DO_MOTOR_TEST
 spins one motor, disarmed on the ground, for at most ``MOT_TEST_MAX_S``;
 RC_CHANNELS_OVERRIDE reads channels 1..4 as roll, pitch, throttle, yaw
 (1000..2000 us, 0 or 65535: no value), pitch stick forward (low) is forward.
+PREFLIGHT_CALIBRATION starts one calibration, with ArduPilot's encoding: param1
+= 1 gyro, param2 = 1 compass, param3 = 1 ground pressure, param5 = 2 (level)
+or 4 (simple) accelerometer level (1, the interactive six-position one, and
+the radio, compass-motor and ESC calibrations are UNSUPPORTED); it is ACCEPTED
+when it starts, its result comes as STATUSTEXT, and while armed it is
+TEMPORARILY_REJECTED with "Disarm before calibration".
 """
 
 from __future__ import annotations
@@ -191,6 +197,9 @@ class CommandServer:
             return await self._await(call(core.set_heading, float(p1), p4 == 1.0, p3 != -1.0))
         if command == _C.MAV_CMD_DO_MOTOR_TEST:
             return await self._motor_test(p1, p2, p3, p4)
+        if command == _C.MAV_CMD_PREFLIGHT_CALIBRATION:
+            # COMMAND_INT carries param5 and param6 as the integers x and y (ArduPilot dispatches on them)
+            return await self._calibration(p1, p2, p3, p4, m.x if is_int else p5, m.y if is_int else p6)
         if command == _C.MAV_CMD_REQUEST_MESSAGE:
             return await self._request_message(p1, p2, link)
         if command == _C.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
@@ -243,6 +252,28 @@ class CommandServer:
         if not mode.ok:
             return mode
         return await self._await(call(core.go_to, float(lat), float(lon), float(alt)))
+
+    async def _calibration(self, gyro, mag, pressure, radio, accel, other) -> Outcome:
+        """MAV_CMD_PREFLIGHT_CALIBRATION as ArduPilot reads it: one calibration per command (module docstring)."""
+        def on(value, *codes):
+            return math.isfinite(value) and int(round(value)) in codes
+
+        if on(gyro, 1):
+            name = "gyro"
+        elif on(mag, 1):
+            name = "mag"
+        elif on(pressure, 1):
+            name = "baro"
+        elif on(accel, 2, 4):
+            name = "accel"
+        elif on(accel, 1):
+            return Outcome(CommandResult.UNSUPPORTED, "six-position accelerometer calibration not available: "
+                                                      "param5 = 2 (level) or 4 (simple) calibrates level")
+        elif on(radio, 1) or on(other, 1, 2):
+            return Outcome(CommandResult.UNSUPPORTED, "this calibration is not available on this vehicle")
+        else:
+            return Outcome.denied("no calibration requested (param1 gyro, 2 compass, 3 pressure, 5 accelerometer)")
+        return await self._await(self.daemon.call(self.daemon.core.calibrate, name))
 
     async def _motor_test(self, motor, throttle_type, value, duration_s) -> Outcome:
         if not all(math.isfinite(v) for v in (motor, throttle_type, value, duration_s)):

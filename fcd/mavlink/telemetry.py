@@ -20,7 +20,7 @@ from pathlib import Path
 from fcd.frames import mavlink_attitude
 from fcd.mavlink.dialect import NED_FROM_ENU, mavlink
 
-__all__ = ["BUILDERS", "autopilot_version", "home_position", "host_battery", "CAPABILITIES", "SENSORS",
+__all__ = ["BUILDERS", "autopilot_version", "home_position", "host_battery", "CAPABILITIES", "SENSORS", "SENSOR_BITS",
            "landed_state", "flight_sw_version"]
 
 #: What the vehicle implements (MAV_PROTOCOL_CAPABILITY); never bytewise parameters, FTP, fence or rally.
@@ -33,13 +33,19 @@ CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROT
 _S = mavlink
 #: SYS_STATUS sensors this vehicle has (present and enabled).
 SENSORS = (_S.MAV_SYS_STATUS_SENSOR_3D_GYRO | _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL | _S.MAV_SYS_STATUS_SENSOR_3D_MAG
-           | _S.MAV_SYS_STATUS_SENSOR_GPS | _S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+           | _S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | _S.MAV_SYS_STATUS_SENSOR_GPS | _S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
            | _S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | _S.MAV_SYS_STATUS_SENSOR_YAW_POSITION
            | _S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | _S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
            | _S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | _S.MAV_SYS_STATUS_AHRS | _S.MAV_SYS_STATUS_SENSOR_BATTERY
            | _S.MAV_SYS_STATUS_PREARM_CHECK)
+#: The SYS_STATUS bit of each sensor kind the health names (fcd.sensors.plausibility.KINDS); a fused
+#: attitude from the hardware (a phone's rotation vector) is the AHRS bit.
+SENSOR_BITS = {"gyro": _S.MAV_SYS_STATUS_SENSOR_3D_GYRO, "accel": _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+               "mag": _S.MAV_SYS_STATUS_SENSOR_3D_MAG, "baro": _S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+               "gnss": _S.MAV_SYS_STATUS_SENSOR_GPS, "attitude": _S.MAV_SYS_STATUS_AHRS}
 _ESTIMATE_SENSORS = (_S.MAV_SYS_STATUS_SENSOR_3D_GYRO | _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                     | _S.MAV_SYS_STATUS_SENSOR_3D_MAG | _S.MAV_SYS_STATUS_AHRS)
+                     | _S.MAV_SYS_STATUS_SENSOR_3D_MAG | _S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+                     | _S.MAV_SYS_STATUS_AHRS)
 _CONTROL = (_S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | _S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
             | _S.MAV_SYS_STATUS_SENSOR_YAW_POSITION | _S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
             | _S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | _S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
@@ -97,6 +103,8 @@ def sys_status(out, status, projection):
         healthy |= _S.MAV_SYS_STATUS_SENSOR_GPS
     if health.battery_v is not None:
         healthy |= _S.MAV_SYS_STATUS_SENSOR_BATTERY
+    for kind, _ in health.sensor_faults:  # stale, stuck, implausible or vanished: present, enabled, unhealthy
+        healthy &= ~SENSOR_BITS.get(kind, 0)
     if status is not None and not status.prearm_failures:
         healthy |= _S.MAV_SYS_STATUS_PREARM_CHECK
     volts = health.battery_v
