@@ -10,8 +10,22 @@ Sections and keys (defaults in :data:`DEFAULTS`):
 ``[links]`` ``mavlink``: MAVLink link strings (``udpout:HOST:PORT``, ``udpin:HOST:PORT``,
 ``tcpin:HOST:PORT``, ``serial:DEVICE:BAUD``); ``sysid`` (1..255).
 ``[gateway]`` ``port`` (serial device of the ESC gateway), ``baud``.
-``[sensors]`` ``source``: ``sitl`` (the built-in plant) or a hardware source.
-``[sitl]`` ``noise`` (a profile of :mod:`sitl.noise`), ``seed``, ``gateway``: the simulated ESC
+``[sensors]`` ``source``: ``sitl`` (the built-in plant, with ``--sitl``) or ``hardware`` (the sources
+below, without ``--sitl``); ``attitude``: ``rotation-vector`` (the hardware's fused attitude: a phone's
+rotation-vector sensor, or SITL's model of it) or ``ahrs`` (fcd's AHRS from gyro, accelerometer and
+magnetometer, :mod:`fcd.estimation.ahrs`); ``stuck_check``: a sample repeated for ``SENS_STUCK_S`` is a
+stuck sensor.  Per source (docs/sensors.md):
+``[sensors.iio]`` ``devices`` (IIO ``name`` values, ``[]``: no IIO), ``root``, ``dev_root``, ``rotation``
+(board to body: ``none``, ``yaw90``, ``roll180``, ... or a matrix ``"a, b, c; d, e, f; g, h, i"``),
+``sampling_frequency_hz`` (0: leave the driver's), ``buffered`` (``auto``: the character device where
+there is one; ``no``: sysfs only).
+``[sensors.gnss]`` ``kind`` (``gpsd``, ``nmea``, ``ubx`` or ``none``), ``host``, ``port`` (gpsd),
+``device``, ``baud`` (a serial receiver).
+``[sensors.ahrs]`` ``accel_gain``, ``mag_gain``, ``bias_gain``, ``declination_deg``,
+``gyro_cal_at_start``.
+``[sitl]`` ``noise`` (a profile of :mod:`sitl.noise`), ``seed``, ``sensor_path``: ``models`` (the
+plant's samples straight to the core) or ``iio-gpsd`` (the plant writes an IIO tree and NMEA to a gpsd,
+and the daemon reads them through ``[sensors.iio]`` and gpsd like real hardware), ``gateway``: the simulated ESC
 gateway the motors go through (:data:`sitl.vehicle.GATEWAYS`: ``emulated``, the default, the
 Python emulator on a pty in simulated time; ``simavr`` the real sketch on a simulated MCU and
 ``emulator-process`` the emulator in its own process, both in real time; ``serial`` the real
@@ -39,12 +53,16 @@ from pathlib import Path
 
 from fcd.geodesy.projection import THESIS_HOME
 
-__all__ = ["ConfigError", "DEFAULTS", "load_config", "format_config", "SITL_LINKS", "BAUD_RATES"]
+__all__ = ["ConfigError", "DEFAULTS", "load_config", "format_config", "SITL_LINKS", "BAUD_RATES", "GNSS_KINDS",
+           "SITL_SENSOR_PATHS", "SENSOR_SOURCES"]
 
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400, 250000, 460800, 500000, 921600, 1000000, 2000000)
 #: The links ``--sitl`` uses when the config names none: as the common simulators do.
 SITL_LINKS = ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540", "tcpin:127.0.0.1:5760"]
-SENSOR_SOURCES = ("sitl",)
+SENSOR_SOURCES = ("sitl", "hardware")
+ATTITUDE_SOURCES = ("rotation-vector", "ahrs")
+GNSS_KINDS = ("gpsd", "nmea", "ubx", "none")
+SITL_SENSOR_PATHS = ("models", "iio-gpsd")
 LOG_LEVELS = ("debug", "info", "warning", "error")
 
 
@@ -58,8 +76,14 @@ def _state_dir() -> str:
 DEFAULTS: dict[str, dict] = {
     "links": {"mavlink": [], "sysid": 1},
     "gateway": {"port": "/dev/ttyACM0", "baud": 115200},
-    "sensors": {"source": "sitl"},
-    "sitl": {"noise": "ideal", "seed": 0, "gateway": "emulated"},
+    "sensors": {"source": "sitl", "attitude": "rotation-vector", "stuck_check": True,
+                "iio": {"devices": [], "root": "/sys/bus/iio/devices", "dev_root": "/dev", "rotation": "none",
+                        "sampling_frequency_hz": 200.0, "buffered": "auto"},
+                "gnss": {"kind": "none", "host": "127.0.0.1", "port": 2947, "device": "/dev/ttyACM1",
+                         "baud": 9600},
+                "ahrs": {"accel_gain": 0.05, "mag_gain": 0.5, "bias_gain": 0.005, "declination_deg": 0.0,
+                         "gyro_cal_at_start": True}},
+    "sitl": {"noise": "ideal", "seed": 0, "sensor_path": "models", "gateway": "emulated"},
     "logs": {"directory": os.path.join(_state_dir(), "logs"), "level": "info", "max_files": 20,
              "max_bytes": 64_000_000},
     "params": {"path": os.path.join(_state_dir(), "params.json")},
@@ -110,8 +134,9 @@ def _validate(config: dict) -> None:
     number("links.sysid", config["links"]["sysid"], 1, 255, integer=True)
     if config["gateway"]["baud"] not in BAUD_RATES or isinstance(config["gateway"]["baud"], bool):
         raise ConfigError("gateway.baud", f"{config['gateway']['baud']!r} is not one of {BAUD_RATES}")
-    if config["sensors"]["source"] not in SENSOR_SOURCES:
-        raise ConfigError("sensors.source", f"{config['sensors']['source']!r}: available: {', '.join(SENSOR_SOURCES)}")
+    _validate_sensors(config, number)
+    if config["sitl"]["sensor_path"] not in SITL_SENSOR_PATHS:
+        raise ConfigError("sitl.sensor_path", f"{config['sitl']['sensor_path']!r}: one of {', '.join(SITL_SENSOR_PATHS)}")
     if config["sitl"]["noise"] not in PROFILES:
         raise ConfigError("sitl.noise", f"{config['sitl']['noise']!r}: one of {', '.join(PROFILES)}")
     number("sitl.seed", config["sitl"]["seed"], 0, 2**32 - 1, integer=True)
@@ -127,6 +152,69 @@ def _validate(config: dict) -> None:
     number("home.alt_amsl_m", config["home"]["alt_amsl_m"], -500, 9000)
     if config["vehicle"]["frame"] not in ("X", "+"):
         raise ConfigError("vehicle.frame", f"{config['vehicle']['frame']!r} must be 'X' or '+'")
+
+
+def _validate_sensors(config: dict, number) -> None:
+    from fcd.sensors.iio import rotation_matrix
+
+    sensors = config["sensors"]
+    if sensors["source"] not in SENSOR_SOURCES:
+        raise ConfigError("sensors.source", f"{sensors['source']!r}: one of {', '.join(SENSOR_SOURCES)}")
+    if sensors["attitude"] not in ATTITUDE_SOURCES:
+        raise ConfigError("sensors.attitude", f"{sensors['attitude']!r}: one of {', '.join(ATTITUDE_SOURCES)}")
+    iio = sensors["iio"]
+    for i, name in enumerate(iio["devices"]):
+        if not name or "/" in name:
+            raise ConfigError(f"sensors.iio.devices[{i}]", f"{name!r} is not an IIO device name")
+    for key in ("root", "dev_root"):
+        if not iio[key].startswith("/"):
+            raise ConfigError(f"sensors.iio.{key}", f"{iio[key]!r} must be an absolute path")
+    try:
+        rotation_matrix(iio["rotation"])
+    except ValueError as error:
+        raise ConfigError("sensors.iio.rotation", str(error)) from None
+    number("sensors.iio.sampling_frequency_hz", iio["sampling_frequency_hz"], 0, 8000)
+    if iio["buffered"] not in ("auto", "no"):
+        raise ConfigError("sensors.iio.buffered", f"{iio['buffered']!r}: 'auto' or 'no'")
+    gnss = sensors["gnss"]
+    if gnss["kind"] not in GNSS_KINDS:
+        raise ConfigError("sensors.gnss.kind", f"{gnss['kind']!r}: one of {', '.join(GNSS_KINDS)}")
+    if not gnss["host"]:
+        raise ConfigError("sensors.gnss.host", "must not be empty")
+    number("sensors.gnss.port", gnss["port"], 1, 65535, integer=True)
+    if gnss["baud"] not in (4800,) + BAUD_RATES or isinstance(gnss["baud"], bool):
+        raise ConfigError("sensors.gnss.baud", f"{gnss['baud']!r} is not a standard baud rate")
+    ahrs = sensors["ahrs"]
+    for key, high in (("accel_gain", 20.0), ("mag_gain", 20.0), ("bias_gain", 5.0)):
+        number(f"sensors.ahrs.{key}", ahrs[key], 0.0, high)
+    number("sensors.ahrs.declination_deg", ahrs["declination_deg"], -180.0, 180.0)
+    if sensors["source"] == "hardware":
+        if not iio["devices"]:
+            raise ConfigError("sensors.iio.devices", "a hardware source needs at least one IIO device")
+        if sensors["attitude"] == "rotation-vector":
+            raise ConfigError("sensors.attitude", "no hardware source delivers a rotation vector: use 'ahrs'")
+
+
+def _merge(section: str, defaults: dict, values: dict, into: dict) -> None:
+    """Check ``values`` against ``defaults`` key by key (nested tables too) and store them in ``into``."""
+    for key, value in values.items():
+        name = f"{section}.{key}"
+        if key not in defaults:
+            raise ConfigError(name, f"unknown key; keys: {', '.join(defaults)}")
+        default = defaults[key]
+        expected = type(default)
+        if expected is dict:
+            if not isinstance(value, dict):
+                raise ConfigError(name, "must be a table")
+            _merge(name, default, value, into[key])
+            continue
+        if expected is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if not isinstance(value, expected) or isinstance(value, bool) != isinstance(default, bool):
+            raise ConfigError(name, f"{value!r} must be of type {expected.__name__}")
+        if expected is list and not all(isinstance(v, str) for v in value):
+            raise ConfigError(name, "must be a list of strings")
+        into[key] = value
 
 
 def load_config(path: str | Path | None = None, sitl: bool = False) -> dict:
@@ -151,18 +239,7 @@ def load_config(path: str | Path | None = None, sitl: bool = False) -> dict:
                 raise ConfigError(section, f"unknown section; sections: {', '.join(DEFAULTS)}")
             if not isinstance(values, dict):
                 raise ConfigError(section, "must be a table")
-            for key, value in values.items():
-                if key not in DEFAULTS[section]:
-                    raise ConfigError(f"{section}.{key}", f"unknown key; keys: {', '.join(DEFAULTS[section])}")
-                default = DEFAULTS[section][key]
-                expected = type(default)
-                if expected is float and isinstance(value, int) and not isinstance(value, bool):
-                    value = float(value)
-                if not isinstance(value, expected) or isinstance(value, bool) != isinstance(default, bool):
-                    raise ConfigError(f"{section}.{key}", f"{value!r} must be of type {expected.__name__}")
-                if expected is list and not all(isinstance(v, str) for v in value):
-                    raise ConfigError(f"{section}.{key}", "must be a list of strings")
-                config[section][key] = value
+            _merge(section, DEFAULTS[section], values, config[section])
     if sitl and not config["links"]["mavlink"]:
         config["links"]["mavlink"] = list(SITL_LINKS)
     _validate(config)
@@ -182,8 +259,15 @@ def _toml_value(value) -> str:
 def format_config(config: dict) -> str:
     """The configuration as TOML that :func:`load_config` reads back unchanged."""
     lines = []
-    for section, values in config.items():
-        lines.append(f"[{section}]")
-        lines += [f"{key} = {_toml_value(value)}" for key, value in values.items()]
+
+    def table(name: str, values: dict) -> None:
+        lines.append(f"[{name}]")
+        lines.extend(f"{key} = {_toml_value(value)}" for key, value in values.items() if not isinstance(value, dict))
         lines.append("")
+        for key, value in values.items():
+            if isinstance(value, dict):
+                table(f"{name}.{key}", value)
+
+    for section, values in config.items():
+        table(section, values)
     return "\n".join(lines)
