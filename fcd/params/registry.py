@@ -124,6 +124,7 @@ def _import_declaring_modules() -> None:
     import fcd.sensors.calibration  # noqa: F401
     import fcd.daemon.design_params  # noqa: F401
     import fcd.modes  # noqa: F401
+    import fcd.sensors.gnss.stream  # noqa: F401
 
 
 class ParameterSet:
