@@ -62,6 +62,10 @@ class _PlantSource:
     def now_s(self) -> float:
         return self.simulation.time_s
 
+    def truth(self):
+        """The plant's truth now (:class:`fcd.messages.PlantTruth`)."""
+        return self.simulation.plant.truth()
+
     def _feed(self, pulse_us) -> None:
         self.simulation.plant.set_motor_commands(commands_of_pulses(pulse_us))
 

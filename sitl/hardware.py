@@ -46,6 +46,10 @@ class SitlHardware:
     def now_s(self) -> float:
         return self.simulation.time_s
 
+    def truth(self):
+        """The plant's truth now (:class:`fcd.messages.PlantTruth`)."""
+        return self.simulation.plant.truth()
+
     def read(self) -> list[SensorSample]:
         sim = self.simulation
         samples = [s for s in sim.advance(self.period_s if self._started else 0.0)

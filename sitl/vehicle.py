@@ -51,7 +51,7 @@ def make_sitl_gateway_vehicle(vehicle: VehicleParameters, period_s: float, gatew
                               lockstep: bool = False, record_path: pathlib.Path | None = None,
                               noise: str = "ideal", seed: int = 0, home: HomeLocation = THESIS_HOME,
                               disturbances: Disturbances | None = None, initial_state=None, device: str | None = None,
-                              baudrate: int = 115200):
+                              baudrate: int = 115200, sensor_path: str = "models", sensors_config: dict | None = None):
     """The simulated vehicle with its motors and battery behind a simulated gateway and the real driver.
 
     Parameters
@@ -70,6 +70,9 @@ def make_sitl_gateway_vehicle(vehicle: VehicleParameters, period_s: float, gatew
         For ``serial``: the gateway's serial device (``/dev/ttyACM0``).
     baudrate : int
         Line rate of the serial link [baud].
+    sensor_path : {'models', 'iio-gpsd'}
+        ``iio-gpsd``: the daemon reads the plant's sensors through an IIO tree and a gpsd
+        (:class:`sitl.real_paths.RealPathSensors`, configured by ``sensors_config``, the ``[sensors]`` table).
 
     Returns
     -------
@@ -82,6 +85,8 @@ def make_sitl_gateway_vehicle(vehicle: VehicleParameters, period_s: float, gatew
     if gateway not in GATEWAYS:
         raise ValueError(f"gateway = {gateway!r} is invalid: one of {', '.join(GATEWAYS)}")
     if gateway == "in-process":
+        if sensor_path != "models":
+            raise ValueError("sensor_path = 'iio-gpsd' needs a simulated gateway, not 'in-process'")
         return make_sitl_vehicle(vehicle, period_s, noise, seed, home, disturbances, initial_state)
     plant = Plant(vehicle, PlantConfig(disturbances=disturbances or Disturbances()), initial_state)
     simulation = Simulation(plant, SensorSuite(noise, home=home, seed=seed))
@@ -104,6 +109,12 @@ def make_sitl_gateway_vehicle(vehicle: VehicleParameters, period_s: float, gatew
         from sitl.gateway_emulator import emulator_process
 
         sensors = GatewayProcessPlant(simulation, period_s, emulator_process(record_path=record_path))
+    if sensor_path == "iio-gpsd":
+        from sitl.real_paths import RealPathSensors
+
+        if sensors_config is None:
+            raise ValueError("sensor_path = 'iio-gpsd' needs the [sensors] config")
+        sensors = RealPathSensors(sensors, sensors_config)
     driver = GatewayDriver(sensors.gateway.device, baudrate, clock=sensors.now_s)
     return GatewayHardware(sensors, driver)
 

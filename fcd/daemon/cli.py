@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import logging
+import math
 import os
 import sys
 from pathlib import Path
@@ -72,11 +73,15 @@ def run(args: argparse.Namespace) -> int:
         return _fail("--speedup must be in 0..1000")
     if (args.speedup != 1.0 or args.lockstep) and not args.sitl:
         return _fail("--speedup and --lockstep need --sitl: real hardware runs in real time")
-    if not args.sitl:
-        return _fail("no hardware drivers are available in this build yet: run with --sitl")
+    if not args.sitl and config["sensors"]["source"] != "hardware":
+        return _fail("config: sensors.source: 'sitl' needs --sitl; set it to 'hardware' to fly real sensors")
+    if args.sitl and config["sensors"]["source"] == "hardware":
+        return _fail("config: sensors.source: 'hardware' does not go with --sitl")
     from sitl.vehicle import REAL_TIME_GATEWAYS
 
-    if config["sitl"]["gateway"] in REAL_TIME_GATEWAYS and (args.lockstep or args.speedup != 1.0):
+    if args.sitl and config["sitl"]["sensor_path"] == "iio-gpsd" and config["sitl"]["gateway"] == "in-process":
+        return _fail("config: sitl.sensor_path: 'iio-gpsd' needs a simulated gateway, not 'in-process'")
+    if args.sitl and config["sitl"]["gateway"] in REAL_TIME_GATEWAYS and (args.lockstep or args.speedup != 1.0):
         return _fail(f"sitl.gateway = {config['sitl']['gateway']!r} runs in real time: "
                      "no --lockstep or --speedup with it")
     _setup_logging(config["logs"]["level"])
@@ -85,12 +90,7 @@ def run(args: argparse.Namespace) -> int:
 
 async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.daemon.core import FlightCore
-    from fcd.daemon.parameters import ParameterService
-    from fcd.daemon.runtime import Daemon, Pacing
-    from fcd.daemon.scheduler import format_loop_statistics
     from fcd.geodesy.projection import HomeLocation
-    from fcd.mavlink.endpoint import VehicleEndpoint
-    from fcd.mavlink.tlog import FlightLog
     from fcd.mission.store import load_mission
     from fcd.params.registry import ParameterSet
     from fcd.params.store import load_parameters
@@ -103,13 +103,15 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         log.warning("%s", problem)
     params.set("FRAME", 1 if config["vehicle"]["frame"] == "+" else 0)
     home = HomeLocation(**config["home"])
-    core = FlightCore(params, home)
+    core = FlightCore(params, home, sensors=_front_end(config, args.sitl))
     mission_store = Path(config["mission"]["path"])
     mission, problems = load_mission(mission_store)
     for problem in problems:
         log.warning("%s", problem)
     if mission and not (outcome := core.set_mission(mission)).ok:
         log.warning("stored mission not loaded: %s", outcome.reason)
+    if not args.sitl:
+        return await _serve_hardware(config, core, store, mission_store)
     gateway = config["sitl"]["gateway"]
     record = None
     if gateway in PROCESS_GATEWAYS:  # its reports outlive the daemon: what it did after a crash
@@ -119,7 +121,9 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         hardware = make_sitl_gateway_vehicle(core.vehicle, core.period_s, gateway, lockstep=args.lockstep,
                                              record_path=record, noise=config["sitl"]["noise"],
                                              seed=config["sitl"]["seed"], home=home,
-                                             device=config["gateway"]["port"], baudrate=config["gateway"]["baud"])
+                                             device=config["gateway"]["port"], baudrate=config["gateway"]["baud"],
+                                             sensor_path=config["sitl"]["sensor_path"],
+                                             sensors_config=config["sensors"])
     except (RuntimeError, OSError, ValueError) as error:
         log.critical("cannot start the simulated gateway %s: %s", gateway, error)
         return 1
@@ -128,8 +132,69 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         log.info("%s gateway %s on %s%s%s", "real" if gateway == "serial" else "simulated", gateway,
                  hardware.driver.device,
                  f", pid {process}" if process else "", f", record {record}" if record else "")
+    if config["sitl"]["sensor_path"] == "iio-gpsd":
+        real = hardware.sensors
+        log.info("SITL sensors through IIO at %s and gpsd on %s, port %s", real.tree.devices_dir,
+                 real.gpsd.device if real.gpsd else "-", config["sensors"]["gnss"]["port"])
+    return await _fly(config, args, core, hardware, store, mission_store)
+
+
+def _front_end(config: dict, sitl: bool):
+    """The core's sensor front end for the config: attitude source, expected sensors, AHRS gains."""
+    from fcd.daemon.sensors import SensorFrontEnd
+    from fcd.estimation.ahrs import AhrsConfig
+
+    sensors = config["sensors"]
+    ahrs = sensors["ahrs"]
+    models = sitl and config["sitl"]["sensor_path"] == "models"
+    if models:
+        expected = ["gyro", "accel", "mag", "baro", "gnss", "attitude"]
+    else:
+        expected = ["gyro", "accel", "mag", "baro"] + (["gnss"] if sensors["gnss"]["kind"] != "none" else [])
+    # A noiseless simulated sensor repeats itself exactly: it is not stuck.
+    stuck = sensors["stuck_check"] and not (sitl and config["sitl"]["noise"] == "ideal")
+    gains = AhrsConfig(accel_gain=ahrs["accel_gain"], mag_gain=ahrs["mag_gain"], bias_gain=ahrs["bias_gain"],
+                       declination_rad=math.radians(ahrs["declination_deg"]))
+
+    def make(params, event):
+        return SensorFrontEnd(params, sensors["attitude"], expected, stuck_check=stuck, ahrs_config=gains,
+                              gyro_cal_at_start=ahrs["gyro_cal_at_start"] and sensors["attitude"] == "ahrs",
+                              event=event)
+
+    return make
+
+
+async def _serve_hardware(config: dict, core, store, mission_store) -> int:
+    """The vehicle: the configured sources (IIO, GNSS) and the ESC gateway on ``[gateway] port``."""
+    from fcd.gateway.driver import GatewayDriver, GatewayHardware
+    from fcd.sensors.hub import SourceHub, make_sources
+
+    try:
+        hub = SourceHub(make_sources(config["sensors"]))
+        hub.start()
+    except (OSError, ValueError) as error:
+        log.critical("cannot start the sensor sources: %s", error)
+        return 1
+    for source in hub.sources:
+        log.info("sensor source %s: %s", source.name, source.status(hub.now_s()).reason or "started")
+    driver = GatewayDriver(config["gateway"]["port"], config["gateway"]["baud"], clock=hub.now_s)
+    hardware = GatewayHardware(hub, driver)
+    log.info("hardware: gateway %s, sensors %s", config["gateway"]["port"], ", ".join(s.name for s in hub.sources))
+    return await _fly(config, argparse.Namespace(speedup=1.0, lockstep=False, sitl=False), core, hardware, store,
+                      mission_store)
+
+
+async def _fly(config: dict, args, core, hardware, store, mission_store) -> int:
+    """Run the daemon on ``hardware`` until stopped: links, flight log, parameters."""
+    from fcd.daemon.parameters import ParameterService
+    from fcd.daemon.runtime import Daemon, Pacing
+    from fcd.daemon.scheduler import format_loop_statistics
+    from fcd.mavlink.endpoint import VehicleEndpoint
+    from fcd.mavlink.tlog import FlightLog
+
     flight_log = FlightLog(config["logs"]["directory"], config["logs"]["max_files"], config["logs"]["max_bytes"],
                            config["links"]["sysid"])
+    flight_log.projection = core.projection
     endpoint: VehicleEndpoint | None = None
 
     def on_output(item) -> None:
@@ -148,7 +213,9 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     daemon.parameters = ParameterService(daemon, store)
     endpoint = VehicleEndpoint(daemon, config["links"]["mavlink"], config["links"]["sysid"], mission_store,
                                Path(config["signing"]["key_path"]), config["signing"]["require"])
-    log.info("fcd running: SITL, %s, links %s", "lockstep" if args.lockstep else f"{args.speedup:g}x real time",
+    core.sensors.on_stored = daemon.parameters.store_soon
+    log.info("fcd running: %s, %s, links %s", "SITL" if args.sitl else "hardware",
+             "lockstep" if args.lockstep else f"{args.speedup:g}x real time",
              ", ".join(config["links"]["mavlink"]) or "none")
     try:
         status = await daemon.run([lambda d: endpoint.run()])

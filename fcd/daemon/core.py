@@ -85,6 +85,8 @@ class CoreOutput:
     mission_reached_last: tuple[int, ...] = ()
     #: The receiver's last fix as it came (GPS_RAW_INT), None before the first.
     gnss: GnssSample | None = None
+    #: In SITL, the plant's truth at the end of the period (the flight log's SIM_STATE); None on a vehicle.
+    sim_truth: object = None
 
 
 @dataclass(frozen=True)
@@ -272,6 +274,8 @@ class FlightCore:
     def prearm_failures(self) -> list[str]:
         """Every reason arming would be refused now."""
         reasons = prearm_failures(self.health(), self.modes.current, self.params, sorted(self.failsafes.active))
+        if self.sensors.calibration is not None:
+            reasons.insert(0, f"{self.sensors.calibration.name} calibration running")
         if self.modes.name in ("rtl", "land", "brake"):
             reasons.insert(0, f"mode {self.modes.name} does not allow arming")
         return reasons

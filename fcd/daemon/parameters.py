@@ -42,6 +42,10 @@ class ParameterService:
         self.store_path = store_path
         self._designer = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="fcd-design")
         self._lock = asyncio.Lock()
+        try:
+            self._loop: asyncio.AbstractEventLoop | None = asyncio.get_running_loop()
+        except RuntimeError:  # made outside the event loop (tests): saved only through set()
+            self._loop = None
 
     async def set(self, name: str, value) -> Outcome:
         """Set ``name`` to ``value``; returns the outcome (DENIED with the reason when refused)."""
@@ -76,6 +80,13 @@ class ParameterService:
             if self.store_path is not None:
                 await loop.run_in_executor(None, save_parameters, params, self.store_path)
             return Outcome.accepted()
+
+    def store_soon(self) -> None:
+        """Save the parameters soon, off the calling thread (the control thread, after a calibration)."""
+        if self.store_path is None or self._loop is None:
+            return
+        self._loop.call_soon_threadsafe(self._loop.run_in_executor, None, save_parameters, self.daemon.core.params,
+                                        self.store_path)
 
     def close(self) -> None:
         self._designer.shutdown(wait=False, cancel_futures=True)

@@ -14,4 +14,7 @@ def run_period(core: FlightCore, hardware: Hardware) -> CoreOutput:
     faults = getattr(hardware, "sensor_faults", None)
     out = core.step(hardware.now_s(), samples, hardware.gateway_heard_s(), faults() if faults is not None else None)
     hardware.write(out.motor_commands, out.armed or core.motor_test_active)
+    truth = getattr(hardware, "truth", None)
+    if truth is not None:  # SITL: the plant's truth, for the flight log
+        out.sim_truth = truth()
     return out

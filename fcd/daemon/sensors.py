@@ -97,6 +97,8 @@ class SensorFrontEnd:
         self.stored: dict[str, float] = {}
         #: Called with the ground pressure [hPa] when the barometer is calibrated.
         self.on_ground_pressure: Callable[[float], None] | None = None
+        #: Called (on the control thread) after a calibration stored its parameters: save them.
+        self.on_stored: Callable[[], None] | None = None
         params.subscribe(self._param_changed)
 
     def _param_changed(self, name: str, value) -> None:
@@ -154,6 +156,8 @@ class SensorFrontEnd:
             self.params.set(name, self.params.check(name, min(max(value, self.params.parameter(name).minimum),
                                                                  self.params.parameter(name).maximum)))
         self.stored.update(result.params)
+        if self.on_stored is not None:
+            self.on_stored()
         if run.name == "baro" and self.on_ground_pressure is not None:
             self.on_ground_pressure(result.params["BARO_GND_PRESS"])
         if run.name == "gyro" and self.ahrs is not None:

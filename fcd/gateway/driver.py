@@ -371,6 +371,16 @@ class GatewayHardware:
     def gateway_heard_s(self) -> float:
         return self.driver.heard_s
 
+    def truth(self):
+        """In SITL, the plant's :class:`~fcd.messages.PlantTruth` (None on a vehicle)."""
+        truth = getattr(self.sensors, "truth", None)
+        return truth() if truth is not None else None
+
+    def sensor_faults(self) -> dict[str, str]:
+        """What the sensor sources report by sensor kind (empty when the sensors report nothing)."""
+        faults = getattr(self.sensors, "sensor_faults", None)
+        return faults() if faults is not None else {}
+
     def close(self) -> None:
         try:
             self.driver.close()

@@ -9,12 +9,13 @@ tau_theta, tau_phi] [N, N m] (ACTUATOR_CONTROL_TARGET, controls 0..3) and the fo
 motor commands (SERVO_OUTPUT_RAW as pulse widths, 1000 + 1000 c / 255 us for the
 0..255 command c, and ACTUATOR_CONTROL_TARGET controls 4..7 as c itself), so the
 thesis's Appendix C plots can be redrawn from it; a HEARTBEAT each second and
-every STATUSTEXT.  Logs rotate by size (``max_bytes``) and the newest
+every STATUSTEXT; in SITL, the plant's truth as SIM_STATE after each ATTITUDE.  Logs rotate by size (``max_bytes``) and the newest
 ``max_files`` are kept.
 """
 
 from __future__ import annotations
 
+import math
 import struct
 import time
 from pathlib import Path
@@ -54,6 +55,8 @@ class FlightLog:
         self._last_heartbeat_s = -1e9
         self.path: Path | None = None
         self._part = 0
+        #: The estimate's projection: with it, a SITL period's plant truth is logged as SIM_STATE.
+        self.projection = None
 
     @property
     def open(self) -> bool:
@@ -123,6 +126,9 @@ class FlightLog:
         self._write(m.MAVLink_actuator_control_target_message(usec, 0, controls), wall_s)
         pulses = [pulse_us(c) if out.armed else 0 for c in out.motor_commands] + [0] * 4
         self._write(m.MAVLink_servo_output_raw_message(usec & 0xFFFFFFFF, 0, *pulses), wall_s)
+        truth = out.sim_truth
+        if truth is not None and self.projection is not None:  # SITL: the truth beside the estimate (SIM_STATE)
+            self._write(_sim_state(truth, self.projection), wall_s)
         if self._bytes >= self.max_bytes:
             self.close()
             self._part += 1
@@ -132,3 +138,20 @@ class FlightLog:
         if self._file is not None:
             self._write(mavlink.MAVLink_statustext_message(severity, text.encode()[:50]),
                         time.time() if wall_s is None else wall_s)
+
+
+def _sim_state(truth, projection):
+    """SIM_STATE of the plant's truth: attitude (quaternion NED/FRD and aviation angles), specific force and rates
+    (FRD), position (WGS84 through the estimate's projection; altitude AMSL) and velocity (NED)."""
+    psi, theta, phi = truth.euler_rad
+    roll, pitch, yaw = mavlink_attitude(psi, theta, phi)
+    cr, sr, cp, sp, cy, sy = (math.cos(roll / 2), math.sin(roll / 2), math.cos(pitch / 2), math.sin(pitch / 2),
+                              math.cos(yaw / 2), math.sin(yaw / 2))
+    q = (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+         cr * cp * sy - sr * sp * cy)
+    f, w = truth.specific_force_flu_mps2, truth.rate_flu_rads
+    lat, lon, alt = projection.to_geodetic(*(float(v) for v in truth.position_enu_m))
+    vn, ve, vd = NED_FROM_ENU(*truth.velocity_enu_mps)
+    return mavlink.MAVLink_sim_state_message(*q, roll, pitch, yaw, f[0], -f[1], -f[2], w[0], -w[1], -w[2],
+                                             lat, lon, alt, 0.0, 0.0, vn, ve, vd, int(round(lat * 1e7)),
+                                             int(round(lon * 1e7)))

@@ -451,6 +451,7 @@ class _DeviceReader:
                     t_s = ts * 1e-9 if own_ts and ts is not None else now
                     for kind in dev.kinds:
                         self._emit(t_s, kind, [values[c] for c in dev.channels[kind]])
+                    source.scans_read += 1
         finally:
             os.close(fd)
             try:
@@ -568,6 +569,8 @@ class IioSource:
         self._missing: list[str] = []
         self._samples = 0
         self._errors = 0
+        #: Buffered scans decoded and queued since start (over every device).
+        self.scans_read = 0
 
     @property
     def kinds(self) -> list[str]:

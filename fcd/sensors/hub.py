@@ -1,0 +1,113 @@
+"""The configured sensor sources behind one call per period: what :class:`fcd.gateway.driver.GatewayHardware` reads.
+
+:class:`SourceHub` starts each :class:`~fcd.sensors.source.SensorSource`,
+drains them all in :meth:`SourceHub.read` (each ``poll`` only empties its
+queue, so the period never waits on a device), and reports their health by
+sensor kind in :meth:`SourceHub.sensor_faults` for the flight core
+(:meth:`fcd.daemon.core.FlightCore.step`).  :func:`make_sources` builds the
+sources of a ``[sensors]`` config.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Callable
+
+from fcd.messages import SensorSample
+
+__all__ = ["SourceHub", "make_sources", "make_gnss_source"]
+
+log = logging.getLogger(__name__)
+
+
+class SourceHub:
+    """Several sources read as one (module docstring).
+
+    Parameters
+    ----------
+    sources : list of SensorSource
+    clock : callable
+        The daemon's clock [s] (monotonic; simulated time in SITL).
+    """
+
+    def __init__(self, sources: list, clock: Callable[[], float] = time.monotonic) -> None:
+        self.sources = list(sources)
+        self.clock = clock
+        self._started = False
+
+    def start(self) -> None:
+        for source in self.sources:
+            source.start()
+        self._started = True
+
+    def now_s(self) -> float:
+        return self.clock()
+
+    def read(self) -> list[SensorSample]:
+        """Every sample that arrived since the last call, from every source."""
+        if not self._started:
+            self.start()
+        now = self.clock()
+        samples: list[SensorSample] = []
+        for source in self.sources:
+            samples.extend(source.poll(now))
+        return samples
+
+    def sensor_faults(self) -> dict[str, str]:
+        """Unhealthy sensor kinds and why, as the sources see them (a vanished device, no fix, ...)."""
+        now = self.clock()
+        out: dict[str, str] = {}
+        for source in self.sources:
+            faults = getattr(source, "faults", None)
+            if faults is not None:
+                for kind, reason in faults(now).items():
+                    out.setdefault(kind, reason)
+                continue
+            status = source.status(now)
+            if not status.healthy:
+                for kind in getattr(source, "kinds", ("gnss",)):
+                    out.setdefault(kind, status.reason or f"{source.name} unhealthy")
+        return out
+
+    def close(self) -> None:
+        for source in self.sources:
+            try:
+                source.close()
+            except OSError as error:  # closing must not stop the others from closing
+                log.warning("closing %s: %s", source.name, error)
+
+
+def make_gnss_source(gnss: dict, clock: Callable[[], float] = time.monotonic):
+    """The GNSS source of a ``[sensors.gnss]`` table, or None for ``kind = "none"``."""
+    kind = gnss["kind"]
+    if kind == "none":
+        return None
+    if kind == "gpsd":
+        from fcd.sensors.gnss.gpsd import GpsdSource
+
+        return GpsdSource(gnss["host"], gnss["port"], clock=clock)
+    if kind == "nmea":
+        from fcd.sensors.gnss.nmea import NmeaSource
+
+        return NmeaSource(gnss["device"], gnss["baud"], clock=clock)
+    from fcd.sensors.gnss.ubx import UbxSource
+
+    return UbxSource(gnss["device"], gnss["baud"], clock=clock)
+
+
+def make_sources(sensors: dict, clock: Callable[[], float] = time.monotonic, simulated_clock: bool = False,
+                 iio_root: str | None = None, iio_dev_root: str | None = None) -> list:
+    """The sources a ``[sensors]`` config names (IIO devices, then GNSS); ``iio_*`` override its paths (SITL)."""
+    from fcd.sensors.iio import IioSource
+
+    iio = sensors["iio"]
+    sources: list = []
+    if iio["devices"]:
+        sources.append(IioSource(iio_root or iio["root"], iio["devices"], iio_dev_root or iio["dev_root"],
+                                 iio["rotation"], iio["sampling_frequency_hz"], iio["buffered"], clock=clock,
+                                 simulated_clock=simulated_clock, stuck_after_s=1.0 if sensors["stuck_check"] else 0.0))
+    gnss = make_gnss_source(sensors["gnss"], clock)
+    if gnss is not None:
+        sources.append(gnss)
+    return sources
