@@ -29,9 +29,14 @@ SEED = 3
 #: Targets (issue 8): attitude RMS error over the flight, and the Loiter's hold.
 ATTITUDE_RMS_MAX_DEG = 1.0
 #: Horizontal distance of the true position from where Loiter began, at most, over LOITER_S: the
-#: GNSS error of the profile wanders ~1.2 m per axis with an 80 s correlation, which Loiter follows.
-LOITER_DRIFT_MAX_M = 2.0
+#: profile's GNSS error wanders 1.2 m per axis (1-sigma, 80 s correlation) and Loiter follows it; the
+#: same seed flown on the built-in sensor models (no IIO, no gpsd, the rotation vector) drifts 1.57 m,
+#: seeds 4 and 5 1.30 and 1.19 m.  Twice the per-axis sigma.
+LOITER_DRIFT_MAX_M = 2.5
 LOITER_S = 30.0
+#: Simulated time three times faster than real time, not lockstep: gpsd and the reader threads run on the
+#: wall clock, and a fix stamped on arrival is late by its wall-clock latency times the speed-up.
+PACING = ("--speedup", "3")
 
 
 
@@ -92,7 +97,7 @@ kind = "gpsd"
 port = {gpsd_port}
 """
     params = {"FS_GCS_ENABLE": 0, **bench_compass_calibration(SEED)}
-    with VehicleProcess(tmp_path, extra_config=config, params=params) as v:
+    with VehicleProcess(tmp_path, extra_config=config, params=params, pacing=PACING) as v:
         texts = " | ".join(v.statustexts(2.0))
         assert v.command(mavutil.mavlink.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 0, 0, 2) == 0  # level
         texts += " | ".join(v.statustexts(3.0))
