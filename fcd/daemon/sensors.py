@@ -184,5 +184,7 @@ class SensorFrontEnd:
             self._event(Severity.WARNING if mag_failed else Severity.INFO,
                         "AHRS: heading on the gyro alone (compass unhealthy)" if mag_failed
                         else "AHRS: compass back in use")
+        if self.monitor.fault("accel", now_s):
+            self.ahrs.forget_accel()  # an old specific force would pull the tilt towards the past
         inertial = [s for s in out if type(s) is not AttitudeSample and not (mag_failed and type(s) is MagSample)]
         return inertial + self.ahrs.update(inertial)

@@ -276,6 +276,10 @@ class AttitudeEstimator:
         """The integral term: minus the gyro bias it has learnt [rad/s]."""
         return tuple(-float(v) for v in self._state[_BX:_BZ + 1])
 
+    def forget_accel(self) -> None:
+        """Stop correcting with the last accelerometer value (the accelerometer failed): gyro only."""
+        self._accel = None
+
     def reset(self) -> None:
         """Start again from the next accelerometer and magnetometer samples."""
         self._state[:] = 0.0

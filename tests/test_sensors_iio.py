@@ -1,0 +1,154 @@
+"""The IIO source against a tree laid out as the kernel's, filled from the SITL plant.
+
+Each test builds :class:`sitl.iio_tree.IioTree` in a temporary directory, runs
+the plant on the ground (or through a manoeuvre) and reads the tree back with
+:class:`fcd.sensors.iio.IioSource`, through the buffered character device (a
+FIFO) or through sysfs, comparing with the samples the plant wrote.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fcd.messages import AccelSample, BaroSample, GyroSample, MagSample
+from fcd.models.vehicle import VehicleParameters
+from fcd.sensors.iio import IioChannel, IioSource, discover, parse_scan_type, rotation_matrix, scan_layout
+from sitl.iio_tree import ACCEL_SCALE, GYRO_SCALE, MAG_ASA, MAG_SCALE_GAUSS, IioTree
+from sitl.plant import Plant
+from sitl.sensors import SensorSuite
+from sitl.simulation import Simulation
+
+KINDS = (AccelSample, GyroSample, MagSample, BaroSample)
+
+
+class Bench:
+    """A plant, its tree and a source reading it, stepped one 10 ms period at a time."""
+
+    def __init__(self, tmp_path, buffered="auto", mount="1, 0, 0; 0, 1, 0; 0, 0, 1", rotation="none",
+                 noise="gnss-module", stuck_after_s=1.0):
+        self.sim = Simulation(Plant(VehicleParameters()), SensorSuite(noise, seed=2))
+        self.tree = IioTree(tmp_path, mount_matrix=mount)
+        self.source = IioSource(self.tree.devices_dir, ["mpu9250", "bmp280"], self.tree.dev_dir, rotation,
+                                buffered=buffered, clock=lambda: self.sim.time_s, simulated_clock=True,
+                                stuck_after_s=stuck_after_s, reopen_interval_s=0.2)
+        self.written, self.read = [], []
+
+    def __enter__(self):
+        self.source.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.source.close()
+        self.tree.close()
+
+    def run(self, seconds, write=True):
+        for _ in range(int(round(seconds / 0.01))):
+            samples = self.sim.advance(0.01)
+            if write:
+                self.tree.write(samples)
+                self.written += samples
+            deadline = time.monotonic() + 0.05
+            while self.source.scans_read < self.tree.scans_written and time.monotonic() < deadline:
+                time.sleep(0.0002)
+            time.sleep(0.0005)
+            self.read += self.source.poll(self.sim.time_s)
+
+    def last(self, kind, samples=None):
+        return [s for s in (samples if samples is not None else self.read) if type(s) is kind][-1]
+
+
+def test_discovery_finds_the_parts_by_name_with_their_channels_scales_and_buffers(tmp_path):
+    tree = IioTree(tmp_path)
+    imu, baro = discover(tree.devices_dir, ["mpu9250", "bmp280"], tree.dev_dir)
+    assert (imu.name, baro.name) == ("mpu9250", "bmp280")
+    assert imu.kinds == ["accel", "anglvel", "magn"] and baro.kinds == ["pressure"]
+    assert [c.scale for c in imu.channels["accel"]] == [ACCEL_SCALE] * 3  # the shared in_accel_scale
+    assert [round(c.scale, 9) for c in imu.channels["magn"]] == [round(MAG_SCALE_GAUSS * a, 9) for a in MAG_ASA]
+    assert baro.channels["pressure"][0].processed  # in_pressure_input: kPa already
+    assert imu.buffered and not baro.buffered
+    assert imu.set_sampling_frequency_hz(100) == 100.0
+    assert discover(tree.devices_dir, ["lsm9ds1_accel"], tree.dev_dir) == []
+    assert discover(tmp_path / "nowhere") == []
+
+
+def test_scan_types_and_the_kernel_alignment_of_a_scan():
+    assert parse_scan_type("le:s12/16>>4").bits == 12
+    with pytest.raises(ValueError, match="not an IIO scan type"):
+        parse_scan_type("s16")
+    channels = [IioChannel("accel", axis, Path("x"), False, 1.0, 0.0, i, parse_scan_type("be:s16/16>>0"))
+                for i, axis in enumerate("xyz")]
+    timestamp = IioChannel("timestamp", None, Path("t"), True, 1.0, 0.0, 3, parse_scan_type("le:s64/64>>0"))
+    layout = scan_layout(channels, timestamp)
+    assert layout.timestamp_offset == 8 and layout.size == 16  # 6 bytes, padded to the 8-byte timestamp
+
+
+@pytest.mark.parametrize("buffered", ["auto", "no"])
+def test_values_come_back_in_our_units_within_one_count(tmp_path, buffered):
+    with Bench(tmp_path, buffered) as bench:
+        bench.run(1.0)
+        for kind in KINDS:
+            assert sum(type(s) is kind for s in bench.read) > 0, kind
+        # Buffered: every gyro sample is one scan, stamped with its own time.
+        gyro_read = [s for s in bench.read if type(s) is GyroSample]
+        if buffered == "auto":
+            written = {round(s.t_s, 6): s for s in bench.written if type(s) is GyroSample}
+            assert len(gyro_read) == len(written)
+            for s in gyro_read:
+                assert np.allclose(s.rate_flu_rads, written[round(s.t_s, 6)].rate_flu_rads, atol=GYRO_SCALE * 0.51)
+        else:  # sysfs: read at the device's rate, stamped at the read
+            assert 150 <= len(gyro_read) <= 210
+        last = {kind: bench.last(kind, bench.written) for kind in KINDS}
+        assert np.allclose(bench.last(AccelSample).accel_flu_mps2, last[AccelSample].accel_flu_mps2,
+                           atol=0.3)  # 400 Hz accel held at the 200 Hz scan; noise 0.05 m/s^2
+        assert np.allclose(bench.last(MagSample).field_flu_ut, last[MagSample].field_flu_ut, atol=1.5)
+        assert abs(bench.last(BaroSample).pressure_hpa - last[BaroSample].pressure_hpa) < 0.05
+        status = bench.source.status(bench.sim.time_s)
+        assert status.present and status.healthy and status.reason == "", status
+
+
+def test_the_mount_matrix_and_the_board_rotation_put_vectors_in_the_body_frame(tmp_path):
+    # The board sits turned 90 deg: the tree writes in the part's axes, the mount matrix brings them back.
+    mount = "0, -1, 0; 1, 0, 0; 0, 0, 1"
+    with Bench(tmp_path, "auto", mount) as bench:
+        bench.run(0.5)
+        truth = bench.last(MagSample, bench.written).field_flu_ut
+        assert np.allclose(bench.last(MagSample).field_flu_ut, truth, atol=1.5)
+    assert np.allclose(rotation_matrix("roll180") @ [0.0, 0.0, 9.8], [0.0, 0.0, -9.8])
+    with pytest.raises(ValueError, match="not a proper rotation"):
+        rotation_matrix("1, 0, 0; 0, 1, 0; 0, 0, -1")
+
+
+def test_a_vanished_device_is_reported_and_the_source_recovers_when_it_returns(tmp_path):
+    with Bench(tmp_path) as bench:
+        bench.run(0.5)
+        bench.tree.vanish("mpu9250")
+        bench.run(0.5, write=False)
+        time.sleep(0.3)
+        faults = bench.source.faults(bench.sim.time_s)
+        assert "mpu9250" in faults["gyro"] and ("vanished" in faults["gyro"] or "stale" in faults["gyro"])
+        status = bench.source.status(bench.sim.time_s)
+        assert not status.healthy
+        bench.tree.restore("mpu9250")
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and bench.source.faults(bench.sim.time_s):
+            bench.run(0.1)
+        assert bench.source.faults(bench.sim.time_s) == {}
+
+
+def test_a_frozen_device_is_stuck_and_a_garbled_value_is_dropped(tmp_path):
+    with Bench(tmp_path, buffered="no") as bench:
+        bench.run(0.5)
+        bench.tree.frozen.add("bmp280")
+        bench.run(1.5)
+        assert bench.source.faults(bench.sim.time_s).get("baro", "").startswith("bmp280: stuck")
+        bench.tree.frozen.discard("bmp280")
+        bench.run(0.5)
+        assert "baro" not in bench.source.faults(bench.sim.time_s)
+        bench.tree.frozen.add("bmp280")
+        bench.tree._baro.value("in_pressure_input", "garbage")
+        bench.run(0.3)
+        assert bench.source.status(bench.sim.time_s).errors > 0
