@@ -1,0 +1,135 @@
+"""Calibration fits, the AHRS alone, the [sensors] config's refusals, and MAV_CMD_PREFLIGHT_CALIBRATION
+sent by a pymavlink ground station to a running daemon."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fcd.daemon.config import ConfigError, load_config
+from fcd.estimation.ahrs import AhrsConfig, AttitudeEstimator, quaternion_from_accel_mag
+from fcd.frames import quaternion_from_thesis_euler, thesis_euler_from_quaternion
+from fcd.messages import AccelSample, GyroSample, MagSample
+from fcd.sensors.calibration import CalibrationError, Corrections, fit_ellipsoid, gyro_bias
+from mavlink_helpers import VehicleProcess, mavutil
+from sitl.sensors import earth_field_enu_ut
+
+
+def _sphere(n, radius_ut, rng):
+    d = rng.normal(size=(n, 3))
+    return radius_ut * d / np.linalg.norm(d, axis=1)[:, None]
+
+
+def test_the_ellipsoid_fit_recovers_hard_and_soft_iron():
+    rng = np.random.default_rng(1)
+    field = _sphere(2000, 30.0, rng)
+    soft = np.array([[1.10, 0.05, 0.00], [0.05, 0.95, 0.02], [0.00, 0.02, 1.02]])
+    hard = np.array([12.0, -5.0, 3.0])
+    raw = field @ soft.T + hard + rng.normal(scale=0.3, size=field.shape)
+    offset, w, residual = fit_ellipsoid(raw)
+    assert np.allclose(offset, hard, atol=0.1) and residual < 0.02
+    corrected = (raw - offset) @ w.T
+    assert np.std(np.linalg.norm(corrected, axis=1)) < 0.5  # a sphere again
+    product = w @ soft
+    assert np.allclose(product / product[0, 0], np.eye(3), atol=0.01)  # the soft iron undone (up to scale)
+    corrections = Corrections((0, 0, 0), (0, 0, 0), tuple(offset), tuple(map(tuple, w)))
+    assert np.allclose(corrections.apply(MagSample(0.0, tuple(raw[0]))).field_flu_ut, corrected[0])
+
+
+def test_the_ellipsoid_fit_refuses_a_rotation_that_did_not_cover_the_sphere():
+    rng = np.random.default_rng(2)
+    field = _sphere(2000, 30.0, rng)
+    half = field[field[:, 2] > 5.0]  # never turned upside down
+    with pytest.raises(CalibrationError, match="octants"):
+        fit_ellipsoid(half + 10.0)
+    with pytest.raises(CalibrationError, match="at least 200"):
+        fit_ellipsoid(field[:50])
+    with pytest.raises(CalibrationError, match="moved during gyro calibration"):
+        gyro_bias(rng.normal(scale=0.2, size=(100, 3)))
+
+
+def test_the_ahrs_starts_at_the_triad_attitude_and_follows_a_rotation():
+    declination = math.radians(-5.31)
+    field_enu = np.array(earth_field_enu_ut(30.0, 26.7, -5.31))
+    ahrs = AttitudeEstimator(AhrsConfig(declination_rad=declination))
+    # A constant yaw rate of 0.5 rad/s for 4 s from a 0.2 rad roll, sampled at 200 Hz.
+    psi, theta, phi = 0.3, 0.0, 0.2
+    for k in range(800):
+        t = 0.005 * k
+        psi_t = psi + 0.5 * t
+        q = quaternion_from_thesis_euler(psi_t, theta, phi)
+        r = _matrix(q)
+        accel = r.T @ np.array([0.0, 0.0, 9.807])
+        mag = r.T @ field_enu
+        # body rate of a yaw about the world's up: R^T (0, 0, 0.5)
+        rate = r.T @ np.array([0.0, 0.0, 0.5])
+        out = ahrs.update([AccelSample(t, tuple(accel)), MagSample(t, tuple(mag)), GyroSample(t, tuple(rate))])
+        if k == 0:
+            assert np.allclose(thesis_euler_from_quaternion(quaternion_from_accel_mag(accel, mag, declination)),
+                               (psi, theta, phi), atol=1e-9)
+    estimate = thesis_euler_from_quaternion(out[0].quat_xyzw)
+    assert np.allclose(estimate, (psi + 0.5 * 0.005 * 799, theta, phi), atol=math.radians(0.5))
+    assert ahrs.steps == 799
+
+
+def _matrix(q):
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+@pytest.mark.parametrize("text, key", [
+    ('[sensors]\nsource = "phone"\n', "sensors.source: 'phone': one of sitl, hardware"),
+    ('[sensors]\nattitude = "dmp"\n', "sensors.attitude: 'dmp'"),
+    ('[sensors.iio]\nrotation = "sideways"\n', "sensors.iio.rotation: rotation 'sideways'"),
+    ('[sensors.iio]\nrotation = "1, 0, 0; 0, 1, 0; 0, 0, -1"\n', "sensors.iio.rotation"),
+    ('[sensors.iio]\nbuffered = "yes"\n', "sensors.iio.buffered"),
+    ('[sensors.iio]\nroot = "sys/bus"\n', "sensors.iio.root: 'sys/bus' must be an absolute path"),
+    ('[sensors.iio]\ndevicez = []\n', "sensors.iio.devicez: unknown key"),
+    ('[sensors.gnss]\nkind = "glonass"\n', "sensors.gnss.kind: 'glonass': one of gpsd, nmea, ubx, none"),
+    ('[sensors.gnss]\nport = 0\n', "sensors.gnss.port"),
+    ('[sensors.gnss]\nbaud = 1234\n', "sensors.gnss.baud: 1234 is not a standard baud rate"),
+    ('[sensors.ahrs]\naccel_gain = -1.0\n', "sensors.ahrs.accel_gain"),
+    ('[sensors]\nsource = "hardware"\n', "sensors.iio.devices: a hardware source needs"),
+    ('[sensors]\nsource = "hardware"\n[sensors.iio]\ndevices = ["mpu9250"]\n', "sensors.attitude: no hardware"),
+    ('[sitl]\nsensor_path = "hil"\n', "sitl.sensor_path: 'hil': one of models, iio-gpsd"),
+])
+def test_a_bad_sensors_config_is_refused_naming_the_key(tmp_path, text, key):
+    path = tmp_path / "fcd.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as refused:
+        load_config(path)
+    assert key in str(refused.value) and "\n" not in str(refused.value)
+
+
+def test_fcd_run_exits_2_naming_a_bad_sensors_key(tmp_path):
+    path = tmp_path / "fcd.toml"
+    path.write_text('[sensors.gnss]\nkind = "glonass"\n')
+    result = subprocess.run([sys.executable, "-m", "fcd", "run", "--sitl", "--config", str(path)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and "sensors.gnss.kind" in result.stderr and len(result.stderr.splitlines()) == 1
+
+
+def test_preflight_calibration_from_a_ground_station_is_stored_reported_and_refused_armed(tmp_path):
+    calibration = mavutil.mavlink.MAV_CMD_PREFLIGHT_CALIBRATION
+    with VehicleProcess(tmp_path, extra_config='[sitl]\nnoise = "gnss-module"\n', params={"FS_GCS_ENABLE": 0}) as v:
+        assert v.command(calibration, 1) == mavutil.mavlink.MAV_RESULT_ACCEPTED  # gyro
+        texts = v.statustexts(3.0)
+        assert any(t.startswith("gyro calibrated: bias") for t in texts), texts
+        v.mav.param_request_read_send(1, 1, b"INS_GYROFFS_X", -1)
+        value = v.recv("PARAM_VALUE", lambda m: m.param_id == "INS_GYROFFS_X")
+        assert value is not None and value.param_value != 0.0
+        assert v.command(calibration, 0, 0, 0, 0, 1) == mavutil.mavlink.MAV_RESULT_UNSUPPORTED  # six positions
+        assert v.command(calibration) == mavutil.mavlink.MAV_RESULT_DENIED  # nothing asked
+        v.mav.set_mode_send(1, mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
+        v.arm_when_ready(60)
+        assert v.command(calibration, 1) == mavutil.mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        assert "Disarm before calibration" in v.statustexts(1.0)
+    stored = json.loads((tmp_path / "params.json").read_text())["values"]
+    assert stored["INS_GYROFFS_X"] == pytest.approx(value.param_value, rel=1e-5)
