@@ -8,7 +8,7 @@ through sysfs) and as NMEA read by a real gpsd on a pty
 the ground pressure with MAV_CMD_PREFLIGHT_CALIBRATION, takes off in Guided,
 switches to Loiter and holds.  The compass calibration was done beforehand, as
 on a vehicle: the same simulated AK8963 turned through every attitude, fitted by
-:func:`fcd.sensors.calibration.fit_ellipsoid`, stored as parameters.  The flight
+:func:`sitl.compass_calibration.turned_compass_calibration`, stored as parameters.  The flight
 log's SIM_STATE (the plant's truth) beside each ATTITUDE (the estimate the
 controllers use) gives the attitude error.
 """
@@ -19,11 +19,11 @@ import math
 
 import numpy as np
 
+from fcd.frames import quaternion_from_thesis_euler
 from fcd.geodesy.projection import HomeLocation, make_projection
-from fcd.messages import MagSample, PlantTruth
-from fcd.sensors.calibration import CalibrationRun
 from mavlink_helpers import VehicleProcess, free_tcp_port, mavutil
-from sitl.sensors import EARTH_FIELD_DECLINATION_DEG, SensorSuite
+from sitl.compass_calibration import turned_compass_calibration
+from sitl.sensors import EARTH_FIELD_DECLINATION_DEG
 
 SEED = 3
 #: Targets (issue 8): attitude RMS error over the flight, and the Loiter's hold.
@@ -40,24 +40,10 @@ PACING = ("--speedup", "3")
 
 
 
-def bench_compass_calibration(seed: int) -> dict:
-    """The compass parameters of SITL's AK8963 for ``seed``: the vehicle turned through random attitudes."""
-    suite = SensorSuite("gnss-module", seed=seed)
-    run = CalibrationRun("mag", 0.0, 60.0)
-    rng = np.random.default_rng(5)
-    for k in range(3000):
-        euler = (rng.uniform(-math.pi, math.pi), rng.uniform(-1.4, 1.4), rng.uniform(-math.pi, math.pi))
-        truth = PlantTruth(0.02 * (k + 1), (0, 0, 0), (0, 0, 0), euler, (0, 0, 0), (0, 0, 0), (0, 0, 9.8),
-                           (0, 0, 0, 0), True)
-        run.add([s for s in suite.sample(truth) if type(s) is MagSample])
-    return run.finish().params
-
-
 def _quat(roll, pitch, yaw):
-    cr, sr, cp, sp, cy, sy = (math.cos(roll / 2), math.sin(roll / 2), math.cos(pitch / 2), math.sin(pitch / 2),
-                              math.cos(yaw / 2), math.sin(yaw / 2))
-    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy])
+    """The body -> ENU quaternion of MAVLink's aviation angles (fcd.frames: psi = pi/2 - yaw, theta = -pitch,
+    phi = -roll)."""
+    return np.array(quaternion_from_thesis_euler(math.pi / 2 - yaw, -pitch, -roll))
 
 
 def flight_log_errors(path):
@@ -96,7 +82,7 @@ devices = ["mpu9250", "bmp280"]
 kind = "gpsd"
 port = {gpsd_port}
 """
-    params = {"FS_GCS_ENABLE": 0, **bench_compass_calibration(SEED)}
+    params = {"FS_GCS_ENABLE": 0, **turned_compass_calibration("gnss-module", SEED)}
     with VehicleProcess(tmp_path, extra_config=config, params=params, pacing=PACING) as v:
         texts = " | ".join(v.statustexts(2.0))
         assert v.command(mavutil.mavlink.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 0, 0, 2) == 0  # level
