@@ -1,7 +1,8 @@
 """Benchmark ``ahrs-compare``: fcd's Mahony AHRS against the ``ahrs`` package's filters on one SITL flight.
 
 A SITL flight with ``gnss-module`` noise (MPU-9250 / AK8963 figures) is recorded
-once: the daemon's own core takes off in Guided to 5 m, flies four 6 m legs at
+once, and calibrated as a pilot would have (gyro bias and level at rest, the
+compass turned through every attitude): the daemon's own core takes off in Guided to 5 m, flies four 6 m legs at
 its waypoint speed and hovers, and every gyro, accelerometer and magnetometer
 sample is kept with the plant's true attitude at the gyro samples.  Each filter
 then runs over the same samples, one step per gyro sample with the latest
@@ -42,7 +43,8 @@ def record_flight(seconds: float = 40.0, seed: int = 0, noise: str = "gnss-modul
     Returns
     -------
     samples : list of SensorSample
-        Gyro, accelerometer and magnetometer samples in time order.
+        Gyro, accelerometer and magnetometer samples in time order, calibrated (gyro bias and level
+        from the first 2.5 s at rest, compass from a rotation of the same simulated part).
     truth : dict
         Gyro sample time [s] -> true quaternion (x, y, z, w), body FLU -> ENU.
     """
@@ -83,7 +85,29 @@ def record_flight(seconds: float = 40.0, seed: int = 0, noise: str = "gnss-modul
         core.go_to_local((east, north, core.home_enu_m[2] + 5.0))
         fly(6.0)
     fly(max(0.0, seconds - 35.0))
-    return samples, truth
+    return _calibrated(samples, noise, seed), truth
+
+
+def _calibrated(samples, noise: str, seed: int):
+    """The samples with the calibration a pilot would have done: gyro and level from the first 2.5 s at rest,
+    the compass from turning the same simulated vehicle (:func:`sitl.compass_calibration.turned_compass_calibration`)."""
+    from fcd.messages import AccelSample, GyroSample
+    from fcd.params.registry import ParameterSet
+    from fcd.sensors.calibration import Corrections, accel_level, gyro_bias
+    from sitl.compass_calibration import turned_compass_calibration
+    from sitl.sensors import earth_field_enu_ut
+
+    rest = [s for s in samples if s.t_s < 2.5]
+    params = ParameterSet()
+    for axis, v in zip("XYZ", gyro_bias([s.rate_flu_rads for s in rest if type(s) is GyroSample])):
+        params.set(f"INS_GYROFFS_{axis}", float(v))
+    for axis, v in zip("XYZ", accel_level([s.accel_flu_mps2 for s in rest if type(s) is AccelSample])):
+        params.set(f"INS_ACCOFFS_{axis}", float(v))
+    for name, v in turned_compass_calibration(noise, seed, earth_field_enu_ut=earth_field_enu_ut(
+            declination_deg=0.0)).items():
+        params.set(name, v)
+    corrections = Corrections.from_params(params)
+    return [corrections.apply(s) for s in samples]
 
 
 def _angle_deg(q_est_xyzw, q_true_xyzw) -> tuple[float, float]:
@@ -158,6 +182,9 @@ def _filters(rate_hz: float):
 
     field = np.array(earth_field_enu_ut(declination_deg=0.0))
     out.append(_Package("ahrs Mahony (updateMARG)", lambda: Mahony(frequency=rate_hz),
+                        lambda f, q, g, a, m: f.updateMARG(q, g, a, m)))
+    out.append(_Package("ahrs Mahony (updateMARG, k_P 0.05, k_I 0.005)",
+                        lambda: Mahony(frequency=rate_hz, k_P=0.05, k_I=0.005),
                         lambda f, q, g, a, m: f.updateMARG(q, g, a, m)))
     out.append(_Package("ahrs Madgwick (updateMARG)", lambda: Madgwick(frequency=rate_hz),
                         lambda f, q, g, a, m: f.updateMARG(q, g, a, m), nwu=True))

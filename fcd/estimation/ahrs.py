@@ -30,30 +30,36 @@ Filter
     sample per period is emitted, stamped with the period's last gyro sample,
     so the filter sees the loop rate (>= 100 Hz).
 Why this and not the ``ahrs`` package
-    Measured by ``fcd bench ahrs-compare`` on the same recorded SITL flight
-    (``gnss-module`` noise: MPU-9250 and AK8963 figures; Guided take-off,
-    four legs of 6 m at 2 m/s, hover; 40 s at 100 Hz): attitude error as the
-    angle of the rotation between estimate and truth, RMS over the flight
-    after 2 s of settling; cost of one filter step (one gyro sample) on the
-    development machine, median.
+    Measured by ``fcd bench ahrs-compare`` on one recorded SITL flight
+    (``gnss-module`` noise: MPU-9250 and AK8963 figures, calibrated as a pilot
+    would: gyro and level at rest, the compass turned through every attitude;
+    Guided take-off to 5 m, four 6 m legs, hover; 40 s, 200 Hz gyro): the error
+    is the angle of the rotation from estimate to truth (3-D) and between the
+    estimated and true up directions (tilt), RMS after 2 s; the cost is one
+    filter step (one gyro sample) on the 2-core development machine under load.
 
-    ============================  ============  ==========  ============
-    filter                        tilt RMS deg  3-D RMS deg step us p50
-    ============================  ============  ==========  ============
-    this Mahony (numba)           0.10          0.25        2.0
-    ahrs 0.4 Mahony (updateMARG)  0.21          0.61        31
-    ahrs 0.4 Madgwick             0.19          1.62        45
-    ahrs 0.4 EKF (MARG)           0.14          0.85        325
-    ============================  ============  ==========  ============
+    =============================================  ========  ======  =======  =======  =======
+    filter (ahrs 0.4.0 for the package)            tilt RMS  3-D RMS 3-D max  step p50 step p99
+                                                   deg       deg     deg      us       us
+    =============================================  ========  ======  =======  =======  =======
+    fcd Mahony, this module (numba)                0.29      0.30    0.57     2.4      4.5
+    ahrs Mahony, its defaults (k_P 1, k_I 0.3)     2.08      2.18    5.94     77       400
+    ahrs Mahony, k_P 0.05, k_I 0.005 (our gains)   0.28      0.38    0.64     77       296
+    ahrs Madgwick, its default gain                1.67      1.73    5.03     65       185
+    ahrs EKF, MARG, ENU                            1.26      1.29    3.54     139      687
+    =============================================  ========  ======  =======  =======  =======
 
-    The package's filters are clean references but not real-time parts: each
-    step allocates numpy arrays (30 to 300 us, against a 10 ms period holding
-    everything else), and their magnetometer term tilts the estimate when the
-    field is disturbed; they also assume an NWU or NED world where ours is
-    ENU.  The figures are the benchmark's, kept in ``docs/sensors.md``.
+    With the same gains the package's Mahony is as good on tilt; its heading is
+    worse because its magnetometer term also tilts the estimate, where ours
+    corrects the heading only.  The defaults of all three (tuned for hand-held
+    motion) trust the accelerometer far more than a multirotor can: in flight it
+    measures the thrust, not gravity, so they pull the estimate towards level
+    during every manoeuvre.  Each of the package's steps allocates numpy arrays,
+    30 to 300 times our cost, beside a 10 ms period that holds everything else.
+    So: our own filter, with the package's Mahony as the reference it matches.
 Cost
-    One compiled numba kernel on a preallocated state (about 2 us a gyro
-    step); compiled on first use, cached on disk by numba.
+    One compiled numba kernel on a preallocated state (2.4 us a gyro step,
+    median, above); compiled on first use, cached on disk by numba.
 """
 
 from __future__ import annotations
@@ -96,9 +102,9 @@ class AhrsConfig:
         A gap between gyro samples longer than this is integrated as this [s], > 0.
     """
 
-    accel_gain: float = 1.0
-    mag_gain: float = 1.0
-    bias_gain: float = 0.05
+    accel_gain: float = 0.05
+    mag_gain: float = 0.5
+    bias_gain: float = 0.005
     accel_trust_band: float = 0.15
     declination_rad: float = 0.0
     gravity_mps2: float = 9.807
