@@ -54,7 +54,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import queue
 import re
 import select
 import threading
@@ -67,6 +66,7 @@ import numpy as np
 
 from fcd.messages import AccelSample, BaroSample, GyroSample, MagSample, SensorSample
 from fcd.sensors.plausibility import SensorMonitor
+from fcd.sensors.queue import SampleQueue
 from fcd.sensors.source import SourceStatus
 
 __all__ = ["DEFAULT_ROOT", "ScanType", "parse_scan_type", "parse_mount_matrix", "rotation_matrix", "ROTATIONS",
@@ -389,14 +389,14 @@ class _DeviceReader:
     def _emit(self, t_s: float, kind: str, values: list[float]) -> None:
         factor = IIO_KINDS[kind]
         if kind == "pressure":
-            self.source._queue.put(BaroSample(t_s, float(values[0]) * factor))
+            self.source._queue.put((BaroSample(t_s, float(values[0]) * factor),))
             return
         r = self.rotation[kind]
         x, y, z = values
         v = (float(r[0][0] * x + r[0][1] * y + r[0][2] * z) * factor,
              float(r[1][0] * x + r[1][1] * y + r[1][2] * z) * factor,
              float(r[2][0] * x + r[2][1] * y + r[2][2] * z) * factor)
-        self.source._queue.put({"accel": AccelSample, "anglvel": GyroSample, "magn": MagSample}[kind](t_s, v))
+        self.source._queue.put(({"accel": AccelSample, "anglvel": GyroSample, "magn": MagSample}[kind](t_s, v),))
 
     # -- buffered ------------------------------------------------------------------------------
 
@@ -563,7 +563,8 @@ class IioSource:
         self.poll_rate_hz = {"accel": 200.0, "anglvel": 200.0, "magn": 50.0, "pressure": 10.0}
         self.default_rate_hz = 50.0
         self.monitor = SensorMonitor(stuck_after_s=stuck_after_s)
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        #: Samples waiting for the period; a stalled period loses the oldest (counted in ``dropped``).
+        self._queue = SampleQueue(4096)
         self._stop = threading.Event()
         self._readers: list[_DeviceReader] = []
         self._missing: list[str] = []
@@ -600,12 +601,7 @@ class IioSource:
 
     def poll(self, now_s: float) -> list[SensorSample]:
         out = []
-        q = self._queue
-        while True:
-            try:
-                sample = q.get_nowait()
-            except queue.Empty:
-                break
+        for sample in self._queue.drain():
             if self.monitor.observe(sample):
                 out.append(sample)
                 self._samples += 1
