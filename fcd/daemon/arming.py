@@ -30,7 +30,8 @@ GATEWAY_FRESH_S = 0.5
 
 def prearm_failures(health: Health, mode: FlightMode, params: ParameterSet, active_failsafes: list[str]) -> list[str]:
     """Every reason the vehicle may not arm now (empty: it may)."""
-    reasons: list[str] = [f"{kind}: {reason}" for kind, reason in health.sensor_faults]
+    reasons: list[str] = [f"{kind}: {reason}" for kind, reason in health.sensor_faults
+                          if kind != "gnss" or mode.requires_position]
     if not health.estimate_aligned:
         reasons.append("estimator not aligned: waiting for GNSS, barometer and attitude")
     elif health.position_sigma_m > params["ARMING_POS_SIGMA"]:
