@@ -108,14 +108,18 @@ def gyro_bias(rates_flu_rads) -> np.ndarray:
     >>> [round(float(v), 6) for v in gyro_bias([[0.01, -0.02, 0.0]] * 50)]
     [0.01, -0.02, 0.0]
     """
-    w = np.asarray(rates_flu_rads, dtype=float).reshape(-1, 3)
-    if len(w) < 20:
-        raise CalibrationError(f"gyro calibration: {len(w)} samples, at least 20 needed")
-    spread = float(np.max(np.std(w, axis=0)))
-    if spread > GYRO_REST_SPREAD_RADS:
-        raise CalibrationError(f"moved during gyro calibration: rate spread {spread:.2f} rad/s > "
-                               f"{GYRO_REST_SPREAD_RADS:g} rad/s")
-    return np.mean(w, axis=0)
+    return np.mean(_at_rest(rates_flu_rads, "gyro", "rate spread", GYRO_REST_SPREAD_RADS, "rad/s"), axis=0)
+
+
+def _at_rest(vectors, name: str, what: str, limit: float, unit: str) -> np.ndarray:
+    """``vectors`` (N x 3) if there are enough of them and their spread says the vehicle kept still."""
+    v = np.asarray(vectors, dtype=float).reshape(-1, 3)
+    if len(v) < 20:
+        raise CalibrationError(f"{name} calibration: {len(v)} samples, at least 20 needed")
+    spread = float(np.max(np.std(v, axis=0)))
+    if spread > limit:
+        raise CalibrationError(f"moved during {name} calibration: {what} {spread:.2f} {unit} > {limit:g} {unit}")
+    return v
 
 
 def accel_level(forces_flu_mps2, gravity_mps2: float = 9.807) -> np.ndarray:
@@ -129,14 +133,7 @@ def accel_level(forces_flu_mps2, gravity_mps2: float = 9.807) -> np.ndarray:
     >>> [round(float(v), 3) for v in accel_level([[0.1, -0.05, 9.9]] * 50)]
     [0.1, -0.05, 0.093]
     """
-    f = np.asarray(forces_flu_mps2, dtype=float).reshape(-1, 3)
-    if len(f) < 20:
-        raise CalibrationError(f"accelerometer calibration: {len(f)} samples, at least 20 needed")
-    spread = float(np.max(np.std(f, axis=0)))
-    if spread > ACCEL_REST_SPREAD_MPS2:
-        raise CalibrationError(f"moved during accelerometer calibration: spread {spread:.2f} m/s^2 > "
-                               f"{ACCEL_REST_SPREAD_MPS2:g} m/s^2")
-    mean = np.mean(f, axis=0)
+    mean = np.mean(_at_rest(forces_flu_mps2, "accelerometer", "spread", ACCEL_REST_SPREAD_MPS2, "m/s^2"), axis=0)
     tilt = math.degrees(math.atan2(math.hypot(mean[0], mean[1]), mean[2]))
     if tilt > LEVEL_MAX_TILT_DEG:
         raise CalibrationError(f"not level for the accelerometer calibration: tilt {tilt:.0f} deg > "
