@@ -134,6 +134,7 @@ def iio_and_ahrs_costs(runs: int = 2000) -> dict[str, dict]:
 @benchmark("sensors", "cost per control period of reading every sensor source (IIO sysfs and buffered, GNSS, "
                       "MAVLink injection) and of one AHRS step, p50 / p99 us")
 def run(seconds: float | None = None) -> dict:
+    """Every figure of the module docstring as ``<name>_p50_us`` / ``<name>_p99_us`` (``seconds`` scales the runs)."""
     runs = 2000 if seconds is None else max(200, int(seconds * 200))
     costs = iio_and_ahrs_costs(runs)
     try:

@@ -99,6 +99,8 @@ def _matrix(q):
     ('[sensors]\nsource = "hardware"\n', "sensors.iio.devices: a hardware source needs"),
     ('[sensors]\nsource = "hardware"\n[sensors.iio]\ndevices = ["mpu9250"]\n', "sensors.attitude: no hardware"),
     ('[sitl]\nsensor_path = "hil"\n', "sitl.sensor_path: 'hil': one of models, iio-gpsd"),
+    ('[sensors]\ninjection = true\n', "sensors.injection: needs source = 'hardware'"),
+    ('[sensors]\ninjection_position = "mocap"\n', "sensors.injection_position: 'mocap'"),
 ])
 def test_a_bad_sensors_config_is_refused_naming_the_key(tmp_path, text, key):
     path = tmp_path / "fcd.toml"

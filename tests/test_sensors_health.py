@@ -198,3 +198,16 @@ def test_a_compass_calibration_without_turning_the_vehicle_fails_and_changes_not
     texts = [text for _, _, text in core.take_events()]
     assert any(t.startswith("mag calibration failed: compass calibration:") for t in texts), texts
     assert core.params["COMPASS_OFS_X"] == before
+
+
+def test_an_injected_position_becomes_a_fix_only_when_its_origin_is_home():
+    from fcd.messages import PositionSample
+    from fcd.sensors.injection import gnss_sample_from_position
+
+    core, hw = ahrs_vehicle(settle_s=1.0)
+    position = PositionSample(hw.now_s(), (3.0, 4.0, 0.0), None, (0.01, 0.01, 0.01), "mocap")
+    assert core.sensors.process(hw.now_s(), [position]) == [position]  # as it came: the filter ignores it
+    core.sensors.position_to_gnss = lambda sample: gnss_sample_from_position(sample, core.projection)
+    [fix] = core.sensors.process(hw.now_s(), [position])
+    east, north, _ = core.projection.to_local(fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)
+    assert type(fix) is GnssSample and fix.fix_type == 3 and abs(east - 3.0) < 1e-6 and abs(north - 4.0) < 1e-6

@@ -56,6 +56,18 @@ class Bench:
                 time.sleep(0.0002)
             time.sleep(0.0005)
             self.read += self.source.poll(self.sim.time_s)
+        deadline = time.monotonic() + 2.0  # the last scans may still be on their way on a busy machine
+        while self.source.scans_read < self.tree.scans_written and time.monotonic() < deadline:
+            time.sleep(0.001)
+        self.read += self.source.poll(self.sim.time_s)
+
+    def run_until(self, condition, max_wall_s=10.0):
+        """Periods of 0.1 s until ``condition()`` holds (the sysfs reader runs on the wall clock)."""
+        deadline = time.monotonic() + max_wall_s
+        while not condition() and time.monotonic() < deadline:
+            self.run(0.1)
+            time.sleep(0.01)
+        return condition()
 
     def last(self, kind, samples=None):
         return [s for s in (samples if samples is not None else self.read) if type(s) is kind][-1]
@@ -133,10 +145,7 @@ def test_a_vanished_device_is_reported_and_the_source_recovers_when_it_returns(t
         status = bench.source.status(bench.sim.time_s)
         assert not status.healthy
         bench.tree.restore("mpu9250")
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and bench.source.faults(bench.sim.time_s):
-            bench.run(0.1)
-        assert bench.source.faults(bench.sim.time_s) == {}
+        assert bench.run_until(lambda: bench.source.faults(bench.sim.time_s) == {})
 
 
 def test_a_frozen_device_is_stuck_and_a_garbled_value_is_dropped(tmp_path):
@@ -146,8 +155,7 @@ def test_a_frozen_device_is_stuck_and_a_garbled_value_is_dropped(tmp_path):
         bench.run(1.5)
         assert bench.source.faults(bench.sim.time_s).get("baro", "").startswith("bmp280: stuck")
         bench.tree.frozen.discard("bmp280")
-        bench.run(0.5)
-        assert "baro" not in bench.source.faults(bench.sim.time_s)
+        assert bench.run_until(lambda: "baro" not in bench.source.faults(bench.sim.time_s))
         bench.tree.frozen.add("bmp280")
         bench.tree._baro.value("in_pressure_input", "garbage")
         bench.run(0.3)

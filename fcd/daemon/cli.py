@@ -104,6 +104,10 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     params.set("FRAME", 1 if config["vehicle"]["frame"] == "+" else 0)
     home = HomeLocation(**config["home"])
     core = FlightCore(params, home, sensors=_front_end(config, args.sitl))
+    if config["sensors"]["injection_position"] == "as-gnss":
+        from fcd.sensors.injection import gnss_sample_from_position
+
+        core.sensors.position_to_gnss = lambda sample: gnss_sample_from_position(sample, core.projection)
     mission_store = Path(config["mission"]["path"])
     mission, problems = load_mission(mission_store)
     for problem in problems:
@@ -136,7 +140,8 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         real = hardware.sensors
         log.info("SITL sensors through IIO at %s and gpsd on %s, port %s", real.tree.devices_dir,
                  real.gpsd.device if real.gpsd else "-", config["sensors"]["gnss"]["port"])
-    return await _fly(config, args, core, hardware, store, mission_store)
+    hub = getattr(hardware.sensors, "hub", None) if gateway != "in-process" else None
+    return await _fly(config, args, core, hardware, store, mission_store, hub)
 
 
 def _front_end(config: dict, sitl: bool):
@@ -181,16 +186,17 @@ async def _serve_hardware(config: dict, core, store, mission_store) -> int:
     hardware = GatewayHardware(hub, driver)
     log.info("hardware: gateway %s, sensors %s", config["gateway"]["port"], ", ".join(s.name for s in hub.sources))
     return await _fly(config, argparse.Namespace(speedup=1.0, lockstep=False, sitl=False), core, hardware, store,
-                      mission_store)
+                      mission_store, hub)
 
 
-async def _fly(config: dict, args, core, hardware, store, mission_store) -> int:
-    """Run the daemon on ``hardware`` until stopped: links, flight log, parameters."""
+async def _fly(config: dict, args, core, hardware, store, mission_store, hub=None) -> int:
+    """Run the daemon on ``hardware`` until stopped: links, flight log, parameters (``hub``: its sensor sources)."""
     from fcd.daemon.parameters import ParameterService
     from fcd.daemon.runtime import Daemon, Pacing
     from fcd.daemon.scheduler import format_loop_statistics
     from fcd.mavlink.endpoint import VehicleEndpoint
     from fcd.mavlink.tlog import FlightLog
+    from fcd.sensors.hub import injection_source
 
     flight_log = FlightLog(config["logs"]["directory"], config["logs"]["max_files"], config["logs"]["max_bytes"],
                            config["links"]["sysid"])
@@ -212,7 +218,8 @@ async def _fly(config: dict, args, core, hardware, store, mission_store) -> int:
     daemon = Daemon(core, hardware, Pacing(args.speedup, args.lockstep, config["loop"]["rt_priority"]), on_output)
     daemon.parameters = ParameterService(daemon, store)
     endpoint = VehicleEndpoint(daemon, config["links"]["mavlink"], config["links"]["sysid"], mission_store,
-                               Path(config["signing"]["key_path"]), config["signing"]["require"])
+                               Path(config["signing"]["key_path"]), config["signing"]["require"],
+                               sensor_injection=injection_source(hub.sources) if hub is not None else None)
     core.sensors.on_stored = daemon.parameters.store_soon
     log.info("fcd running: %s, %s, links %s", "SITL" if args.sitl else "hardware",
              "lockstep" if args.lockstep else f"{args.speedup:g}x real time",

@@ -14,7 +14,10 @@ Sections and keys (defaults in :data:`DEFAULTS`):
 below, without ``--sitl``); ``attitude``: ``rotation-vector`` (the hardware's fused attitude: a phone's
 rotation-vector sensor, or SITL's model of it) or ``ahrs`` (fcd's AHRS from gyro, accelerometer and
 magnetometer, :mod:`fcd.estimation.ahrs`); ``stuck_check``: a sample repeated for ``SENS_STUCK_S`` is a
-stuck sensor.  Per source (docs/sensors.md):
+stuck sensor; ``injection``: take the sensors a companion or an external simulator sends over MAVLink
+(:mod:`fcd.sensors.injection`; hardware, or SITL through ``iio-gpsd``); ``injection_position``: what an
+injected ATT_POS_MOCAP or VISION_POSITION_ESTIMATE is: ``ignore``, or ``as-gnss`` (its frame's origin is
+home: a fix for the filter).  Per source (docs/sensors.md):
 ``[sensors.iio]`` ``devices`` (IIO ``name`` values, ``[]``: no IIO), ``root``, ``dev_root``, ``rotation``
 (board to body: ``none``, ``yaw90``, ``roll180``, ... or a matrix ``"a, b, c; d, e, f; g, h, i"``),
 ``sampling_frequency_hz`` (0: leave the driver's), ``buffered`` (``auto``: the character device where
@@ -76,7 +79,8 @@ def _state_dir() -> str:
 DEFAULTS: dict[str, dict] = {
     "links": {"mavlink": [], "sysid": 1},
     "gateway": {"port": "/dev/ttyACM0", "baud": 115200},
-    "sensors": {"source": "sitl", "attitude": "rotation-vector", "stuck_check": True,
+    "sensors": {"source": "sitl", "attitude": "rotation-vector", "stuck_check": True, "injection": False,
+                "injection_position": "ignore",
                 "iio": {"devices": [], "root": "/sys/bus/iio/devices", "dev_root": "/dev", "rotation": "none",
                         "sampling_frequency_hz": 200.0, "buffered": "auto"},
                 "gnss": {"kind": "none", "host": "127.0.0.1", "port": 2947, "device": "/dev/ttyACM1",
@@ -162,6 +166,8 @@ def _validate_sensors(config: dict, number) -> None:
         raise ConfigError("sensors.source", f"{sensors['source']!r}: one of {', '.join(SENSOR_SOURCES)}")
     if sensors["attitude"] not in ATTITUDE_SOURCES:
         raise ConfigError("sensors.attitude", f"{sensors['attitude']!r}: one of {', '.join(ATTITUDE_SOURCES)}")
+    if sensors["injection_position"] not in ("ignore", "as-gnss"):
+        raise ConfigError("sensors.injection_position", f"{sensors['injection_position']!r}: 'ignore' or 'as-gnss'")
     iio = sensors["iio"]
     for i, name in enumerate(iio["devices"]):
         if not name or "/" in name:
@@ -188,6 +194,8 @@ def _validate_sensors(config: dict, number) -> None:
     for key, high in (("accel_gain", 20.0), ("mag_gain", 20.0), ("bias_gain", 5.0)):
         number(f"sensors.ahrs.{key}", ahrs[key], 0.0, high)
     number("sensors.ahrs.declination_deg", ahrs["declination_deg"], -180.0, 180.0)
+    if sensors["injection"] and sensors["source"] == "sitl" and config["sitl"]["sensor_path"] == "models":
+        raise ConfigError("sensors.injection", "needs source = 'hardware', or [sitl] sensor_path = 'iio-gpsd'")
     if sensors["source"] == "hardware":
         if not iio["devices"]:
             raise ConfigError("sensors.iio.devices", "a hardware source needs at least one IIO device")

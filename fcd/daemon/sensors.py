@@ -3,13 +3,16 @@
 Every period the core hands :meth:`SensorFrontEnd.process` the samples the
 hardware delivered, and gets back what the Kalman filter should see:
 
-1. each sample is checked (:mod:`fcd.sensors.plausibility`): an implausible one
+1. an external position (MAVLink injection's :class:`~fcd.messages.PositionSample`)
+   becomes a GNSS fix when :attr:`SensorFrontEnd.position_to_gnss` is set
+   (config ``injection_position = "as-gnss"``); the filter takes no other kind;
+2. each sample is checked (:mod:`fcd.sensors.plausibility`): an implausible one
    (NaN, out of range) is dropped and counted, and every sensor's freshness
    and, where asked, stuckness is tracked;
-2. a calibration in progress records the raw samples it needs;
-3. the stored calibration (:class:`fcd.sensors.calibration.Corrections`) is
+3. a calibration in progress records the raw samples it needs;
+4. the stored calibration (:class:`fcd.sensors.calibration.Corrections`) is
    applied;
-4. with ``attitude = "ahrs"`` the AHRS (:mod:`fcd.estimation.ahrs`) fuses the
+5. with ``attitude = "ahrs"`` the AHRS (:mod:`fcd.estimation.ahrs`) fuses the
    gyro, accelerometer and magnetometer into the period's
    :class:`~fcd.messages.AttitudeSample` and any attitude sample the hardware
    sent is dropped; with ``"rotation-vector"`` the hardware's attitude (the
@@ -38,7 +41,7 @@ from typing import Callable
 
 from fcd.daemon.commands import CommandResult, Outcome, Severity
 from fcd.estimation.ahrs import AhrsConfig, AttitudeEstimator
-from fcd.messages import AttitudeSample, GyroSample, MagSample, SensorSample
+from fcd.messages import AttitudeSample, GyroSample, MagSample, PositionSample, SensorSample
 from fcd.params.registry import ParameterSet, declare
 from fcd.sensors.calibration import CALIBRATIONS, CalibrationError, CalibrationRun, Corrections
 from fcd.sensors.plausibility import SensorMonitor
@@ -99,6 +102,8 @@ class SensorFrontEnd:
         self.on_ground_pressure: Callable[[float], None] | None = None
         #: Called (on the control thread) after a calibration stored its parameters: save them.
         self.on_stored: Callable[[], None] | None = None
+        #: Turns an injected external position into a GNSS fix (its frame's origin is home), or None: dropped.
+        self.position_to_gnss: Callable[[PositionSample], SensorSample] | None = None
         params.subscribe(self._param_changed)
 
     def _param_changed(self, name: str, value) -> None:
@@ -168,6 +173,8 @@ class SensorFrontEnd:
 
     def process(self, now_s: float, samples: list[SensorSample], armed: bool = False) -> list[SensorSample]:
         """This period's samples for the filter (module docstring)."""
+        if self.position_to_gnss is not None:
+            samples = [self.position_to_gnss(s) if type(s) is PositionSample else s for s in samples]
         kept = self.monitor.keep(samples)
         if self._pending_start_cal and any(type(s) is GyroSample for s in kept):
             self._pending_start_cal = False

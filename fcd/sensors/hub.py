@@ -16,7 +16,7 @@ from typing import Callable
 
 from fcd.messages import SensorSample
 
-__all__ = ["SourceHub", "make_sources", "make_gnss_source"]
+__all__ = ["SourceHub", "make_sources", "make_gnss_source", "injection_source"]
 
 log = logging.getLogger(__name__)
 
@@ -78,6 +78,13 @@ class SourceHub:
                 log.warning("closing %s: %s", source.name, error)
 
 
+def injection_source(sources: list):
+    """The MAVLink injection source among ``sources`` (the endpoint feeds it), or None."""
+    from fcd.sensors.injection import InjectionSource
+
+    return next((s for s in sources if isinstance(s, InjectionSource)), None)
+
+
 def make_gnss_source(gnss: dict, clock: Callable[[], float] = time.monotonic):
     """The GNSS source of a ``[sensors.gnss]`` table, or None for ``kind = "none"``."""
     kind = gnss["kind"]
@@ -98,7 +105,8 @@ def make_gnss_source(gnss: dict, clock: Callable[[], float] = time.monotonic):
 
 def make_sources(sensors: dict, clock: Callable[[], float] = time.monotonic, simulated_clock: bool = False,
                  iio_root: str | None = None, iio_dev_root: str | None = None) -> list:
-    """The sources a ``[sensors]`` config names (IIO devices, then GNSS); ``iio_*`` override its paths (SITL)."""
+    """The sources a ``[sensors]`` config names (IIO devices, GNSS, MAVLink injection); ``iio_*`` override the
+    IIO paths (SITL's tree)."""
     from fcd.sensors.iio import IioSource
 
     iio = sensors["iio"]
@@ -110,4 +118,8 @@ def make_sources(sensors: dict, clock: Callable[[], float] = time.monotonic, sim
     gnss = make_gnss_source(sensors["gnss"], clock)
     if gnss is not None:
         sources.append(gnss)
+    if sensors["injection"]:
+        from fcd.sensors.injection import InjectionSource
+
+        sources.append(InjectionSource(clock=clock))
     return sources
