@@ -40,6 +40,7 @@ import errno
 import os
 import shutil
 import struct
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -126,9 +127,13 @@ class IioTree:
         self.buffered = buffered
         self.temperature_c = temperature_c
         self.frozen: set[str] = set()
+        #: Added to the samples' times for the scans' timestamps [s]: 0 when the reader's clock is the
+        #: plant's (SITL), the monotonic clock at the plant's t = 0 for a daemon that runs on real time.
+        self.timestamp_offset_s = 0.0
         self.dropped_scans = 0
         self.scans_written = 0
         self._fifo_fd: int | None = None
+        self._lock = threading.Lock()  # a writer thread and a test that unbinds a device
         self._accel = (0.0, 0.0, 9.807)
         self._mag = (0.0, 20.0, -10.0)
         self._imu = _Files(self.devices_dir / "iio:device0")
@@ -199,6 +204,10 @@ class IioTree:
 
     def vanish(self, device: str = "mpu9250") -> None:
         """Remove a device (the driver unbound); its FIFO closes."""
+        with self._lock:
+            self._vanish(device)
+
+    def _vanish(self, device: str) -> None:
         if device == "mpu9250":
             self._close_fifo()
             self._imu.close()
@@ -211,10 +220,11 @@ class IioTree:
 
     def restore(self, device: str = "mpu9250") -> None:
         """Put a vanished device back (the driver bound again)."""
-        if device == "mpu9250":
-            self._make_mpu9250()
-        else:
-            self._make_bmp280()
+        with self._lock:
+            if device == "mpu9250":
+                self._make_mpu9250()
+            else:
+                self._make_bmp280()
 
     # -- values ---------------------------------------------------------------------------------
 
@@ -242,10 +252,14 @@ class IioTree:
         m = [_counts(v / 100.0, MAG_SCALE_GAUSS * asa) for v, asa in zip(self._part(self._mag), MAG_ASA)]
         # accel, anglvel (big-endian), magn (little-endian): 18 bytes, padded to 24 for the 8-byte timestamp
         return struct.pack(">3h3h", *a, *w) + struct.pack("<3h", *m) + b"\0" * 6 \
-            + struct.pack("<q", round(gyro.t_s * 1e9))
+            + struct.pack("<q", round((gyro.t_s + self.timestamp_offset_s) * 1e9))
 
     def write(self, samples: list[SensorSample]) -> None:
         """Turn one period's SITL samples into file contents and scans."""
+        with self._lock:
+            self._write(samples)
+
+    def _write(self, samples: list[SensorSample]) -> None:
         scans = []
         imu_there = self.imu_path.exists()
         baro = None

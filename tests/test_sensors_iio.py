@@ -108,7 +108,8 @@ def test_values_come_back_in_our_units_within_one_count(tmp_path, buffered):
         gyro_read = [s for s in bench.read if type(s) is GyroSample]
         if buffered == "auto":
             written = {round(s.t_s, 6): s for s in bench.written if type(s) is GyroSample}
-            assert len(gyro_read) == len(written)
+            # every scan written arrives; the part records nothing before the reader enabled its buffer
+            assert len(gyro_read) == bench.tree.scans_written >= len(written) - 4 and bench.tree.dropped_scans == 0
             for s in gyro_read:
                 assert np.allclose(s.rate_flu_rads, written[round(s.t_s, 6)].rate_flu_rads, atol=GYRO_SCALE * 0.51)
         else:  # sysfs: read at the device's rate, stamped at the read

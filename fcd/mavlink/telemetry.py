@@ -43,9 +43,8 @@ SENSORS = (_S.MAV_SYS_STATUS_SENSOR_3D_GYRO | _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL 
 SENSOR_BITS = {"gyro": _S.MAV_SYS_STATUS_SENSOR_3D_GYRO, "accel": _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
                "mag": _S.MAV_SYS_STATUS_SENSOR_3D_MAG, "baro": _S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
                "gnss": _S.MAV_SYS_STATUS_SENSOR_GPS, "attitude": _S.MAV_SYS_STATUS_AHRS}
-_ESTIMATE_SENSORS = (_S.MAV_SYS_STATUS_SENSOR_3D_GYRO | _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                     | _S.MAV_SYS_STATUS_SENSOR_3D_MAG | _S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-                     | _S.MAV_SYS_STATUS_AHRS)
+_SENSORS_OWN = (_S.MAV_SYS_STATUS_SENSOR_3D_GYRO | _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                | _S.MAV_SYS_STATUS_SENSOR_3D_MAG | _S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE)
 _CONTROL = (_S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | _S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
             | _S.MAV_SYS_STATUS_SENSOR_YAW_POSITION | _S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
             | _S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | _S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
@@ -96,9 +95,10 @@ def landed_state(out) -> int:
 
 def sys_status(out, status, projection):
     health = out.health
-    healthy = _CONTROL
+    # A sensor's bit is its own health (fcd.sensors.plausibility); the AHRS bit is the estimate's.
+    healthy = _CONTROL | _SENSORS_OWN
     if health.estimate_aligned and not health.estimator_failed:
-        healthy |= _ESTIMATE_SENSORS
+        healthy |= _S.MAV_SYS_STATUS_AHRS
     if health.gnss_fix_age_s <= GNSS_FIX_FRESH_S:
         healthy |= _S.MAV_SYS_STATUS_SENSOR_GPS
     if health.battery_v is not None:
