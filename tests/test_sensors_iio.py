@@ -161,3 +161,11 @@ def test_a_frozen_device_is_stuck_and_a_garbled_value_is_dropped(tmp_path):
         bench.tree._baro.value("in_pressure_input", "garbage")
         bench.run(0.3)
         assert bench.source.status(bench.sim.time_s).errors > 0
+
+
+def test_the_sensors_benchmark_reports_every_source_and_the_ahrs():
+    from bench.registry import registry
+
+    result = registry()["sensors"].run(seconds=1.0)
+    for name in ("iio.sysfs.read", "iio.buffered.decode", "iio.poll", "ahrs.step", "frontend.period", "gnss.gpsd.poll"):
+        assert result[f"{name}_p50_us"] > 0 and result[f"{name}_p99_us"] >= result[f"{name}_p50_us"], name
