@@ -169,3 +169,16 @@ def test_the_sensors_benchmark_reports_every_source_and_the_ahrs():
     result = registry()["sensors"].run(seconds=1.0)
     for name in ("iio.sysfs.read", "iio.buffered.decode", "iio.poll", "ahrs.step", "frontend.period", "gnss.gpsd.poll"):
         assert result[f"{name}_p50_us"] > 0 and result[f"{name}_p99_us"] >= result[f"{name}_p50_us"], name
+
+
+def test_offsets_per_channel_and_a_device_without_a_complete_vector(tmp_path):
+    device = tmp_path / "iio:device3"
+    device.mkdir()
+    files = {"name": "icm20602", "in_accel_scale": "0.01", "in_accel_x_offset": "-50", "in_accel_offset": "10",
+             "in_accel_x_raw": "100", "in_accel_y_raw": "100", "in_accel_z_raw": "100",
+             "in_anglvel_x_raw": "5", "in_anglvel_y_raw": "5"}  # a gyro missing its z axis is not a gyro
+    for name, text in files.items():
+        (device / name).write_text(text + "\n")
+    [found] = discover(tmp_path, ["icm20602"], tmp_path)
+    assert found.kinds == ["accel"] and not found.buffered
+    assert [c.value(100) for c in found.channels["accel"]] == [0.5, 1.1, 1.1]  # (raw + offset) * scale
