@@ -4,7 +4,8 @@
 reads four sentences, from any talker (GP, GN, GL, GA, BD, ...):
 
 GGA (position, one sample each)
-    Quality 0 -> ``fix_type`` 1 (no fix) with NaN position; otherwise latitude,
+    Quality 0 (invalid), 6 (dead reckoning) and 7 (manual input) -> ``fix_type`` 1
+    (no fix) with NaN position: none is a satellite fix; otherwise latitude,
     longitude, altitude above mean sea level (GGA's altitude field is MSL; the
     geoid separation beside it is not needed), satellites used.
 GSA (fix mode and DOPs)
@@ -55,20 +56,19 @@ from datetime import date, datetime, timedelta, timezone
 
 import pynmea2
 
-from fcd.errors import ParameterError
 from fcd.messages import GnssSample
-from fcd.sensors.gnss.stream import (DEFAULT_LOSS_TIMEOUT_S, Backoff, LineDecoder, SerialTransport,
-                                     StreamGnssSource, horizontal_accuracy_m)
+from fcd.sensors.gnss.stream import (DEFAULT_LOSS_TIMEOUT_S, DEFAULT_UERE_M, Backoff, LineDecoder, SerialTransport,
+                                     StreamGnssSource, check_uere_m, horizontal_accuracy_m)
 
 __all__ = ["NmeaDecoder", "NmeaSource", "DEFAULT_UERE_M", "CONTEXT_MAX_AGE_S", "MAX_SENTENCE_CHARS"]
 
-#: Assumed 1-sigma user range error [m] that turns DOPs into accuracies without GST.
-DEFAULT_UERE_M = 2.5
 #: A GSA, GST or RMC older than this [s] no longer applies to a GGA.
 CONTEXT_MAX_AGE_S = 2.0
 #: NMEA 0183 allows 82 characters; receivers' high-precision modes go a little beyond.
 MAX_SENTENCE_CHARS = 120
 _NAN = float("nan")
+#: GGA qualities that are no satellite fix: invalid, dead reckoning, manual input.
+_NOT_A_FIX = (0, 6, 7)
 
 
 def _float(text) -> float:
@@ -93,9 +93,7 @@ class NmeaDecoder(LineDecoder):
     """
 
     def __init__(self, uere_m: float = DEFAULT_UERE_M) -> None:
-        if isinstance(uere_m, bool) or not isinstance(uere_m, (int, float)) or not 0.1 <= uere_m <= 50.0:
-            raise ParameterError("uere_m", uere_m, "a number in 0.1..50 m")
-        self.uere_m = float(uere_m)
+        self.uere_m = check_uere_m(uere_m)
         super().__init__(MAX_SENTENCE_CHARS)
         self.ignored = 0
         self._gsa: tuple[float, int, float, float] | None = None  # t_s, mode, hdop, vdop
@@ -161,7 +159,7 @@ class NmeaDecoder(LineDecoder):
         if quality < 0 or not 0 <= satellites <= 255:
             raise ValueError("impossible GGA")
         utc_s = self._utc_s(m, t_s)
-        if quality == 0:
+        if quality in _NOT_A_FIX:
             return GnssSample(t_s, _NAN, _NAN, _NAN, _NAN, _NAN, 1, satellites, utc_s)
         if not (m.lat and m.lon and m.lat_dir in ("N", "S") and m.lon_dir in ("E", "W")):
             raise ValueError("GGA fix without a position")

@@ -51,7 +51,7 @@ from fcd.sensors.source import SourceStatus
 
 __all__ = ["DEFAULT_LOSS_TIMEOUT_S", "READ_TIMEOUT_S", "MIN_FIX_TYPE", "GnssDecoder", "Transport", "Connection",
            "TcpTransport", "SerialTransport", "Backoff", "FixWatch", "LineDecoder", "StreamGnssSource", "horizontal_accuracy_m",
-           "check_loss_timeout_s"]
+           "check_loss_timeout_s", "DEFAULT_UERE_M", "check_uere_m"]
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +74,17 @@ def check_loss_timeout_s(loss_timeout_s: float) -> float:
             or not (math.isfinite(loss_timeout_s) and 0.2 <= loss_timeout_s <= 10.0):
         raise ParameterError("loss_timeout_s", loss_timeout_s, "a number in 0.2..10 s")
     return float(loss_timeout_s)
+
+
+#: Assumed 1-sigma user range error [m] that turns DOPs into accuracies when a receiver reports none.
+DEFAULT_UERE_M = 2.5
+
+
+def check_uere_m(uere_m: float) -> float:
+    """``uere_m`` as a float if it is a number in 0.1..50 m, else :class:`ParameterError`."""
+    if isinstance(uere_m, bool) or not isinstance(uere_m, (int, float)) or not 0.1 <= uere_m <= 50.0:
+        raise ParameterError("uere_m", uere_m, "a number in 0.1..50 m")
+    return float(uere_m)
 
 
 def horizontal_accuracy_m(sigma_north_m: float, sigma_east_m: float) -> float:
@@ -241,19 +252,23 @@ class SerialTransport:
         The device ("/dev/ttyAMA0", "/dev/ttyACM0", a pty in tests).
     baud : int
         Line rate [bit/s], 1200..4000000 (u-blox default 9600 or 38400).
+    greeting : bytes
+        Written once the port is open, at every (re)open (a receiver's configuration).
     """
 
-    def __init__(self, port: str, baud: int = 9600) -> None:
+    def __init__(self, port: str, baud: int = 9600, greeting: bytes = b"") -> None:
         if isinstance(baud, bool) or not isinstance(baud, int) or not 1200 <= baud <= 4_000_000:
             raise ParameterError("baud", baud, "an integer in 1200..4000000 bit/s")
-        self.port, self.baud = port, baud
+        self.port, self.baud, self.greeting = port, baud, greeting
         self.where = port
 
     def open(self) -> Connection:
         import serial
 
         try:
-            handle = serial.Serial(self.port, self.baud, timeout=READ_TIMEOUT_S)
+            handle = serial.Serial(self.port, self.baud, timeout=READ_TIMEOUT_S, write_timeout=1.0)
+            if self.greeting:
+                handle.write(self.greeting)
         except (serial.SerialException, ValueError) as error:
             raise OSError(str(error)) from None
         return _Connection(_serial_reader(handle), handle.close)
@@ -411,7 +426,9 @@ class StreamGnssSource:
         while not stop.is_set():
             try:
                 connection = self.transport.open()
-            except OSError as error:
+            except Exception as error:  # OSError: the device is not there; anything else is logged, then retried
+                if not isinstance(error, OSError):
+                    log.exception("%s: opening %s failed", self.name, self.transport.where)
                 self._absent_reason = f"{self.transport.where}: {getattr(error, 'strerror', None) or error}"
                 stop.wait(self._backoff.next_s())
                 continue
