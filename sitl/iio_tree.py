@@ -134,8 +134,9 @@ class IioTree:
         self.scans_written = 0
         self._fifo_fd: int | None = None
         self._lock = threading.Lock()  # a writer thread and a test that unbinds a device
-        self._accel = (0.0, 0.0, 9.807)
-        self._mag = (0.0, 20.0, -10.0)
+        #: The newest sample of each kind, held between samples as the part's registers hold them.
+        self._held: dict[type, SensorSample] = {AccelSample: AccelSample(0.0, (0.0, 0.0, 9.807)),
+                                                 MagSample: MagSample(0.0, (0.0, 20.0, -10.0))}
         self._imu = _Files(self.devices_dir / "iio:device0")
         self._baro = _Files(self.devices_dir / "iio:device1")
         self._make_mpu9250()
@@ -247,9 +248,10 @@ class IioTree:
             self._fifo_fd = None
 
     def _scan(self, gyro: GyroSample) -> bytes:
-        a = [_counts(v, ACCEL_SCALE) for v in self._part(self._accel)]
+        a = [_counts(v, ACCEL_SCALE) for v in self._part(self._held[AccelSample].accel_flu_mps2)]
         w = [_counts(v, GYRO_SCALE) for v in self._part(gyro.rate_flu_rads)]
-        m = [_counts(v / 100.0, MAG_SCALE_GAUSS * asa) for v, asa in zip(self._part(self._mag), MAG_ASA)]
+        m = [_counts(v / 100.0, MAG_SCALE_GAUSS * asa)
+             for v, asa in zip(self._part(self._held[MagSample].field_flu_ut), MAG_ASA)]
         # accel, anglvel (big-endian), magn (little-endian): 18 bytes, padded to 24 for the 8-byte timestamp
         return struct.pack(">3h3h", *a, *w) + struct.pack("<3h", *m) + b"\0" * 6 \
             + struct.pack("<q", round((gyro.t_s + self.timestamp_offset_s) * 1e9))
@@ -260,25 +262,19 @@ class IioTree:
             self._write(samples)
 
     def _write(self, samples: list[SensorSample]) -> None:
+        imu_live = self.imu_path.exists() and "mpu9250" not in self.frozen
+        held = self._held
         scans = []
-        imu_there = self.imu_path.exists()
-        baro = None
-        for s in samples:
-            kind = type(s)
-            if kind is AccelSample:
-                self._accel = s.accel_flu_mps2
-            elif kind is MagSample:
-                self._mag = s.field_flu_ut
-            elif kind is GyroSample and imu_there and "mpu9250" not in self.frozen:
-                scans.append(self._scan(s))
-                self._gyro = s
-            elif kind is BaroSample:
-                baro = s
-        if imu_there and "mpu9250" not in self.frozen and getattr(self, "_gyro", None) is not None:
+        for sample in samples:
+            held[type(sample)] = sample
+            if imu_live and type(sample) is GyroSample:  # one scan per gyro sample, the others as held
+                scans.append(self._scan(sample))
+        baro = next((s for s in reversed(samples) if type(s) is BaroSample), None)
+        if imu_live and GyroSample in held:
             f = self._imu
-            for kind, values, scale in (("accel", self._part(self._accel), (ACCEL_SCALE,) * 3),
-                                        ("anglvel", self._part(self._gyro.rate_flu_rads), (GYRO_SCALE,) * 3),
-                                        ("magn", self._part(self._mag) / 100.0,
+            for kind, values, scale in (("accel", self._part(held[AccelSample].accel_flu_mps2), (ACCEL_SCALE,) * 3),
+                                        ("anglvel", self._part(held[GyroSample].rate_flu_rads), (GYRO_SCALE,) * 3),
+                                        ("magn", self._part(held[MagSample].field_flu_ut) / 100.0,
                                          tuple(MAG_SCALE_GAUSS * a for a in MAG_ASA))):
                 for axis, v, sc in zip("xyz", values, scale):
                     f.value(f"in_{kind}_{axis}_raw", str(_counts(v, sc)))
