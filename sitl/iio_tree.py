@@ -242,6 +242,12 @@ class IioTree:
         except OSError:  # ENXIO: nobody reads it yet; or the device is gone
             self._fifo_fd = None
 
+    def ready_for_scans(self) -> bool:
+        """A reader has enabled the buffer and holds the character device open (scans will reach it)."""
+        with self._lock:
+            self._open_fifo()
+            return self._fifo_fd is not None
+
     def _close_fifo(self) -> None:
         if self._fifo_fd is not None:
             os.close(self._fifo_fd)

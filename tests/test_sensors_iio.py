@@ -39,6 +39,10 @@ class Bench:
 
     def __enter__(self):
         self.source.start()
+        if self.source.buffered == "auto":  # the part records from when its reader enabled the buffer
+            deadline = time.monotonic() + 10.0
+            while self.tree.ready_for_scans() is False and time.monotonic() < deadline:
+                time.sleep(0.005)
         return self
 
     def __exit__(self, *exc):
@@ -108,8 +112,7 @@ def test_values_come_back_in_our_units_within_one_count(tmp_path, buffered):
         gyro_read = [s for s in bench.read if type(s) is GyroSample]
         if buffered == "auto":
             written = {round(s.t_s, 6): s for s in bench.written if type(s) is GyroSample}
-            # every scan written arrives; the part records nothing before the reader enabled its buffer
-            assert len(gyro_read) == bench.tree.scans_written >= len(written) - 4 and bench.tree.dropped_scans == 0
+            assert len(gyro_read) == bench.tree.scans_written == len(written) and bench.tree.dropped_scans == 0
             for s in gyro_read:
                 assert np.allclose(s.rate_flu_rads, written[round(s.t_s, 6)].rate_flu_rads, atol=GYRO_SCALE * 0.51)
         else:  # sysfs: read at the device's rate, stamped at the read
