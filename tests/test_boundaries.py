@@ -41,3 +41,19 @@ def test_fcd_does_not_import_the_plant():
 def test_the_gateway_codec_is_pure():
     """The codec is shared by the daemon's I/O thread, the SITL emulator and the tests: no I/O in it."""
     assert not imported_modules(ROOT / "fcd/gateway/codec.py") & FORBIDDEN
+
+
+def test_the_ground_station_imports_nothing_of_fcd():
+    """gcs-tui speaks MAVLink only, so it flies any ArduCopter-compatible vehicle; --sitl starts fcd as a process."""
+    for path in (ROOT / "gcs_tui").rglob("*.py"):
+        assert not imported_modules(path) & {"fcd", "sitl", "bench"}, path
+
+
+#: The ground station's pure parts: the state fold, the map, the sticks, the plots' history.
+GCS_PURE = ("gcs_tui/link/state.py", "gcs_tui/map/canvas.py", "gcs_tui/map/local_frame.py",
+            "gcs_tui/input/sticks.py", "gcs_tui/history.py")
+
+
+@pytest.mark.parametrize("name", GCS_PURE)
+def test_the_ground_stations_pure_parts_know_no_io_or_screen(name):
+    assert not imported_modules(ROOT / name) & (FORBIDDEN | {"textual", "rich", "threading"})
