@@ -165,7 +165,6 @@ class MavlinkConnection:
         self._port = None
         self._send_lock = threading.Lock()
         self._subscribers: set[Subscription] = set()
-        self._listeners: list[Callable] = []
         self._loop: asyncio.AbstractEventLoop | None = None
         self._reader: threading.Thread | None = None
         self._stopping = threading.Event()
@@ -241,10 +240,6 @@ class MavlinkConnection:
         self._subscribers.add(subscription)
         return subscription
 
-    def add_listener(self, listener: Callable) -> None:
-        """Call ``listener(message)`` on the loop for every message of the target vehicle."""
-        self._listeners.append(listener)
-
     def _open_port(self):
         return mavutil.mavlink_connection(self.device, source_system=self.source_system,
                                           source_component=GCS_COMPONENT, autoreconnect=False, **self._options)
@@ -304,5 +299,3 @@ class MavlinkConnection:
         self.state.update(m, now)
         for subscriber in list(self._subscribers):
             subscriber._offer(m)
-        for listener in self._listeners:
-            listener(m)

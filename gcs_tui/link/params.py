@@ -21,7 +21,7 @@ from typing import Callable
 from pymavlink import mavutil
 
 from gcs_tui.link.errors import LinkError, ParamRefused
-from gcs_tui.link.state import text_of
+from gcs_tui.link.state import char_field, text_of
 
 __all__ = ["ParamEntry", "ParamInfo", "ParamTransfer", "check_param_value", "load_metadata", "INTEGER_RANGES"]
 
@@ -220,8 +220,7 @@ class ParamTransfer:
 
 
 def _name(m) -> str:
-    name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode(errors="replace")
-    return name.rstrip("\0")
+    return char_field(m.param_id)
 
 
 def _entry(m) -> ParamEntry:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 from gcs_tui.link.modes import mode_name
 
-__all__ = ["VehicleState", "StatusLine", "text_of", "StatusTextAssembler", "LinkQuality", "SEVERITY_NAMES", "BATTERY_VEHICLE", "BATTERY_COMPANION"]
+__all__ = ["VehicleState", "StatusLine", "text_of", "char_field", "StatusTextAssembler", "LinkQuality", "SEVERITY_NAMES", "BATTERY_VEHICLE", "BATTERY_COMPANION"]
 
 #: MAV_SEVERITY names, 0..7.
 SEVERITY_NAMES = ("EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING", "NOTICE", "INFO", "DEBUG")
@@ -232,10 +232,15 @@ def _extended_sys_state(s: VehicleState, m, now_s: float) -> None:
     s.landed_state = m.landed_state
 
 
-def text_of(m) -> str:
-    """A STATUSTEXT's text as a string (pymavlink gives bytes or str by version)."""
-    text = m.text.decode(errors="replace") if isinstance(m.text, bytes) else m.text
+def char_field(value) -> str:
+    """A MAVLink char[] field as a string, NUL padding removed (pymavlink gives bytes or str by version)."""
+    text = value.decode(errors="replace") if isinstance(value, bytes) else value
     return text.rstrip("\0")
+
+
+def text_of(m) -> str:
+    """A STATUSTEXT's text as a string."""
+    return char_field(m.text)
 
 
 class StatusTextAssembler:
