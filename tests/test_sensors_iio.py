@@ -60,10 +60,22 @@ class Bench:
                 time.sleep(0.0002)
             time.sleep(0.0005)
             self.read += self.source.poll(self.sim.time_s)
+            if write and self.source.buffered == "no":
+                self.wait_for_the_sysfs_reader()
         deadline = time.monotonic() + 2.0  # the last scans may still be on their way on a busy machine
         while self.source.scans_read < self.tree.scans_written and time.monotonic() < deadline:
             time.sleep(0.001)
         self.read += self.source.poll(self.sim.time_s)
+
+    def wait_for_the_sysfs_reader(self):
+        """Until the reader thread has read at this simulated instant (it polls the clock; a loaded
+        machine may leave it unscheduled for a whole period, which a flight would see as a late read)."""
+        deadline = time.monotonic() + 0.5
+        while time.monotonic() < deadline:
+            if any(type(s) is GyroSample and s.t_s >= self.sim.time_s - 1e-9 for s in self.read[-8:]):
+                return
+            time.sleep(0.0005)
+            self.read += self.source.poll(self.sim.time_s)
 
     def run_until(self, condition, max_wall_s=10.0):
         """Periods of 0.1 s until ``condition()`` holds (the sysfs reader runs on the wall clock)."""
