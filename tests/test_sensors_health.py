@@ -103,13 +103,23 @@ def test_inertial_loss_in_flight_lands_and_disarms_and_nothing_crashes():
     out = fly(core, hw, 0.5)
     assert out.mode == "land"
     assert any(action.failsafe == "inertial" for _, action in core.failsafes.fired)
-    fly(core, hw, 15.0)
-    assert hw.simulation.plant.truth().position_enu_m[2] < 0.05  # down, on the gyro and the model alone
-    # Without an accelerometer the filter cannot tell that the descent stopped; once it is back, it can,
-    # and the land detector disarms.
+    touchdown_s = None
+    while core.armed and core._t_s < 60.0:
+        fly(core, hw, 0.1)
+        if touchdown_s is None and hw.simulation.plant.landed:
+            touchdown_s = core._t_s
+    # Down on the gyro and the model alone; the land detector, which cannot trust the vertical speed without
+    # the accelerometer, judges from the barometer's altitude and disarms: within its 2 s window and its
+    # 1 s hold (LAND_DETECT_S) of the touchdown, plus the 0.1 s of this loop's steps.
+    assert touchdown_s is not None and not core.armed, "still armed a minute after the loss"
+    assert core._t_s - touchdown_s <= 3.0 * ParameterSet()["LAND_DETECT_S"] + 0.1
+    assert hw.simulation.plant.truth().position_enu_m[2] < 0.05
+    # Disarmed, still without the accelerometer, the estimate stays on the ground (the ground, not a free fall).
+    fly(core, hw, 10.0)
+    assert abs(core._estimate[4]) < 1.5 and abs(core._estimate[5]) < 0.5 and not core.health().estimator_failed
     hw.failed_sensors.clear()
-    fly(core, hw, 15.0, until=lambda o: not o.armed)
-    assert not core.armed and core.health().sensor_faults == ()
+    fly(core, hw, 1.0)
+    assert core.health().sensor_faults == ()
 
 
 def test_a_nan_accelerometer_is_named_and_the_estimator_survives():

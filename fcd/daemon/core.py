@@ -49,7 +49,7 @@ from fcd.mixing.mixer import Mixer, compensate_thrust
 from fcd.models.linearization import STATE_NAMES, hover_input
 from fcd.models.reduced import MODES
 from fcd.modes import AltHold, Auto, Brake, Guided, Land, Loiter, ReturnToLaunch, Stabilize
-from fcd.modes.base import DX, DY, PHI, PSI, THETA, X, Y, Z, ModeInputs, PilotInput
+from fcd.modes.base import DX, DY, DZ, PHI, PSI, THETA, X, Y, Z, ModeInputs, PilotInput
 from fcd.modes.manager import ModeManager
 from fcd.params.registry import ParameterSet, declare
 
@@ -62,6 +62,11 @@ declare("MOT_TEST_MAX_S", float, 5.0, "s", 0.5, 30.0, "Longest motor test.")
 
 #: Periods of clamped dt: a late period counts as at most this many periods.
 DT_CLAMP_PERIODS = 2.0
+#: The filter's input on the ground, motors stopped or idling: no deviation from hover, as the ground and not
+#: the thrust balances the weight (KalmanFilter.step).  Thrust zero would make the model predict a free fall,
+#: which only the accelerometer corrects: without one the estimate would fall away at g.
+_ON_THE_GROUND = np.zeros(4)
+_ON_THE_GROUND.flags.writeable = False
 
 
 @dataclass
@@ -185,6 +190,7 @@ class FlightCore:
                                   ReturnToLaunch(), Land(), Brake()])
         self.failsafes = FailsafeMonitor()
         self.land_detector = LandDetector()
+        self._accel_lost = False  # the vertical speed estimate is the model's alone (LandDetector)
         self.links = _Links()
         self.armed = False
         self.home_enu_m = np.zeros(3)
@@ -500,6 +506,7 @@ class FlightCore:
 
     def _apply_failsafes(self) -> None:
         health = self.health()
+        self._accel_lost = any(kind == "accel" for kind, _ in health.sensor_faults)
         for action in self.failsafes.evaluate(health, self.params, self.armed, self.land_detector.landed,
                                               self.modes.name):
             self.event(Severity.CRITICAL, f"failsafe {action.failsafe}: {action.reason} -> {action.action}")
@@ -544,15 +551,15 @@ class FlightCore:
                 self._reset_controller()
                 commands = np.full(4, self.params["MOT_SPIN_ARM"])
                 u = np.zeros(4)
-                self._du_applied = np.zeros(4)
-                self._du_applied[0] = -self.u_bar[0]
+                self._du_applied = _ON_THE_GROUND
             else:
                 if landed:
-                    self.land_detector.take_off()
+                    self.land_detector.take_off(ground_z_m=self._estimate[Z])
                     self._reset_controller()
                 commands, u = self._control(setpoint)
-                landed = self.land_detector.update(t_s, reference[Z], self._estimate[Z], self._estimate[5],
-                                                   u[0] / self.u_bar[0], self.params)
+                landed = self.land_detector.update(t_s, reference[Z], self._estimate[Z], self._estimate[DZ],
+                                                   u[0] / self.u_bar[0], self.params,
+                                                   velocity_trusted=not self._accel_lost)
                 if landed:
                     self.event(Severity.INFO, "landed")
                     if setpoint.touchdown_disarms:
@@ -563,8 +570,7 @@ class FlightCore:
                 self.disarm("auto-disarm after landing")
                 commands = np.zeros(4)
         else:
-            self._du_applied = np.zeros(4)
-            self._du_applied[0] = -self.u_bar[0]
+            self._du_applied = _ON_THE_GROUND
             commands = self._motor_test_commands(t_s)
         self._track_landed(t_s, landed)
         auto = self.modes.modes["auto"]

@@ -7,9 +7,26 @@ below ``LAND_DETECT_VZ`` while the altitude reference runs more than
 the thrust, and the vehicle does not move, which only the ground explains (as
 ArduCopter's detector, which waits for the throttle at its lower limit).  Landed -> airborne is
 decided by the flight core when a mode asks to take off.
+
+Without an accelerometer the filter's vertical speed is the model's alone: on
+the ground the model, which knows nothing of the ground's reaction, keeps
+predicting the descent the thrust would give, the estimate never comes back under
+``LAND_DETECT_VZ`` (measured: -0.6 m/s, standing, after an accelerometer loss),
+and the controller, believing it sinks too fast, holds the thrust near hover.
+The core then says the velocity is not to be trusted, and the detector judges
+from the altitude estimate, which the barometer holds: standing still is the
+least-squares slope of the altitude over twice ``LAND_DETECT_S`` (which averages
+the barometer's noise down), and in place of the thrust cut the vehicle must be
+back within ``LAND_DETECT_LAG`` of the altitude it took off from.  Landing on
+ground higher than that keeps the vehicle armed at the thrust it holds, for the
+pilot to disarm, rather than risk a disarm in the air.
 """
 
 from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
 
 from fcd.params.registry import ParameterSet, declare
 
@@ -27,17 +44,33 @@ class LandDetector:
     def __init__(self) -> None:
         self.landed = True
         self._since_s: float | None = None
+        self._altitudes: deque[tuple[float, float]] = deque()  # (t [s], z_hat [m]) over 2 LAND_DETECT_S
+        self._ground_z_m = 0.0
 
-    def take_off(self) -> None:
-        self.landed, self._since_s = False, None
+    def take_off(self, ground_z_m: float = 0.0) -> None:
+        """Airborne from ``ground_z_m`` [m], the altitude estimate on the ground."""
+        self.landed, self._since_s, self._ground_z_m = False, None, ground_z_m
+        self._altitudes.clear()
 
     def update(self, t_s: float, z_ref_m: float, z_hat_m: float, dz_hat_mps: float, thrust_fraction: float,
-               params: ParameterSet) -> bool:
-        """Advance with this period's reference, estimate and thrust (of hover); returns ``landed``."""
+               params: ParameterSet, velocity_trusted: bool = True) -> bool:
+        """Advance with this period's reference, estimate and thrust (of hover); returns ``landed``.
+
+        ``velocity_trusted`` False (the accelerometer lost): stillness is the altitude's own slope.
+        """
         if self.landed:
             return True
-        pressing = z_ref_m < z_hat_m - params["LAND_DETECT_LAG"] and abs(dz_hat_mps) < params["LAND_DETECT_VZ"] \
-            and thrust_fraction < params["LAND_DETECT_THR"]
+        window_s = 2.0 * params["LAND_DETECT_S"]
+        self._altitudes.append((t_s, z_hat_m))
+        while self._altitudes[0][0] < t_s - window_s:
+            self._altitudes.popleft()
+        pressing = z_ref_m < z_hat_m - params["LAND_DETECT_LAG"]
+        if velocity_trusted:
+            pressing = pressing and abs(dz_hat_mps) < params["LAND_DETECT_VZ"] \
+                and thrust_fraction < params["LAND_DETECT_THR"]
+        else:
+            pressing = pressing and abs(self._altitude_slope_mps(window_s)) < params["LAND_DETECT_VZ"] \
+                and abs(z_hat_m - self._ground_z_m) < params["LAND_DETECT_LAG"]
         if not pressing:
             self._since_s = None
         elif self._since_s is None:
@@ -45,3 +78,11 @@ class LandDetector:
         elif t_s - self._since_s >= params["LAND_DETECT_S"]:
             self.landed, self._since_s = True, None
         return self.landed
+
+    def _altitude_slope_mps(self, window_s: float) -> float:
+        """The altitude's least-squares slope [m/s]; infinite until a whole window is held."""
+        if len(self._altitudes) < 3 or self._altitudes[-1][0] - self._altitudes[0][0] < 0.9 * window_s:
+            return float("inf")
+        t, z = np.array(self._altitudes).T
+        t = t - t.mean()
+        return float(t @ (z - z.mean()) / (t @ t))
