@@ -15,8 +15,10 @@ parts, and :meth:`IioTree.write` turns each period's SITL samples
     interface: ``scan_elements`` (accel and anglvel ``be:s16/16>>0``, magn
     ``le:s16/16>>0``, ``in_timestamp`` ``le:s64/64>>0``), ``buffer/enable``,
     ``buffer/length`` and the character device ``dev/iio:device0``, here a
-    FIFO.  Each gyro sample becomes one scan (the part samples accel and gyro
-    together at ``sampling_frequency``), with the newest accelerometer and
+    FIFO.  A gyro sample becomes one scan (the part samples accel and gyro
+    together at ``sampling_frequency``; a rate written there below the plant's
+    gyro rate takes every gyro sample that falls on its period, a rate above
+    it gets them all, as the plant samples no faster), with the newest accelerometer and
     magnetometer values, stamped with the sample's time [ns] on the daemon's
     clock (``current_timestamp_clock`` = monotonic).
 ``iio:device1``, ``name`` = ``bmp280`` (the ``bmp280`` driver)
@@ -37,6 +39,7 @@ puts it back; ``freeze`` keeps a device's values unchanged (a stuck bus).
 from __future__ import annotations
 
 import errno
+import math
 import os
 import shutil
 import struct
@@ -133,6 +136,7 @@ class IioTree:
         self.dropped_scans = 0
         self.scans_written = 0
         self._fifo_fd: int | None = None
+        self._next_scan_s = -math.inf  # the part's next sampling instant at sampling_frequency
         self._lock = threading.Lock()  # a writer thread and a test that unbinds a device
         #: The newest sample of each kind, held between samples as the part's registers hold them.
         self._held: dict[type, SensorSample] = {AccelSample: AccelSample(0.0, (0.0, 0.0, 9.807)),
@@ -262,6 +266,21 @@ class IioTree:
         return struct.pack(">3h3h", *a, *w) + struct.pack("<3h", *m) + b"\0" * 6 \
             + struct.pack("<q", round((gyro.t_s + self.timestamp_offset_s) * 1e9))
 
+    def _sampling_instant(self, t_s: float) -> bool:
+        """Whether the part samples at ``t_s``: on the period of the ``sampling_frequency`` a reader wrote."""
+        if t_s < self._next_scan_s - 1e-6:
+            return False
+        try:
+            rate_hz = float((self.imu_path / "sampling_frequency").read_text())
+        except (OSError, ValueError):  # vanished, or half written: keep the part's last rate
+            rate_hz = self._rate_hz
+        self._rate_hz = rate_hz if rate_hz > 0 else self._rate_hz
+        period_s = 1.0 / self._rate_hz
+        self._next_scan_s = self._next_scan_s + period_s if self._next_scan_s + period_s > t_s else t_s + period_s
+        return True
+
+    _rate_hz = 200.0
+
     def write(self, samples: list[SensorSample]) -> None:
         """Turn one period's SITL samples into file contents and scans."""
         with self._lock:
@@ -273,8 +292,8 @@ class IioTree:
         scans = []
         for sample in samples:
             held[type(sample)] = sample
-            if imu_live and type(sample) is GyroSample:  # one scan per gyro sample, the others as held
-                scans.append(self._scan(sample))
+            if imu_live and type(sample) is GyroSample and self._sampling_instant(sample.t_s):
+                scans.append(self._scan(sample))  # one scan per sampled gyro sample, the others as held
         baro = next((s for s in reversed(samples) if type(s) is BaroSample), None)
         if imu_live and GyroSample in held:
             f = self._imu

@@ -29,12 +29,13 @@ class Bench:
     """A plant, its tree and a source reading it, stepped one 10 ms period at a time."""
 
     def __init__(self, tmp_path, buffered="auto", mount="1, 0, 0; 0, 1, 0; 0, 0, 1", rotation="none",
-                 noise="gnss-module", stuck_after_s=1.0):
+                 noise="gnss-module", stuck_after_s=1.0, sampling_frequency_hz=0.0):
         self.sim = Simulation(Plant(VehicleParameters()), SensorSuite(noise, seed=2))
         self.tree = IioTree(tmp_path, mount_matrix=mount)
         self.source = IioSource(self.tree.devices_dir, ["mpu9250", "bmp280"], self.tree.dev_dir, rotation,
                                 buffered=buffered, clock=lambda: self.sim.time_s, simulated_clock=True,
-                                stuck_after_s=stuck_after_s, reopen_interval_s=0.2)
+                                stuck_after_s=stuck_after_s, reopen_interval_s=0.2,
+                                sampling_frequency_hz=sampling_frequency_hz)
         self.written, self.read = [], []
 
     def __enter__(self):
@@ -136,6 +137,19 @@ def test_values_come_back_in_our_units_within_one_count(tmp_path, buffered):
         assert abs(bench.last(BaroSample).pressure_hpa - last[BaroSample].pressure_hpa) < 0.05
         status = bench.source.status(bench.sim.time_s)
         assert status.present and status.healthy and status.reason == "", status
+
+
+@pytest.mark.parametrize("buffered", ["auto", "no"])
+def test_the_sampling_frequency_asked_is_the_rate_samples_come_at(tmp_path, buffered):
+    with Bench(tmp_path, buffered, sampling_frequency_hz=100.0) as bench:
+        assert (bench.tree.imu_path / "sampling_frequency").read_text().strip() == "100"
+        bench.run(1.0)
+        times = [s.t_s for s in bench.read if type(s) is GyroSample]
+        if buffered == "auto":  # the part samples every 10 ms, not at the plant's 200 Hz
+            on_the_period = [s.t_s for s in bench.written if type(s) is GyroSample and round(s.t_s * 1e3) % 10 == 0]
+            assert times == pytest.approx(on_the_period) and len(times) == bench.tree.scans_written
+        else:  # the reader polls at the device's 100 Hz: one read per 10 ms period
+            assert 95 <= len(times) <= 102
 
 
 def test_the_mount_matrix_and_the_board_rotation_put_vectors_in_the_body_frame(tmp_path):
