@@ -1,7 +1,9 @@
-"""gcs-tui's pure parts: the state fold, the map, waypoints, parameter checks, sticks, button sequences."""
+"""gcs-tui's pure parts: the state fold, the map, waypoints, parameter checks, sticks, button sequences,
+and the choice of the vehicle flown among those heard."""
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
 import os
@@ -15,21 +17,29 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from gcs_tui.input.gamepad import ButtonSequences, axis_value  # noqa: E402
 from gcs_tui.input.sticks import Sticks  # noqa: E402
-from gcs_tui.link.connection import parse_address  # noqa: E402
-from gcs_tui.link.errors import LinkError, MissionError  # noqa: E402
+from gcs_tui.link.connection import MavlinkConnection, parse_address  # noqa: E402
+from gcs_tui.link.errors import LinkError, MissionError, VehicleNotHeard  # noqa: E402
 from gcs_tui.link.mission import Waypoint, WaypointError, mission_items, validate_waypoint, waypoints_of  # noqa: E402
 from gcs_tui.link.params import ParamEntry, ParamInfo, check_param_value, load_metadata  # noqa: E402
 from gcs_tui.link.state import LinkQuality, VehicleState  # noqa: E402
+from gcs_tui.link.vehicle import Vehicle  # noqa: E402
 from gcs_tui.map.canvas import HEADING_ARROWS, MapLayers, MapView, ZOOM_RANGE_M  # noqa: E402
 from gcs_tui.map.local_frame import LocalFrame  # noqa: E402
 
 M = mavlink
 
 
-def decoded(message, seq: int = 0):
-    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+def decoded(message, seq: int = 0, system_id: int = 1):
+    mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=1)
     mav.seq = seq
     return mav.decode(bytearray(message.pack(mav)))
+
+
+def heartbeat(system_id: int, custom_mode: int, seq: int = 0):
+    """A quadrotor's HEARTBEAT from ``system_id`` in ``custom_mode``, as the reader thread hands it on."""
+    return decoded(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                               M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode,
+                                               M.MAV_STATE_STANDBY, 3), seq, system_id)
 
 
 def test_state_converts_mavlink_units():
@@ -176,3 +186,53 @@ def test_cli_refuses_bad_arguments_with_status_2(tmp_path):
                                 timeout=60)
         assert result.returncode == 2
         assert result.stderr.count("\n") == 1 and problem in result.stderr
+
+
+async def test_selecting_another_vehicle_switches_the_target_and_starts_its_state_afresh():
+    # No port: the reader thread's hand-over (_dispatch) is fed directly, at a fixed clock.
+    link = MavlinkConnection("udpin:127.0.0.1:14550", clock=lambda: 10.0)
+    link._dispatch(heartbeat(1, 0))  # STABILIZE
+    link._dispatch(heartbeat(2, 5))  # LOITER
+    link._dispatch(decoded(M.MAVLink_statustext_message(M.MAV_SEVERITY_INFO, b"one: ready"), 1, system_id=1))
+    assert link.target_system == 1 and link.state.mode == "STABILIZE" and sorted(link.vehicles) == [1, 2]
+    assert [line.text for line in link.state.console] == ["one: ready"]
+
+    with link.subscribe("HEARTBEAT") as heartbeats:
+        link._dispatch(heartbeat(1, 0, seq=2))  # waiting in the subscription when the target changes
+        assert link.select(2) is True
+        assert link.target_system == 2
+        fresh = link.state
+        assert fresh.system_id == 2 and fresh.heartbeat_s is None and fresh.mode == "-"
+        assert not fresh.console and fresh.messages_received == 0 and fresh.link.percent(10.0) is None
+
+        link._dispatch(heartbeat(1, 2, seq=3))  # vehicle 1 goes on talking: no longer ours
+        link._dispatch(heartbeat(2, 5, seq=1))
+        delivered = await heartbeats.get(0.1)
+        assert (delivered.get_srcSystem(), delivered.custom_mode) == (2, 5)
+        with pytest.raises(asyncio.TimeoutError):
+            await heartbeats.get(0.05)  # nothing of vehicle 1, neither queued before nor sent after
+    assert link.state is fresh and fresh.mode == "LOITER" and fresh.messages_received == 1
+
+    assert link.select(2) is False  # the vehicle flown already: nothing changes
+    assert link.state is fresh and fresh.mode == "LOITER"
+
+    with pytest.raises(VehicleNotHeard) as refused:
+        link.select(7)
+    assert (refused.value.system_id, refused.value.heard) == (7, (1, 2))
+    assert str(refused.value) == "system 7 not heard on this link (heard: 1, 2)"
+    assert link.target_system == 2 and link.state is fresh
+
+
+def test_selecting_another_vehicle_shows_its_own_parameters_never_the_old_ones():
+    link = MavlinkConnection("udpin:127.0.0.1:14550", clock=lambda: 10.0)
+    vehicle = Vehicle(link)
+    link._dispatch(heartbeat(1, 0))
+    link._dispatch(heartbeat(2, 0))
+    vehicle.params.table = {"ANGLE_MAX": ParamEntry("ANGLE_MAX", 20.0, M.MAV_PARAM_TYPE_REAL32, 0)}
+    assert vehicle.select(2) is True  # the port is closed: the requests for its heartbeat are skipped
+    assert vehicle.params.table == {}  # vehicle 2's are not downloaded yet
+    with pytest.raises(LinkError, match="download the parameters first"):
+        asyncio.run(vehicle.params.set("ANGLE_MAX", 30.0))
+    assert vehicle.select(1) is True
+    assert list(vehicle.params.table) == ["ANGLE_MAX"]  # vehicle 1's own, as downloaded
+

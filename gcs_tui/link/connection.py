@@ -21,7 +21,7 @@ from typing import AsyncIterator, Callable
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from gcs_tui.link.errors import LinkError  # noqa: E402
+from gcs_tui.link.errors import LinkError, VehicleNotHeard  # noqa: E402
 from gcs_tui.link.state import StatusTextAssembler, VehicleState  # noqa: E402
 
 __all__ = ["MavlinkConnection", "HeardVehicle", "parse_address", "DEFAULT_ADDRESS", "HEARTBEAT_TIMEOUT_S"]
@@ -116,6 +116,11 @@ class Subscription:
                 return m
         return None
 
+    def _forget_queued(self) -> None:
+        """Drop what is waiting: it came from a vehicle that is no longer the target."""
+        while not self._queue.empty():
+            self._queue.get_nowait()
+
     def close(self) -> None:
         self._owner._subscribers.discard(self)
 
@@ -134,6 +139,9 @@ class Subscription:
 
 class MavlinkConnection:
     """A MAVLink link to one vehicle (the first one heard unless ``target_system`` is given).
+
+    Every vehicle heard on the link is listed in :attr:`vehicles`; :meth:`select`
+    makes another of them the target.
 
     Parameters
     ----------
@@ -197,7 +205,33 @@ class MavlinkConnection:
 
     @property
     def target_system(self) -> int | None:
+        """The vehicle flown: the one selected or asked for, else the first heard (None before)."""
         return self.requested_system if self.requested_system is not None else self.state.system_id
+
+    def select(self, system_id: int) -> bool:
+        """Fly the vehicle ``system_id`` from now on; True when the target changed.
+
+        The state starts afresh for it and the subscriptions, which stay open, deliver
+        its messages only: what they held of the old target is dropped.  Commands,
+        missions and parameters go to the new target from their next message on.
+        Selecting the target again changes nothing.
+
+        Raises
+        ------
+        VehicleNotHeard
+            No HEARTBEAT came from ``system_id`` on this link.
+        """
+        if system_id == self.target_system:
+            return False
+        if system_id not in self.vehicles:
+            raise VehicleNotHeard(system_id, tuple(sorted(self.vehicles)))
+        self.requested_system = system_id
+        self.state = VehicleState(system_id=system_id)
+        self._statustexts = StatusTextAssembler()
+        for subscriber in list(self._subscribers):
+            subscriber._forget_queued()
+        log.info("%s: flying system %d", self.address, system_id)
+        return True
 
     def connected(self) -> bool:
         """The vehicle was heard within the heartbeat timeout."""

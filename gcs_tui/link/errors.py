@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["LinkError", "CommandTimeout", "CommandRefused", "MissionError", "ParamRefused"]
+__all__ = ["LinkError", "CommandTimeout", "CommandRefused", "MissionError", "ParamRefused", "VehicleNotHeard"]
 
 
 class LinkError(Exception):
@@ -57,3 +57,20 @@ class ParamRefused(LinkError):
     def __init__(self, name: str, asked: float, kept: float, reason: str = "") -> None:
         super().__init__(f"{name} = {asked:g} refused, still {kept:g}" + (f": {reason}" if reason else ""))
         self.name, self.asked, self.kept, self.reason = name, asked, kept, reason
+
+
+class VehicleNotHeard(LinkError):
+    """The pilot chose a system id no HEARTBEAT has come from, so there is nothing to fly.
+
+    Parameters
+    ----------
+    system_id : int
+        The system id asked for.
+    heard : tuple of int
+        The system ids heard on this link, in order.
+    """
+
+    def __init__(self, system_id: int, heard: tuple[int, ...]) -> None:
+        names = ", ".join(str(s) for s in heard) if heard else "none"
+        super().__init__(f"system {system_id} not heard on this link (heard: {names})")
+        self.system_id, self.heard = system_id, heard

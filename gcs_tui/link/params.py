@@ -144,11 +144,25 @@ def check_param_value(entry: ParamEntry, text: str, info: ParamInfo | None = Non
 
 
 class ParamTransfer:
-    """PARAM_REQUEST_LIST with gap filling, PARAM_SET with read-back."""
+    """PARAM_REQUEST_LIST with gap filling, PARAM_SET with read-back.
+
+    Each vehicle's table is kept apart, so after the connection selects another
+    vehicle :attr:`table` is that vehicle's (empty until downloaded), never the
+    one downloaded from the vehicle flown before.
+    """
 
     def __init__(self, connection) -> None:
         self.connection = connection
-        self.table: dict[str, ParamEntry] = {}
+        self._tables: dict[int | None, dict[str, ParamEntry]] = {}
+
+    @property
+    def table(self) -> dict[str, ParamEntry]:
+        """The target vehicle's parameters by name, as last downloaded or read back."""
+        return self._tables.setdefault(self.connection.target_system, {})
+
+    @table.setter
+    def table(self, entries: dict[str, ParamEntry]) -> None:
+        self._tables[self.connection.target_system] = entries
 
     async def download(self, progress: Callable[[int, int], None] | None = None) -> dict[str, ParamEntry]:
         """Every parameter, by name; ``progress(received, count)`` as they come."""
@@ -178,8 +192,8 @@ class ParamTransfer:
                     c.send(c.mav.param_request_read_encode(target, 1, b"", index))
         if count is None or len(by_index) < count:
             raise LinkError(f"parameter download: {len(by_index)} of {count if count is not None else '?'} received")
-        self.table = {e.name: e for e in by_index.values()}
-        return self.table
+        table = self._tables[target] = {e.name: e for e in by_index.values()}  # the vehicle asked, though another be flown now
+        return table
 
     async def set(self, name: str, value: float) -> ParamEntry:
         """Set ``name`` and return the vehicle's read-back.
@@ -192,7 +206,8 @@ class ParamTransfer:
             No read-back after every attempt, or ``name`` was never downloaded.
         """
         c = self.connection
-        entry = self.table.get(name)
+        target, table = c.target_system, self.table
+        entry = table.get(name)
         if entry is None:
             raise LinkError(f"{name}: not a parameter of this vehicle (download the parameters first)")
         reasons: list[str] = []  # fcd sends its reason before the old value, others after it
@@ -205,11 +220,11 @@ class ParamTransfer:
 
         with c.subscribe("PARAM_VALUE", "STATUSTEXT") as answers:
             for _ in range(SET_ATTEMPTS):
-                c.send(c.mav.param_set_encode(c.target_system, 1, name.encode(), value, entry.param_type))
+                c.send(c.mav.param_set_encode(target, 1, name.encode(), value, entry.param_type))
                 m = await answers.first(readback_of_name, SET_TIMEOUT_S)
                 if m is None:
                     continue
-                readback = self.table[name] = _entry(m)
+                readback = table[name] = _entry(m)
                 if readback.value == _float32(value):
                     return readback
                 if not reasons:

@@ -48,6 +48,27 @@ class Vehicle:
     def state(self):
         return self.connection.state
 
+    def select(self, system_id: int) -> bool:
+        """Fly ``system_id`` (:meth:`MavlinkConnection.select`); True when the target changed.
+
+        The new target is asked at once for its HEARTBEAT and HOME_POSITION, so its
+        mode and the map's home do not wait for their next periodic message.
+
+        Raises
+        ------
+        VehicleNotHeard
+            No HEARTBEAT came from ``system_id``.
+        """
+        if not self.connection.select(system_id):
+            return False
+        for message_id in (M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_HOME_POSITION):
+            try:
+                self.connection.send(self.connection.mav.command_long_encode(
+                    system_id, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, message_id, 0, 0, 0, 0, 0, 0))
+            except LinkError:
+                break  # the port is down: the periodic messages will do when it is back
+        return True
+
     def _target(self) -> int:
         target = self.connection.target_system
         if target is None or not self.connection.connected():
