@@ -5,6 +5,8 @@
 
 F1 Fly (the thesis's panels), F2 Parameters, F3 Plots; ``q`` quits.  ``--sitl``
 starts ``fcd run --sitl`` in the background, connects to it, and stops it on quit.
+The vehicle flown is the first heard, or ``--sysid``'s, or the one the pilot picks
+in the Connection panel.
 The app talks only MAVLink through :mod:`gcs_tui.link`; it imports nothing of fcd.
 """
 
@@ -25,7 +27,7 @@ from gcs_tui.input.gamepad import EvdevGamepad, find_gamepad
 from gcs_tui.input.sticks import SEND_RATE_HZ, Sticks
 from gcs_tui.history import TelemetryHistory
 from gcs_tui.link.connection import DEFAULT_ADDRESS, MavlinkConnection
-from gcs_tui.link.errors import LinkError
+from gcs_tui.link.errors import LinkError, VehicleNotHeard
 from gcs_tui.link.mission import Waypoint
 from gcs_tui.link.params import ParamInfo, load_metadata
 from gcs_tui.link.vehicle import Vehicle
@@ -41,6 +43,8 @@ __all__ = ["GcsApp", "main", "REFRESH_HZ"]
 REFRESH_HZ = 10.0
 #: A trail point is kept every this many metres of travel, up to TRAIL_POINTS.
 TRAIL_SPACING_M, TRAIL_POINTS = 0.5, 2000
+#: The workers that talk to the vehicle flown; selecting another abandons them.
+VEHICLE_REQUESTS = ("mode", "arm", "mission", "params")
 
 
 class GcsApp(App):
@@ -77,6 +81,7 @@ class GcsApp(App):
         self.connection = MavlinkConnection(address, target_system, clock=clock)
         self.vehicle = Vehicle(self.connection)
         self.waypoints: list[Waypoint] = []
+        self._waypoints_by_system: dict[int | None, list[Waypoint]] = {}  # of the vehicles not flown now
         self.trail: deque[tuple[float, float]] = deque(maxlen=TRAIL_POINTS)
         self.history = TelemetryHistory()
         self.frame: LocalFrame | None = None
@@ -123,6 +128,36 @@ class GcsApp(App):
     def disconnect(self) -> None:
         self.disconnected = True
         self.run_worker(self.connection.close(), group="link")
+
+    def select_vehicle(self, system_id: int) -> bool:
+        """Fly ``system_id``, one of the vehicles heard; True when the target changed.
+
+        What belonged to the vehicle flown before is put away: requests to it still
+        waiting are abandoned, the sticks are turned off (the pilot turns them on for
+        the new vehicle), the trail, the plots and the map's home start afresh, and
+        the waypoint list becomes the new vehicle's (empty until drawn or downloaded;
+        the old one's comes back when it is selected again).  A system not heard is
+        refused with the reason told to the pilot.
+        """
+        before = self.connection.target_system
+        try:
+            if not self.vehicle.select(system_id):
+                return False
+        except VehicleNotHeard as e:
+            self.report(str(e))
+            return False
+        for group in VEHICLE_REQUESTS:
+            self.workers.cancel_group(self, group)
+        self.pending_mode = None
+        self.enable_sticks(False)
+        self.trail.clear()
+        self.history.clear()
+        self.frame = None
+        self._waypoints_by_system[before] = self.waypoints
+        self.waypoints = self._waypoints_by_system.pop(system_id, [])
+        self.target_system = system_id  # a reconnection keeps it
+        self.report(f"flying system {system_id}", "information")
+        return True
 
     # -- the 100 ms refresh -------------------------------------------------------------------
 

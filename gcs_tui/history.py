@@ -53,6 +53,12 @@ class TelemetryHistory:
             for buffer in self.series.values():
                 buffer.popleft()
 
+    def clear(self) -> None:
+        """Forget every sample (another vehicle is flown: its plots start afresh)."""
+        self.t_s.clear()
+        for buffer in self.series.values():
+            buffer.clear()
+
     def __len__(self) -> int:
         return len(self.t_s)
 

@@ -15,6 +15,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from gcs_tui.history import TelemetryHistory  # noqa: E402
 from gcs_tui.input.gamepad import ButtonSequences, axis_value  # noqa: E402
 from gcs_tui.input.sticks import Sticks  # noqa: E402
 from gcs_tui.link.connection import MavlinkConnection, parse_address  # noqa: E402
@@ -236,3 +237,9 @@ def test_selecting_another_vehicle_shows_its_own_parameters_never_the_old_ones()
     assert vehicle.select(1) is True
     assert list(vehicle.params.table) == ["ANGLE_MAX"]  # vehicle 1's own, as downloaded
 
+
+def test_history_starts_afresh():
+    history = TelemetryHistory()
+    history.sample(VehicleState(), None, 1.0)
+    history.clear()
+    assert len(history) == 0 and all(len(buffer) == 0 for buffer in history.series.values())

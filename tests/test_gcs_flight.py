@@ -41,6 +41,11 @@ def shown(app, selector: str) -> str:
     return str(app.screen.query_one(selector).render())
 
 
+def vehicles_shown(app) -> list[str]:
+    """The Connection panel's list of vehicles heard, top first."""
+    return [str(option.prompt) for option in app.screen.query_one("#vehicles-heard").options]
+
+
 async def confirm(pilot, button: str) -> None:
     """Click ``button``, check the confirmation came up, answer Yes."""
     await pilot.click(button)
@@ -62,7 +67,7 @@ async def test_connect_mode_arm_map_mission_rtl_landed(vehicle):
         state = app.connection.state
         await until(pilot, lambda: app.connection.connected() and state.has_home and state.fix_type >= 3, 60,
                     "connected with home and a 3-D fix")
-        await until(pilot, lambda: "▶ 1 quadrotor ArduPilot" in shown(app, "#vehicles-heard"), 2,
+        await until(pilot, lambda: "▶ 1 quadrotor ArduPilot" in vehicles_shown(app)[0], 2,
                     "the vehicle in the connection panel")
 
         # A mode change waits for the confirmation, then for the heartbeat.
@@ -213,7 +218,7 @@ async def test_link_loss_banner_and_recovery(vehicle):
         assert "STABILIZE" in shown(app, "#current-mode")
 
         await pilot.click("#disconnect")  # a chosen disconnection is no link loss
-        await until(pilot, lambda: shown(app, "#vehicles-heard").startswith("disconnected"), 5, "disconnected")
+        await until(pilot, lambda: shown(app, "#link-state") == "disconnected", 5, "disconnected")
         await pilot.pause(3.5)
         assert not banner.display
         await pilot.click("#connect")

@@ -141,3 +141,24 @@ def test_link_lost_banner(snap_compare):
     app.clock = lambda: NOW_S + 4.2  # 4.2 s after the last heartbeat
     app.connection.clock = app.clock
     assert snap_compare(app, terminal_size=SIZE, run_before=_settle)
+
+
+def test_second_vehicle_picked(snap_compare):
+    """System 2 picked in the Connection panel: only its own heartbeat so far, nothing of system 1 kept."""
+    app = telemetry_app()
+    app.connection.vehicles[2] = HeardVehicle(2, 1, M.MAV_AUTOPILOT_ARDUPILOTMEGA, M.MAV_TYPE_QUADROTOR, NOW_S - 0.3)
+
+    async def pick(pilot):
+        await pilot.pause(0.3)
+        await pilot.click("#vehicles-heard", offset=(4, 1))
+        await pilot.pause(0.3)
+        assert app.connection.target_system == 2 and not app.connection.state.console
+        assert not app.trail and app.waypoints == [] and app.vehicle.params.table == {}
+        assert all(math.isnan(alt) for alt in app.history.series["alt_m"])  # sampled afresh: nothing known yet
+        two = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+        app.connection._dispatch(_decoded(two, M.MAVLink_heartbeat_message(
+            M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 5,
+            M.MAV_STATE_STANDBY, 3)))
+        await pilot.pause(0.3)
+
+    assert snap_compare(app, terminal_size=SIZE, run_before=pick)

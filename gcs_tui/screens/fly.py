@@ -88,6 +88,11 @@ class FlyScreen(Screen):
     def on_connection_panel_disconnect_requested(self, message: ConnectionPanel.DisconnectRequested) -> None:
         self.app.disconnect()
 
+    def on_connection_panel_vehicle_selected(self, message: ConnectionPanel.VehicleSelected) -> None:
+        if self.app.select_vehicle(message.system_id):
+            self.query_one(WaypointPanel).set_waypoints(self.app.waypoints)
+            self.refresh_from_vehicle(self.app.clock())
+
     def on_mode_panel_mode_requested(self, message: ModePanel.ModeRequested) -> None:
         self.app.confirm_then(f"Change flight mode to {message.mode}?", self.app.set_mode, message.mode)
 

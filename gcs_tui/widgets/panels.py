@@ -13,7 +13,8 @@ from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Grid, Horizontal, Vertical
 from textual.message import Message
-from textual.widgets import Button, Input
+from textual.widgets import Button, Input, OptionList
+from textual.widgets.option_list import Option
 
 from gcs_tui.link.modes import PANEL_MODES
 from gcs_tui.link.state import BATTERY_COMPANION, BATTERY_VEHICLE
@@ -54,8 +55,16 @@ class LinkBanner(Readout):
             super().show(message)
 
 
+#: The vehicle list's placeholder while nothing is heard (not selectable).
+_NONE_HEARD = "none"
+
+
 class ConnectionPanel(_Panel):
-    """Link string, connect / disconnect, the vehicles heard."""
+    """Link string, connect / disconnect, the vehicles heard; choosing one flies it.
+
+    The vehicles are an option list, so a click, or the arrow keys and Enter once
+    it has the focus, picks one; the vehicle flown is marked ▶.
+    """
 
     class ConnectRequested(Message):
         def __init__(self, address: str) -> None:
@@ -65,9 +74,17 @@ class ConnectionPanel(_Panel):
     class DisconnectRequested(Message):
         pass
 
+    class VehicleSelected(Message):
+        """The pilot chose ``system_id`` to fly."""
+
+        def __init__(self, system_id: int) -> None:
+            super().__init__()
+            self.system_id = system_id
+
     def __init__(self, address: str, **kwargs) -> None:
         super().__init__("Connection", **kwargs)
         self.address = address
+        self._prompts: dict[str, str] = {}  # option id -> the prompt shown, to redraw only what changed
 
     def compose(self) -> ComposeResult:
         yield Input(self.address, placeholder="udpin:0.0.0.0:14550 | tcp:HOST:5760 | serial:DEV:BAUD",
@@ -75,7 +92,8 @@ class ConnectionPanel(_Panel):
         with Horizontal(classes="buttons"):
             yield Button("Connect", id="connect", variant="primary", compact=True)
             yield Button("Disconnect", id="disconnect", compact=True)
-        yield Readout("", id="vehicles-heard")
+        yield Readout("", id="link-state")
+        yield OptionList(id="vehicles-heard", compact=True)
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
         if event.button.id == "connect":
@@ -85,16 +103,32 @@ class ConnectionPanel(_Panel):
             event.stop()
             self.post_message(self.DisconnectRequested())
 
+    def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
+        event.stop()
+        if event.option_id is not None and event.option_id.isdigit():
+            self.post_message(self.VehicleSelected(int(event.option_id)))
+
     def show(self, link_state: str, vehicles: dict, target: int | None, now_s: float) -> None:
-        lines = [link_state]
+        self.query_one("#link-state", Readout).show(link_state)
+        prompts = {}
         for system_id, v in sorted(vehicles.items()):
             marker = "▶" if system_id == target else " "
             kind = _MAV_TYPES.get(v.vehicle_type, f"type {v.vehicle_type}")
             pilot = _AUTOPILOTS.get(v.autopilot, f"autopilot {v.autopilot}")
-            lines.append(f"{marker} {system_id} {kind} {pilot} {now_s - v.heard_s:.1f} s")
-        if len(lines) == 1:
-            lines.append("no vehicle heard")
-        self.query_one("#vehicles-heard", Readout).show("\n".join(lines))
+            prompts[str(system_id)] = f"{marker} {system_id} {kind} {pilot} {now_s - v.heard_s:.1f} s"
+        if not prompts:
+            prompts[_NONE_HEARD] = "no vehicle heard"
+        options = self.query_one("#vehicles-heard", OptionList)
+        if list(prompts) != list(self._prompts):  # a vehicle heard first, or a new link: list them anew
+            highlighted = options.highlighted_option.id if options.highlighted_option is not None else None
+            options.set_options(Option(prompt, id=key, disabled=key == _NONE_HEARD) for key, prompt in prompts.items())
+            if highlighted in prompts:
+                options.highlighted = options.get_option_index(highlighted)
+        else:
+            for key, prompt in prompts.items():
+                if prompt != self._prompts[key]:
+                    options.replace_option_prompt(key, prompt)
+        self._prompts = prompts
 
 
 class ModePanel(_Panel):
