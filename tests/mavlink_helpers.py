@@ -33,16 +33,22 @@ class VehicleProcess:
         heartbeats come at wall-clock rate while lockstep runs faster than real time).
     client : bool
         Open our pymavlink client on :attr:`port` (False: another ground station listens there).
+    port : int, optional
+        The UDP port the daemon sends to (default a free one); another vehicle's :attr:`port`
+        puts two vehicles on one ground station's link.
+    system_id : int
+        The vehicle's MAVLink system id (``[links] sysid``).
     """
 
     def __init__(self, state_dir, extra_links=(), extra_config: str = "", pacing=("--lockstep",),
-                 source_system: int = 255, params: dict | None = None, client: bool = True) -> None:
+                 source_system: int = 255, params: dict | None = None, client: bool = True,
+                 port: int | None = None, system_id: int = 1) -> None:
         self.state_dir = state_dir
-        self.port = free_udp_port()
+        self.port = free_udp_port() if port is None else port
         links = [f"udpout:127.0.0.1:{self.port}", *extra_links]
         self.config = state_dir / "fcd.toml"
         self.config.write_text(
-            "[links]\nmavlink = [" + ", ".join(f'"{link}"' for link in links) + "]\n"
+            "[links]\nmavlink = [" + ", ".join(f'"{link}"' for link in links) + f"]\nsysid = {system_id}\n"
             f'[logs]\ndirectory = "{state_dir / "logs"}"\n'
             f'[params]\npath = "{state_dir / "params.json"}"\n'
             f'[mission]\npath = "{state_dir / "mission.json"}"\n'

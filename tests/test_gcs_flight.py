@@ -16,7 +16,7 @@ from gcs_tui.app import GcsApp
 from gcs_tui.link.params import load_metadata
 from gcs_tui.screens.confirm import ConfirmScreen
 from gcs_tui.widgets.panels import LinkBanner
-from mavlink_helpers import VehicleProcess
+from mavlink_helpers import VehicleProcess, free_udp_port, mavutil
 
 SIZE = (140, 44)
 #: The daemon's pace: simulated seconds per wall second.
@@ -59,6 +59,19 @@ async def confirm(pilot, button: str) -> None:
 def vehicle(tmp_path):
     with VehicleProcess(tmp_path, pacing=("--speedup", SPEEDUP), client=False, params=PARAMS) as process:
         yield process
+
+
+@pytest.fixture
+def two_vehicles(tmp_path):
+    """Systems 1 and 2 sending to one ground station's port; system 1 also to an observer's port."""
+    (tmp_path / "one").mkdir()
+    (tmp_path / "two").mkdir()
+    observer_port = free_udp_port()
+    with VehicleProcess(tmp_path / "one", extra_links=[f"udpout:127.0.0.1:{observer_port}"],
+                        pacing=("--speedup", SPEEDUP), client=False, params=PARAMS) as one, \
+            VehicleProcess(tmp_path / "two", pacing=("--speedup", SPEEDUP), client=False, params=PARAMS,
+                           port=one.port, system_id=2) as two:
+        yield one, two, observer_port
 
 
 async def test_connect_mode_arm_map_mission_rtl_landed(vehicle):
@@ -254,3 +267,49 @@ async def test_keyboard_sticks_fly_alt_hold(vehicle):
         stopped = app.vehicle.manual_controls_sent
         await pilot.pause(0.5)
         assert app.vehicle.manual_controls_sent == stopped
+
+
+async def test_pick_the_vehicle_flown_in_the_connection_panel(two_vehicles):
+    one, _, observer_port = two_vehicles
+    observer = mavutil.mavlink_connection(f"udpin:127.0.0.1:{observer_port}")  # hears system 1 only
+    app = GcsApp(f"udpin:127.0.0.1:{one.port}", target_system=1)  # as gcs-tui --sysid 1
+    try:
+        async with app.run_test(size=SIZE) as pilot:
+            link = app.connection
+            await until(pilot, lambda: sorted(link.vehicles) == [1, 2] and link.connected(), 60, "both heard")
+            await until(pilot, lambda: [line[:3] for line in vehicles_shown(app)] == ["▶ 1", "  2"], 2,
+                        "both listed, system 1 flown")
+
+            await pilot.click("#vehicles-heard", offset=(4, 1))  # the second line: system 2
+            await until(pilot, lambda: link.target_system == 2, 2, "system 2 selected")
+            assert link.state.system_id == 2
+            await until(pilot, lambda: link.connected() and link.state.mode == "STABILIZE", 5,
+                        "system 2's own heartbeat")
+            await until(pilot, lambda: [line[:3] for line in vehicles_shown(app)] == ["  1", "▶ 2"], 2,
+                        "system 2 marked as flown")
+
+            await confirm(pilot, "#mode-ALT_HOLD")
+            await until(pilot, lambda: "ALT_HOLD" in shown(app, "#current-mode") and app.pending_mode is None, 10,
+                        "ALT_HOLD shown from system 2's heartbeat")
+            assert app.errors == []
+            assert link.state.system_id == 2 and link.state.mode == "ALT_HOLD"
+
+            # System 1 never took it: its heartbeats, heard apart from the app, still say STABILIZE.
+            while observer.recv_match(blocking=False) is not None:
+                pass
+            heard_after = []
+            deadline = time.monotonic() + 5.0
+            while len(heard_after) < 2 and time.monotonic() < deadline:
+                m = observer.recv_match(type="HEARTBEAT", blocking=False)
+                if m is not None and m.get_srcSystem() == 1:
+                    heard_after.append(m.custom_mode)
+                await pilot.pause(0.05)
+            assert heard_after == [0, 0]  # STABILIZE
+
+            # And back: system 1's state starts afresh, from its own messages.
+            await pilot.click("#vehicles-heard", offset=(4, 0))
+            await until(pilot, lambda: link.target_system == 1 and link.connected(), 5, "system 1 again")
+            await until(pilot, lambda: "STABILIZE" in shown(app, "#current-mode"), 2, "system 1's mode")
+            assert app.errors == []
+    finally:
+        observer.close()
