@@ -144,13 +144,14 @@ def test_link_lost_banner(snap_compare):
 
 
 def test_second_vehicle_picked(snap_compare):
-    """System 2 picked in the Connection panel: only its own heartbeat so far, nothing of system 1 kept."""
+    """System 2 picked in the Connection panel from the keyboard (the flight test clicks): only its own
+    heartbeat so far, nothing of system 1 kept."""
     app = telemetry_app()
     app.connection.vehicles[2] = HeardVehicle(2, 1, M.MAV_AUTOPILOT_ARDUPILOTMEGA, M.MAV_TYPE_QUADROTOR, NOW_S - 0.3)
 
     async def pick(pilot):
         await pilot.pause(0.3)
-        await pilot.click("#vehicles-heard", offset=(4, 1))
+        await pilot.press("v", "down", "enter")  # into the list at the vehicle flown, one down, fly it
         await pilot.pause(0.3)
         assert app.connection.target_system == 2 and not app.connection.state.console
         assert not app.trail and app.waypoints == [] and app.vehicle.params.table == {}

@@ -29,7 +29,8 @@ class FlyScreen(Screen):
     """Connection, modes, status, map, waypoints, vehicle state and console."""
 
     BINDINGS = [Binding("f5", "toggle_sticks", "sticks on/off"), Binding("space", "centre_sticks", "centre sticks",
-                                                                        show=False)]
+                                                                        show=False),
+                Binding("v", "choose_vehicle", "vehicles")]
 
     def compose(self) -> ComposeResult:
         yield Static("fcd ground station", id="title")
@@ -124,6 +125,10 @@ class FlyScreen(Screen):
             self.app.confirm_then("Clear the vehicle's mission?", self.app.clear_mission, panel)
         elif message.action == "start":
             self.app.confirm_then("Start the mission (AUTO)?", self.app.start_mission)
+
+    def action_choose_vehicle(self) -> None:
+        """Into the list of vehicles heard, at the one flown: arrows move, Enter flies the one chosen."""
+        self.query_one(ConnectionPanel).choose(self.app.connection.target_system)
 
     # -- keyboard sticks ----------------------------------------------------------------------
 

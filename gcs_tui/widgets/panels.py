@@ -103,6 +103,13 @@ class ConnectionPanel(_Panel):
             event.stop()
             self.post_message(self.DisconnectRequested())
 
+    def choose(self, target: int | None) -> None:
+        """Give the vehicle list the focus, the cursor on ``target`` (the one flown), for the keyboard."""
+        options = self.query_one("#vehicles-heard", OptionList)
+        options.focus()
+        if str(target) in self._prompts:
+            options.highlighted = options.get_option_index(str(target))
+
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
         event.stop()
         if event.option_id is not None and event.option_id.isdigit():
