@@ -305,8 +305,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--connect", default=DEFAULT_ADDRESS, metavar="LINK",
                         help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or serial:DEV:BAUD "
                              f"(default {DEFAULT_ADDRESS})")
-    parser.add_argument("--sysid", type=int, default=None, metavar="N", help="the vehicle's system id (default: the "
-                                                                               "first heard)")
+    parser.add_argument("--sysid", type=int, default=None, metavar="N",
+                        help="the system id flown at start (default: the first heard; the Connection panel "
+                             "picks another)")
     parser.add_argument("--param-metadata", metavar="FILE", help="parameter metadata (apm.pdef.json layout)")
     parser.add_argument("--sitl", action="store_true",
                         help="start `fcd run --sitl` in the background, connect to it, stop it on quit")
