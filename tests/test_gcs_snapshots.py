@@ -163,3 +163,19 @@ def test_second_vehicle_picked(snap_compare):
         await pilot.pause(0.3)
 
     assert snap_compare(app, terminal_size=SIZE, run_before=pick)
+
+
+async def test_parameters_screen_shows_the_picked_vehicles_own():
+    app = telemetry_app()
+    app.connection.vehicles[2] = HeardVehicle(2, 1, M.MAV_AUTOPILOT_ARDUPILOTMEGA, M.MAV_TYPE_QUADROTOR, NOW_S - 0.3)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("f2")
+        await pilot.pause(0.2)
+        assert app.screen.query_one("#params-table").row_count == 5  # system 1's
+        await pilot.press("f1", "v", "down", "enter")
+        await pilot.pause(0.2)
+        assert app.connection.target_system == 2
+        await pilot.press("f2")
+        await pilot.pause(0.2)
+        assert app.screen.query_one("#params-table").row_count == 0  # system 2's: not downloaded yet
+        assert str(app.screen.query_one("#params-selected").render()).startswith("0 parameters")

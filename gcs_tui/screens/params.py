@@ -22,7 +22,15 @@ def _shown(value: float, entry: ParamEntry) -> str:
 
 
 class ParamsScreen(Screen):
-    """Every parameter of the vehicle; select one, type a value, *Set*."""
+    """Every parameter of the vehicle; select one, type a value, *Set*.
+
+    The table is the vehicle flown's: when the pilot picked another since it was
+    drawn, it is drawn again on the way in, from that vehicle's own download.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self._shown_system: int | None = None
 
     def compose(self) -> ComposeResult:
         yield Static("Parameters", id="title")
@@ -46,6 +54,12 @@ class ParamsScreen(Screen):
     def refresh_from_vehicle(self, now_s: float) -> None:
         """Nothing streams here: the table changes on download and on set."""
 
+    def on_screen_resume(self) -> None:
+        if self.app.connection.target_system != self._shown_system:
+            self.query_one("#params-value", Input).value = ""
+            self.result("")
+            self.show_table()
+
     @property
     def selected(self) -> str | None:
         table = self.query_one(DataTable)
@@ -55,6 +69,7 @@ class ParamsScreen(Screen):
 
     def show_table(self) -> None:
         app = self.app
+        self._shown_system = app.connection.target_system
         table = self.query_one(DataTable)
         needle = self.query_one("#params-filter", Input).value.strip().upper()
         changed_only = self.query_one("#params-changed", Checkbox).value
