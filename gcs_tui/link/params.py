@@ -192,7 +192,8 @@ class ParamTransfer:
                     c.send(c.mav.param_request_read_encode(target, 1, b"", index))
         if count is None or len(by_index) < count:
             raise LinkError(f"parameter download: {len(by_index)} of {count if count is not None else '?'} received")
-        table = self._tables[target] = {e.name: e for e in by_index.values()}  # the vehicle asked, though another be flown now
+        # Filed under the vehicle asked, even if the pilot has picked another since.
+        table = self._tables[target] = {e.name: e for e in by_index.values()}
         return table
 
     async def set(self, name: str, value: float) -> ParamEntry:
