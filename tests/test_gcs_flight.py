@@ -6,6 +6,7 @@ where it sends, exactly as with ``gcs-tui --connect udpin:...``.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -23,6 +24,8 @@ SIZE = (140, 44)
 SPEEDUP = "3"
 #: Ground-station heartbeats come at wall-clock rate while the simulation runs faster.
 PARAMS = {"FS_GCS_ENABLE": 0, "WP_SPEED": 4.0}
+#: A folder to save the mission's screenshots in (docs/img), or nothing: ``GCS_SCREENSHOTS=docs/img pytest ...``.
+SCREENSHOTS = os.environ.get("GCS_SCREENSHOTS")
 
 
 async def until(pilot, condition, timeout_s: float, what: str):
@@ -132,6 +135,13 @@ async def test_connect_mode_arm_map_mission_rtl_landed(vehicle):
 
         await until(pilot, mission_item_on_screen, 90, "MISSION_CURRENT advancing on screen")
         assert min(seen) < 4 and state.alt_rel_m > 5.0
+        if SCREENSHOTS:  # the docs' pictures of a live mission
+            app.save_screenshot("gcs-fly.svg", SCREENSHOTS)
+            await pilot.press("f3")
+            await pilot.pause(1.0)
+            app.save_screenshot("gcs-plots.svg", SCREENSHOTS)
+            await pilot.press("f1")
+            await pilot.pause(0.2)
 
         await confirm(pilot, "#mode-RTL")
         await until(pilot, lambda: "RTL" in shown(app, "#current-mode"), 10, "RTL shown")
