@@ -137,6 +137,7 @@ class IioTree:
         self.scans_written = 0
         self._fifo_fd: int | None = None
         self._next_scan_s = -math.inf  # the part's next sampling instant at sampling_frequency
+        self._rate_hz = 200.0  # the sampling_frequency last read
         self._lock = threading.Lock()  # a writer thread and a test that unbinds a device
         #: The newest sample of each kind, held between samples as the part's registers hold them.
         self._held: dict[type, SensorSample] = {AccelSample: AccelSample(0.0, (0.0, 0.0, 9.807)),
@@ -278,8 +279,6 @@ class IioTree:
         period_s = 1.0 / self._rate_hz
         self._next_scan_s = self._next_scan_s + period_s if self._next_scan_s + period_s > t_s else t_s + period_s
         return True
-
-    _rate_hz = 200.0
 
     def write(self, samples: list[SensorSample]) -> None:
         """Turn one period's SITL samples into file contents and scans."""

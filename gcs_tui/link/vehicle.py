@@ -63,8 +63,7 @@ class Vehicle:
             return False
         for message_id in (M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_HOME_POSITION):
             try:
-                self.connection.send(self.connection.mav.command_long_encode(
-                    system_id, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, message_id, 0, 0, 0, 0, 0, 0))
+                self._send_command(M.MAV_CMD_REQUEST_MESSAGE, message_id)
             except LinkError:
                 break  # the port is down: the periodic messages will do when it is back
         return True
@@ -166,10 +165,14 @@ class Vehicle:
 
     def request_streams(self, rates_hz: dict[int, float]) -> None:
         """SET_MESSAGE_INTERVAL for each message id (fire and forget; the vehicle ACKs)."""
-        target = self.connection.target_system
         for message_id, rate_hz in rates_hz.items():
-            self.connection.send(self.connection.mav.command_long_encode(
-                target, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, message_id, 1e6 / rate_hz, 0, 0, 0, 0, 0))
+            self._send_command(M.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, 1e6 / rate_hz)
+
+    def _send_command(self, command: int, *params: float) -> None:
+        """One COMMAND_LONG to the target, not waited for (its ACK is not needed)."""
+        padded = (list(params) + [0.0] * 7)[:7]
+        self.connection.send(self.connection.mav.command_long_encode(
+            self.connection.target_system, 1, command, 0, *padded))
 
 
 async def _reason(answers: Subscription) -> str:
