@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from fcd.control.design import DesignError, check_design
-from fcd.control.hinf import (REGULARIZATION_EPS_RADS, THESIS_GAMMAS, THESIS_ORDERS, WEIGHTED_OUTPUTS,
-                              design_hinf, hinf_norm)
+from fcd.control.hinf import (GAMMA_RTOL, REGULARIZATION_EPS_RADS, THESIS_GAMMAS, THESIS_ORDERS, WEIGHTED_OUTPUTS,
+                              check_weighting_bound, design_hinf, hinf_norm)
+from fcd.control.weights import THESIS_HINF
 from fcd.models.reduced import MODES, reduced_model
 
 REPORT_KEYS = (
@@ -112,20 +113,52 @@ def test_weighted_steps_are_tracked_without_steady_state_error(designs, mode):
             assert dus[0, driving] > 0
 
 
-def test_plain_problem_fails_as_documented():
-    """Without the shift SLICOT refuses the rank condition at omega = 0 (module docstring)."""
+def test_plain_problem_fails_as_documented(monkeypatch):
+    """Without the shift the rank condition SB10AD tests at omega = 0 fails (module docstring);
+    the test is ours, made before SB10AD is called."""
+    def no_synthesis(*args, **kwargs):
+        raise AssertionError("SB10AD was called")
+
+    monkeypatch.setattr("fcd.control.hinf._sb10ad", no_synthesis)
     with pytest.raises(DesignError) as info:
         design_hinf("stabilize", regularization=0.0)
     assert info.value.mode == "stabilize" and info.value.controller == "hinf"
-    message = str(info.value)
-    assert "stabilize" in message and "hinf" in message and "full row rank" in message
+    assert info.value.reason.startswith("SB10AD cannot pose the problem with eps = 0 rad/s: "
+                                        "[A B1; C2 D21] at omega = 0 has not full row rank")
 
 
-def test_six_weighted_gnss_outputs_are_impossible():
-    """Four inputs cannot make S small on six outputs: ||W_s S|| >= 1 / M_s."""
+def test_bad_arguments_are_refused():
+    with pytest.raises(DesignError, match="need regularization >= 0, backoff > 0"):
+        design_hinf("althold", backoff=0.0)
+
+
+@pytest.mark.parametrize("weighted", [("x", "y", "z", "psi", "theta", "phi"), ("x", "y", "z", "psi", "theta")])
+def test_more_weighted_gnss_outputs_than_inputs_are_refused_before_any_synthesis(weighted, monkeypatch):
+    """Four inputs cannot make S small on five or six outputs: ||W_s S|| >= 1 / M_s.
+
+    Left to SLICOT, the six-output problem failed on one machine and was accepted on
+    another; the refusal is ours, from the DC gain's rank, and SB10AD is never called."""
+    def no_synthesis(*args, **kwargs):
+        raise AssertionError("SB10AD was called")
+
+    monkeypatch.setattr("fcd.control.hinf._sb10ad", no_synthesis)
     with pytest.raises(DesignError) as info:
-        design_hinf("gnss", weighted_outputs=("x", "y", "z", "psi", "theta", "phi"))
-    assert "gnss" in str(info.value) and "hinf" in str(info.value)
+        design_hinf("gnss", weighted_outputs=weighted)
+    assert (info.value.mode, info.value.controller) == ("gnss", "hinf")
+    assert (f"W_s weights {len(weighted)} outputs" in info.value.reason
+            and "only 4 independent combinations" in info.value.reason
+            and "1 / M_s = 10000" in info.value.reason)
+
+
+def test_a_first_gamma_at_or_above_what_no_controller_attains_is_refused_with_the_figure():
+    """The do-nothing bound 1 / M_s (K = 0 on the shifted plant), within GAMMA_RTOL."""
+    weights = THESIS_HINF["gnss"]
+    check_weighting_bound("gnss", 0.5930, weights)  # the design's own optimum: accepted
+    check_weighting_bound("gnss", (1.0 - 2 * GAMMA_RTOL) / weights.ms, weights)
+    with pytest.raises(DesignError, match=r"gamma_initial = 9999\.9997 is at the bound 1 / M_s = 10000"):
+        check_weighting_bound("gnss", 9999.9997, weights)  # what SLICOT returned for six outputs on one machine
+    with pytest.raises(DesignError, match=r"gamma_initial = 164080 is above the bound 1 / M_s = 10000"):
+        check_weighting_bound("gnss", 164080.0, weights)  # what SB10AD's job 1 returned for M_k = 1e-6
 
 
 def test_unknown_weighted_output_is_refused():
@@ -143,9 +176,12 @@ def test_design_is_deterministic(designs):
 
 
 def test_gamma_barely_depends_on_the_regularization(designs):
+    """From eps to 10 eps the optimum moves by less than 1e-5, relative.  SB10AD's bisection
+    stops at sqrt(machine eps) = 1.5e-8 absolute, 1.2e-6 of this gamma (0.0128): a bound
+    tighter than a few of its steps would measure the solver's arithmetic, not the problem."""
     ten_times = design_hinf("stabilize", regularization=10 * REGULARIZATION_EPS_RADS["stabilize"])
     assert ten_times.report["gamma_initial"] == pytest.approx(designs["stabilize"].report["gamma_initial"],
-                                                              rel=1e-6)
+                                                              rel=1e-5)
 
 
 def test_full_order_controller_is_also_stable():

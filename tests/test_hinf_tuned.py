@@ -11,8 +11,8 @@ import json
 import numpy as np
 import pytest
 
-from fcd.control.design import check_design
-from fcd.control.hinf import RELATIVE_OUTPUTS, design_hinf, input_loop_margins, two_dof_plant
+from fcd.control.design import DesignError, check_design
+from fcd.control.hinf import RELATIVE_OUTPUTS, design_hinf, hinf_from_model, input_loop_margins, two_dof_plant
 from fcd.control.runtime import LinearController
 from fcd.control.lqi import design_lqi
 from fcd.control.tuning import (MAX_TILT_PER_HALF_MPS_RAD, MAX_TILT_PER_METRE_RAD, MIN_MODULUS_MARGIN, LinearLoop,
@@ -126,6 +126,38 @@ def test_weights_are_checked():
         dataclasses.replace(TUNED_HINF["gnss"], rate_noise_scale=(1.0, 1.0))
     with pytest.raises(ParameterError):
         dataclasses.replace(TUNED_HINF["gnss"], input_sensitivity_weight=(0.0, -0.3, 0.3, 0.3))
+
+
+def _renamed_rates(mode):
+    """The mode's model with its rate states renamed: the outputs' rates cannot be found."""
+    model = reduced_model(mode)
+    return dataclasses.replace(model, state_names=tuple(n.replace("d", "rate_", 1) if n.startswith("d") else n
+                                                        for n in model.state_names))
+
+
+@pytest.mark.parametrize("case, design, reason", [
+    ("unknown output", lambda: design_hinf("stabilize", weights=TUNED_HINF["stabilize"], weighted_outputs=("x",)),
+     "cannot weight x: the outputs are psi, theta, phi"),
+    ("another mode's weights", lambda: design_hinf("stabilize", weights=TUNED_HINF["althold"]),
+     "the weights give 4 reference models and 4 noise levels; stabilize weights 3 outputs of 3"),
+    ("wind without x and y", lambda: design_hinf("althold", weights=dataclasses.replace(TUNED_HINF["althold"],
+                                                                                        wind_force_n=1.0)),
+     "a horizontal force channel needs the x and y states"),
+    ("rates not among the states", lambda: hinf_from_model(
+        _renamed_rates("gnss"), dataclasses.replace(TUNED_HINF["gnss"], wind_force_n=0.0)),
+     "measured rates need the rates of x, y, z, psi, theta, phi among the mode's states"),
+    ("a lead without the rate", lambda: hinf_from_model(
+        _renamed_rates("gnss"), dataclasses.replace(TUNED_HINF["gnss"], wind_force_n=0.0, rate_noise_scale=None)),
+     "a rate lead needs the output's rate among the mode's states"),
+    ("GNSS without the horizontal force channel", lambda: design_hinf(
+        "gnss", weights=dataclasses.replace(TUNED_HINF["gnss"], wind_force_n=0.0)),
+     "SB10AD cannot pose the two-degree-of-freedom problem: [A B1; C2 D21] at omega = 0 has not full row rank"),
+])
+def test_a_problem_that_does_not_fit_is_refused_naming_why(case, design, reason):
+    """Every refusal the docstring promises, by our own check (module docstring, T1)."""
+    with pytest.raises(DesignError) as info:
+        design()
+    assert info.value.controller == "hinf" and info.value.reason.startswith(reason), info.value.reason
 
 
 def test_the_generalized_plant_has_the_documented_channels():

@@ -69,6 +69,10 @@ def test_the_printed_gnss_weights_are_refused_with_the_reason():
 @pytest.mark.parametrize("weights, words", [
     (LqiWeights((1.0,) * 5, (3, 3, 3, 3)), "Q needs 9"),
     (LqiWeights((1.0,) * 7, (3, 3, 3, 3), integrate=("z",)), "cannot integrate z"),
+    (LqiWeights((1.0,) * 9, (3, 3, 3, 3), integration_band=(0.1, 0.1)), "integration_band needs 3 entries, got 2"),
+    # The integrals unweighted: nothing in the cost sees them, so no gain can hold them.
+    (LqiWeights((1.0,) * 6 + (0.0,) * 3, (3, 3, 3, 3)),
+     r"Q leaves a mode of the augmented system unweighted \(PBH rank 6 < 9 at z = 1\)"),
 ])
 def test_malformed_weights_name_the_mode_and_problem(weights, words):
     with pytest.raises(DesignError, match=words) as err:
@@ -89,6 +93,16 @@ def test_an_unstable_design_is_refused():
     with pytest.raises(DesignError, match="unstable"):
         check_design(flipped, reduced_model("stabilize"))
     assert np.abs(closed_loop_poles(flipped, reduced_model("stabilize"))).max() > 1
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda d: {"b_c": d.b_c[:, :-1]}, r"b_c has shape \(3, 8\), expected \(3, 9\)"),
+    (lambda d: {"d_c": np.where(np.arange(d.d_c.size).reshape(d.d_c.shape) == 5, np.nan, d.d_c)}, "d_c is not finite"),
+])
+def test_a_malformed_design_is_refused_naming_the_matrix(change, words):
+    design = design_lqi("stabilize")
+    with pytest.raises(DesignError, match=words):
+        check_design(type(design)(**{**design.__dict__, **change(design)}), reduced_model("stabilize"))
 
 
 def test_designs_are_cached_by_their_inputs():

@@ -28,6 +28,10 @@ stated where they are made:
    reduces destabilizes the loop, and only the full order is stable).  From eps to
    10 eps, gamma_initial changes by 0 and 3e-8 (relative) in stabilize and althold,
    by 3e-4 in the GNSS modes.
+   SB10AD's rank conditions (these two at omega = 0, D12 of full column rank and D21
+   of full row rank) are tested by :func:`synthesis_conditions` before any synthesis,
+   by the same ratios and tolerances, so that a problem they rule out is refused with
+   the same reason on every machine, whatever path SLICOT's arithmetic takes.
    The controller keeps an internal model of the shifted plant, so the loop closed
    on the real plant has one slow pole near s = -eps per plant pole (|z| = 0.999998
    at 1e-4, 0.99991 at 1e-2); they are insensitive to mass and inertia (+-20 %,
@@ -35,7 +39,13 @@ stated where they are made:
    after 10 s).  The delivered controller is always checked on the **unshifted**
    discrete model, and ``report`` gives gamma on the unshifted plant as well.
 3. **Normalization and re-synthesis** (eq. 4.34).  The first synthesis bisects to
-   the optimal gamma (``gamma_initial``).  Dividing both weights by gamma only
+   the optimal gamma (``gamma_initial``, SB10AD's job 1).  The stable shifted plant
+   bounds the optimum from above by what K = 0 achieves, ||W_s||_inf = |W_s(0)| =
+   1 / M_s (S = I, K S = 0); a first gamma at that bound means no controller makes
+   the weighted sensitivity smaller than doing nothing, in some direction, so the
+   weighting is meaningless, and one above it is a bisection that did not find the
+   optimum (job 1 returned 164080 with M_k = 1e-6 in althold): both are refused
+   (:func:`check_weighting_bound`).  Dividing both weights by gamma only
    rescales the problem, so the normalized optimum is exactly 1, and the controller
    that attains an optimum is degenerate: one pole runs off to infinity as gamma
    approaches it (stabilize: 9e5 rad/s at 1e-6 above the optimum, 1e3 rad/s at 1e-3,
@@ -68,9 +78,14 @@ Two structural choices differ from a literal reading of the thesis:
   T whose HSV is zero, most likely the thesis's 13 -> 12; our full order is 12.
 * GNSS modes: eq. 4.42 weights the sensitivity of all six outputs with four inputs.
   G is 6 x 4, so at every frequency some w has w^T G = 0, hence w^T S = w^T and
-  ||W_s S||_inf >= |W_s(0)| = 1 / M_s = 1e4: no controller meets those weights
-  (the first synthesis gives 9998, and the normalized one finds no stabilizing
-  controller).  W_s weights x, y, z and psi (:data:`WEIGHTED_OUTPUTS`), the outputs
+  ||W_s S||_inf >= |W_s(0)| = 1 / M_s = 1e4: no controller meets those weights.
+  Any weighting whose outputs the inputs cannot move independently at DC (the row
+  rank of W_s's rows of the shifted G(0) below their number: more weighted outputs
+  than inputs, or x with theta, which x'' = g theta ties together) has that floor,
+  and is refused before any synthesis; left to SLICOT, the first synthesis returned
+  9998 on one machine and 9999.9997 on another, and the normalized one failed on the
+  first and was accepted (gamma 0.9915) on the second.  W_s weights x, y, z and psi
+  (:data:`WEIGHTED_OUTPUTS`), the outputs
   four inputs can hold at independent references; the full order is then
   12 + 4 + 4 = 20, the thesis's, and gamma_initial 0.5930 is near its 0.5976.  The
   LQI drops the same two integrals for the same reason (:mod:`fcd.control.weights`).
@@ -121,7 +136,9 @@ T1. **Plant** (:func:`two_dof_plant`).  No regularization: with d entering where
     channel, without which SB10AD still refuses it).
 T2. **Gamma**: the smallest admissible gamma by geometric bisection on ``SB10AD``'s
     job 4 to :data:`GAMMA_RTOL` (``gamma_initial``); deterministic and about 15
-    Riccati pairs.  (SLICOT's BLAS runs single-threaded meanwhile, see
+    Riccati pairs; the rank conditions are tested first (:func:`synthesis_conditions`),
+    so a failure the bisection sees is a gamma SB10AD does not admit.  (SLICOT's BLAS
+    runs single-threaded meanwhile, in both problems' syntheses, see
     :func:`_single_threaded_blas`: on a loaded two-core machine its threads made one
     30-state synthesis take 1.5 s instead of 10 ms.)
 T3. **Normalization** as the thesis's step 3, backed off by :data:`TWO_DOF_BACKOFF`;
@@ -132,8 +149,8 @@ T4. **Reduction**: the controller's modes slower than :data:`SLOW_MODE_RADS` (it
     the others', so the thesis's rule on the whole controller drops states that
     shape the response: in althold it keeps 14 of 32, and the z step then settles
     in 12 s with 7 % overshoot instead of 2.4 s and 0.9 %.  ``gamma_reduced`` is
-    the reduced controller's norm (the loop is checked for stability and margins
-    as every design is).
+    the reduced controller's norm (the loop is checked for stability as every
+    design is; its margins are reported, step T6).
 T5. **The common form** (:func:`_pack_two_dof`), with r = e + y.  The controller
     state starts at zero on a mode's entry, so a controller that read the absolute
     position would take the hover point for a step of the reference: flown, althold
@@ -147,7 +164,8 @@ T5. **The common form** (:func:`_pack_two_dof`), with r = e + y.  The controller
     of a rate estimate moves xi by b / lambda (the Kalman filter's -0.027 m/s on z'
     in althold-step leaves 2.4 cm).  Then Tustin.
 T6. **Check**: stable loop on the discrete model, and the loop-at-a-time margins at
-    each plant input (:func:`input_loop_margins`) are reported.
+    each plant input (:func:`input_loop_margins`) are reported; the tuning that picked
+    the weights (:mod:`fcd.control.tuning`) required them >= 0.5 on the nominal vehicle.
 
 W_s's pole is 1e-3 rad/s, not the thesis's 2.2e-6 or 1e-4 rad/s: with W_s(0) =
 1 / M_s near 1e6 the controllers SB10AD returns exceed the gamma it admits at low
@@ -235,8 +253,8 @@ from fcd.models.vehicle import VehicleParameters
 __all__ = [
     "REGULARIZATION_EPS_RADS", "BACKOFF", "HSV_TOLERANCE", "WEIGHTED_OUTPUTS", "THESIS_ORDERS",
     "THESIS_GAMMAS", "DISCRETIZATION", "RELATIVE_OUTPUTS", "SLOW_MODE_RADS", "GAMMA_RTOL", "TWO_DOF_BACKOFF",
-    "mixed_sensitivity_plant", "two_dof_plant", "hinf_norm", "hinf_from_model", "two_dof_from_model",
-    "input_loop_margins", "design_hinf",
+    "mixed_sensitivity_plant", "two_dof_plant", "hinf_norm", "synthesis_conditions", "check_weighting_bound",
+    "hinf_from_model", "two_dof_from_model", "input_loop_margins", "design_hinf",
 ]
 
 #: Shift of the plant's poles for the synthesis, s = 0 -> s = -eps [rad/s], per mode (step 2).
@@ -259,10 +277,6 @@ THESIS_ORDERS: dict[str, tuple[int, int]] = {"stabilize": (13, 12), "althold": (
 THESIS_GAMMAS: dict[str, tuple[float, float]] = {
     "stabilize": (0.0150, 0.8542), "althold": (0.5976, 0.9939), "gnss": (0.5976, 0.999)}
 
-# First gammas tried by the bisection; SB10AD halves from there to sqrt(machine eps)
-# (absolute), so starting at 1e100, as control.hinfsyn does, costs ~360 Riccati pairs.
-_GAMMA_STARTS = (1e2, 1e4, 1e6, 1e8)
-
 #: Outputs whose value at a mode's entry is arbitrary (where the vehicle is, where it
 #: points): the two-degree-of-freedom controller sees them through e and the leaky
 #: integral of their rates, never as absolute values (module docstring, "tuned").
@@ -270,8 +284,18 @@ RELATIVE_OUTPUTS = ("x", "y", "z", "psi")
 #: Controller modes slower than this [rad/s] (the integral action) are kept as they
 #: are by the reduction of a two-degree-of-freedom design; the HSV rule reduces the rest.
 SLOW_MODE_RADS = 1e-2
-#: Relative accuracy of the bisection for the optimal gamma of the two-degree-of-freedom problem.
+# First gammas tried by the bisection; SB10AD halves from there to sqrt(machine eps)
+# (absolute), so starting at 1e100, as control.hinfsyn does, costs ~360 Riccati pairs.
+_GAMMA_STARTS = (1e2, 1e4, 1e6, 1e8)
+
+#: Relative accuracy of the bisection for the optimal gamma of the two-degree-of-freedom problem;
+#: also how close to the do-nothing bound 1 / M_s a first gamma may come (thesis's problem).
 GAMMA_RTOL = 1e-3
+#: SB10AD's tolerances for its rank conditions, on the ratio of a matrix's extreme singular
+#: values: LAPACK's relative machine precision for [A B2; C1 D12] and [A B1; C2 D21] at omega = 0,
+#: its square root for D12 and D21 (the routine's documentation, errors 1-4).
+RANK_RTOL = float(np.finfo(float).eps) / 2.0
+D_RANK_RTOL = float(np.sqrt(RANK_RTOL))
 #: The two-degree-of-freedom re-synthesis's gamma above the optimum, relative: at 1e-2 the
 #: central controller's norm sits on the bound within the solver's accuracy (1.00003).
 TWO_DOF_BACKOFF = 5e-2
@@ -368,6 +392,84 @@ def _reason(exc: Exception) -> str:
     return " ".join(str(exc).replace("::", " ").split())
 
 
+def synthesis_conditions(plant: control.StateSpace, n_meas: int, n_con: int) -> str | None:
+    """Why SB10AD cannot pose ``plant``, or ``None``: its rank conditions, tested as it tests them.
+
+    With inputs [w; u] (the last ``n_con`` are u) and outputs [z; v] (the last
+    ``n_meas`` are v), SB10AD requires D12 (z from u) of full column rank and D21
+    (v from w) of full row rank, to :data:`D_RANK_RTOL`, and the matrices
+    [A B2; C1 D12] of full column rank and [A B1; C2 D21] of full row rank at
+    omega = 0, to :data:`RANK_RTOL`, each judged by the ratio of the matrix's
+    smallest relevant singular value to its largest (SLICOT ``SB10PD``, errors 1-4).
+
+    Examples
+    --------
+    >>> m = reduced_model("stabilize")
+    >>> a, b, c = m.continuous.A, m.continuous.B[:, 1:], m.continuous.C
+    >>> unshifted = mixed_sensitivity_plant(a, b, c, THESIS_HINF["stabilize"], [0, 1, 2])
+    >>> synthesis_conditions(unshifted, 3, 3).split(":")[0]
+    '[A B1; C2 D21] at omega = 0 has not full row rank'
+    >>> shifted = mixed_sensitivity_plant(a - 1e-4 * np.eye(6), b, c, THESIS_HINF["stabilize"], [0, 1, 2])
+    >>> synthesis_conditions(shifted, 3, 3) is None
+    True
+    """
+    a, b, c, d = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (plant.A, plant.B, plant.C, plant.D))
+    n_w, n_z = b.shape[1] - n_con, c.shape[0] - n_meas
+    b_w, b_u, c_z, c_v = b[:, :n_w], b[:, n_w:], c[:n_z], c[n_z:]
+    d_zu, d_vw = d[:n_z, n_w:], d[n_z:, :n_w]
+    tests = (("D12", d_zu, "column", D_RANK_RTOL), ("D21", d_vw, "row", D_RANK_RTOL),
+             ("[A B2; C1 D12] at omega = 0", np.block([[a, b_u], [c_z, d_zu]]), "column", RANK_RTOL),
+             ("[A B1; C2 D21] at omega = 0", np.block([[a, b_w], [c_v, d_vw]]), "row", RANK_RTOL))
+    for name, matrix, kind, tolerance in tests:
+        needed = matrix.shape[1] if kind == "column" else matrix.shape[0]
+        values = np.linalg.svd(matrix, compute_uv=False) if matrix.size else np.zeros(0)
+        ratio = (float(values[needed - 1] / values[0]) if len(values) >= needed and values[0] > 0.0 else 0.0)
+        if ratio <= tolerance:
+            return f"{name} has not full {kind} rank: singular value ratio {ratio:.2g} <= {tolerance:.2g}"
+    return None
+
+
+def check_weighting_bound(mode: str, gamma_initial: float, weights: HinfWeights) -> None:
+    """Refuse a first gamma that no controller improves on: at the bound 1 / M_s (step 3).
+
+    On the shifted (stable) plant K = 0 achieves ||[W_s S; W_k K S]||_inf = 1 / M_s,
+    so the optimum is at most that; within :data:`GAMMA_RTOL` of it, or above it (a
+    synthesis that did not find the optimum), the weighting is meaningless.
+
+    Raises
+    ------
+    DesignError
+        Naming ``mode``, 'hinf', the gamma and the bound.
+
+    Examples
+    --------
+    >>> check_weighting_bound("gnss", 0.5930, THESIS_HINF["gnss"])
+    >>> check_weighting_bound("gnss", 9999.9997, THESIS_HINF["gnss"])
+    Traceback (most recent call last):
+    ...
+    fcd.control.design.DesignError: hinf design for gnss failed: gamma_initial = 9999.9997 is at the bound 1 / M_s = 10000 that K = 0 attains: no controller reduces the weighted sensitivity, the weighting is meaningless
+    """
+    bound = 1.0 / weights.ms
+    if gamma_initial >= (1.0 - GAMMA_RTOL) * bound:
+        where = "at" if gamma_initial <= (1.0 + GAMMA_RTOL) * bound else "above"
+        raise DesignError(mode, "hinf", f"gamma_initial = {gamma_initial:.8g} is {where} the bound 1 / M_s = "
+                                        f"{bound:.6g} that K = 0 attains: no controller reduces the weighted "
+                                        "sensitivity, the weighting is meaningless")
+
+
+def _dc_rank(a: np.ndarray, b: np.ndarray, c: np.ndarray, rows: list[int]) -> int | None:
+    """Row rank of G(0)'s ``rows`` (each scaled to unit length; numpy's default tolerance).
+
+    ``None`` when A is singular (G(0) does not exist; the rank conditions refuse those).
+    """
+    try:
+        dc = c[rows] @ np.linalg.solve(-a, b)
+    except np.linalg.LinAlgError:
+        return None
+    norms = np.linalg.norm(dc, axis=1, keepdims=True)
+    return int(np.linalg.matrix_rank(dc / np.where(norms > 0.0, norms, 1.0)))
+
+
 def _normalized_synthesis(make_plant, divisor: float, n_meas: int, n_con: int, fail):
     """Eq. 4.34: the weights divided by ``divisor``, the central controller at gamma = 1, checked.
 
@@ -426,8 +528,11 @@ def hinf_from_model(model: ModeModel, weights: HinfWeights | TwoDofHinfWeights,
     Raises
     ------
     DesignError
-        Unknown weighted outputs, a synthesis SLICOT refuses (the rank conditions, no
-        admissible gamma), gamma >= 1 after normalization, or an unstable loop.
+        Unknown weighted outputs or arguments out of range; a problem SB10AD cannot
+        pose (:func:`synthesis_conditions`); weighted outputs the inputs cannot move
+        independently at DC, or a first gamma at the bound 1 / M_s
+        (:func:`check_weighting_bound`); no admissible gamma below 1e8; a failed
+        re-synthesis or order reduction; gamma >= 1 after normalization; an unstable loop.
     """
     if isinstance(weights, TwoDofHinfWeights):
         return two_dof_from_model(model, weights, weighted_outputs)
@@ -454,28 +559,39 @@ def hinf_from_model(model: ModeModel, weights: HinfWeights | TwoDofHinfWeights,
     a_shifted = a - regularization * np.eye(n_x)
 
     plant = mixed_sensitivity_plant(a_shifted, b[:, active], c, weights, rows)
-    gamma_initial = None
-    for start in _GAMMA_STARTS:
+    unposable = synthesis_conditions(plant, n_y, len(active))
+    if unposable:
+        raise fail(f"SB10AD cannot pose the problem with eps = {regularization:g} rad/s: {unposable}")
+    reachable = _dc_rank(a_shifted, b[:, active], c, rows)
+    if reachable is not None and reachable < len(rows):
+        raise fail(f"W_s weights {len(rows)} outputs ({', '.join(weighted)}) and at DC the inputs move only "
+                   f"{reachable} independent combinations of them, so ||W_s S||_inf >= |W_s(0)| = 1 / M_s = "
+                   f"{1.0 / weights.ms:.6g} for every controller, which K = 0 attains: the weighting is meaningless")
+    with _single_threaded_blas():
+        for start in _GAMMA_STARTS:
+            try:
+                gamma_initial, _ = _sb10ad(plant, n_y, len(active), start, job=1)
+                break
+            except SlycotError as exc:
+                if getattr(exc, "info", None) != 12 or start == _GAMMA_STARTS[-1]:  # 12: none admissible
+                    raise fail(f"synthesis with eps = {regularization:g} rad/s failed: {_reason(exc)}") from exc
+        check_weighting_bound(mode, gamma_initial, weights)
+        divisor = gamma_initial * (1.0 + backoff)
+        _, k_full, gamma_normalized = _normalized_synthesis(
+            lambda scale: mixed_sensitivity_plant(a_shifted, b[:, active], c, weights, rows, scale=scale),
+            divisor, n_y, len(active), fail)
+
+        n_full = k_full.nstates
         try:
-            gamma_initial, _ = _sb10ad(plant, n_y, len(active), start, job=1)
-            break
-        except SlycotError as exc:
-            if getattr(exc, "info", None) != 12 or start == _GAMMA_STARTS[-1]:  # 12: none admissible
-                raise fail(f"synthesis with eps = {regularization:g} rad/s failed: {_reason(exc)}") from exc
-
-    divisor = gamma_initial * (1.0 + backoff)
-    _, k_full, gamma_normalized = _normalized_synthesis(
-        lambda scale: mixed_sensitivity_plant(a_shifted, b[:, active], c, weights, rows, scale=scale),
-        divisor, n_y, len(active), fail)
-
-    n_full = k_full.nstates
-    order_hsv, hsv, n_unstable = _hankel_order(k_full, hsv_tolerance) if reduce else (n_full, [], 0)
-    # The HSV rule's order, raised one state at a time if truncation destabilized the loop.
-    for order in range(order_hsv, n_full + 1):
-        k_reduced = k_full if order == n_full else _truncate(k_full, order)
-        design = _pack(k_reduced, model, active)
-        if np.abs(closed_loop_poles(design, model)).max() < 1.0 - 1e-9:
-            break
+            order_hsv, hsv, n_unstable = _hankel_order(k_full, hsv_tolerance) if reduce else (n_full, [], 0)
+            # The HSV rule's order, raised one state at a time if truncation destabilized the loop.
+            for order in range(order_hsv, n_full + 1):
+                k_reduced = k_full if order == n_full else _truncate(k_full, order)
+                design = _pack(k_reduced, model, active)
+                if np.abs(closed_loop_poles(design, model)).max() < 1.0 - 1e-9:
+                    break
+        except (SlycotError, ValueError, np.linalg.LinAlgError) as exc:
+            raise fail(f"order reduction of the {n_full}-state controller failed: {_reason(exc)}") from exc
     poles = check_design(design, model)
     plant_unshifted = mixed_sensitivity_plant(a, b[:, active], c, weights, rows, scale=divisor)
     gamma_unshifted_full = hinf_norm(plant_unshifted.lft(k_full))
@@ -696,12 +812,20 @@ def _single_threaded_blas():
         library.scipy_openblas_set_num_threads(before)
 
 
+#: SB10AD's errors that mean "no admissible controller at this gamma": too small a gamma (6),
+#: a Riccati equation without the stabilizing solution (7, 8), no stabilizing controller (12).
+_NOT_ADMISSIBLE = (6, 7, 8, 12)
+
+
 def _admissible(plant: control.StateSpace, n_meas: int, n_con: int, gamma: float) -> bool:
+    """Whether SB10AD designs a controller at ``gamma``; its other errors propagate."""
     try:
         _sb10ad(plant, n_meas, n_con, gamma, job=4)
         return True
-    except SlycotError:
-        return False
+    except SlycotError as exc:
+        if getattr(exc, "info", None) in _NOT_ADMISSIBLE:
+            return False
+        raise
 
 
 def _gamma_optimum(plant: control.StateSpace, n_meas: int, n_con: int, rtol: float = GAMMA_RTOL) -> float:
@@ -869,8 +993,9 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
     Raises
     ------
     DesignError
-        Weights that do not fit the mode, a synthesis SLICOT refuses, gamma >= 1
-        after normalization, or an unstable loop.
+        Weights that do not fit the mode; a problem SB10AD cannot pose
+        (:func:`synthesis_conditions`); no admissible gamma below 1e8; a failed
+        re-synthesis or order reduction; gamma >= 1 after normalization; an unstable loop.
     """
     started = time.perf_counter()
     mode = model.mode
@@ -916,6 +1041,9 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
                     else [weights.input_sensitivity_weight[j] for j in active])
     plant = two_dof_plant(a, b[:, active], c, weights, weighted, b_dist, c_rate=c_rate, input_scale=input_scale,
                           input_weight=input_weight)
+    unposable = synthesis_conditions(plant, n_meas, n_con)
+    if unposable:
+        raise fail(f"SB10AD cannot pose the two-degree-of-freedom problem: {unposable}")
     with _single_threaded_blas():
         try:
             gamma_initial = _gamma_optimum(plant, n_meas, n_con)
@@ -929,13 +1057,16 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
 
     n_full = k_full.nstates
     with _single_threaded_blas():
-        order_hsv, hsv, n_slow = _split_hankel(k_full, weights.hsv_tolerance, SLOW_MODE_RADS)
-        for order in range(order_hsv, n_full + 1):
-            k_reduced = k_full if order == n_full else _split_truncate(k_full, order, SLOW_MODE_RADS)
-            design = _pack_two_dof(k_reduced, model, active, weighted, relative, weights.rate_leak_rads, lead_s,
-                                   c_rate)
-            if np.abs(closed_loop_poles(design, model)).max() < 1.0 - 1e-9:
-                break
+        try:
+            order_hsv, hsv, n_slow = _split_hankel(k_full, weights.hsv_tolerance, SLOW_MODE_RADS)
+            for order in range(order_hsv, n_full + 1):
+                k_reduced = k_full if order == n_full else _split_truncate(k_full, order, SLOW_MODE_RADS)
+                design = _pack_two_dof(k_reduced, model, active, weighted, relative, weights.rate_leak_rads,
+                                       lead_s, c_rate)
+                if np.abs(closed_loop_poles(design, model)).max() < 1.0 - 1e-9:
+                    break
+        except (SlycotError, ValueError, np.linalg.LinAlgError) as exc:
+            raise fail(f"order reduction of the {n_full}-state controller failed: {_reason(exc)}") from exc
     poles = check_design(design, model)
     gamma_reduced = hinf_norm(plant_normalized.lft(k_reduced)) if k_reduced is not k_full else gamma_normalized
     margins = input_loop_margins(design, model)

@@ -33,8 +33,10 @@ def lqi_from_model(model: ModeModel, weights: LqiWeights) -> ControllerDesign:
     Raises
     ------
     DesignError
-        Wrong number of weights, a Riccati equation without a stabilizing
-        solution, or an unstable closed loop.
+        Unknown integrated outputs or a wrong number of weights; an augmented system
+        that is not stabilizable, or weights that leave one of its modes unweighted
+        (then the Riccati equation has no stabilizing solution: both tested by PBH);
+        the Riccati solver failing; an unstable closed loop.
     """
     started = time.perf_counter()
     a, b, c = (np.asarray(m) for m in (model.discrete.A, model.discrete.B, model.discrete.C))
@@ -54,15 +56,24 @@ def lqi_from_model(model: ModeModel, weights: LqiWeights) -> ControllerDesign:
     c_i = pick @ c
     a_aug = np.block([[a, np.zeros((n_x, n_i))], [-t_k * c_i, np.eye(n_i)]])
     b_aug = np.vstack([b, np.zeros((n_i, b.shape[1]))])
-    # PBH at z = 1: integral action on more outputs than the inputs can hold is not stabilizable.
-    pbh = np.hstack([a_aug - np.eye(n_x + n_i), b_aug])
-    if np.linalg.matrix_rank(pbh) < n_x + n_i:
+    # The Riccati equation has a stabilizing solution exactly when (A, B) is stabilizable and
+    # (Q^1/2, A) detectable.  Every eigenvalue of the augmented system is at z = 1 (the hover
+    # model's chains of integrators, ZOH, and the integrals), so the PBH tests there decide both.
+    n = n_x + n_i
+    stabilizable = int(np.linalg.matrix_rank(np.hstack([a_aug - np.eye(n), b_aug])))
+    if stabilizable < n:
         raise DesignError(model.mode, "lqi", f"the augmented system is not stabilizable (PBH rank "
-                                             f"{np.linalg.matrix_rank(pbh)} < {n_x + n_i} at z = 1): "
-                                             f"{n_i} integrals with {b.shape[1]} inputs")
+                                             f"{stabilizable} < {n} at z = 1): {n_i} integrals with "
+                                             f"{b.shape[1]} inputs")
+    detectable = int(np.linalg.matrix_rank(np.vstack([a_aug - np.eye(n), np.diag(np.sqrt(weights.q_diag))])))
+    if detectable < n:
+        raise DesignError(model.mode, "lqi", f"Q leaves a mode of the augmented system unweighted (PBH rank "
+                                             f"{detectable} < {n} at z = 1): the Riccati equation has no "
+                                             "stabilizing solution; weight every integral and every position "
+                                             "or angle the mode holds")
     try:
         gain, _, _ = control.dlqr(a_aug, b_aug, np.diag(weights.q_diag), np.diag(weights.r_diag), method="scipy")
-    except Exception as exc:  # scipy and numpy raise several kinds; all mean "no stabilizing solution"
+    except (ValueError, ArithmeticError) as exc:  # scipy's solver failing in its arithmetic (LinAlgError too)
         raise DesignError(model.mode, "lqi", f"discrete Riccati equation: {exc}") from exc
     gain = np.asarray(gain)
     k_x, k_i = gain[:, :n_x], gain[:, n_x:]
