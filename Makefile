@@ -1,43 +1,65 @@
-# One entry point.  Both targets build the virtual environment first, so each works
-# on a fresh clone of a machine that has only Python, pip and apt.
+# One entry point.  Every target builds the virtual environment it needs first, so each
+# works on a fresh clone of a machine that has only Python, pip and apt.  The versions
+# installed are the ones the suite was run against: constraints/daemon.txt (fcd and
+# gcs-tui) and constraints/test.txt (the same, plus the test tools); `make constraints`
+# re-resolves both to the newest releases the package index serves.
 PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
-STAMP   = $(VENV)/.installed
+DAEMON_ENV = $(VENV)/.installed-daemon
+TEST_ENV   = $(VENV)/.installed-test
+TOOLS_VENV = .venv-tools
 
-.PHONY: demo square test bench thesis-comparison clean
+.PHONY: demo square test bench thesis-comparison constraints clean
 
-$(STAMP): pyproject.toml
+$(DAEMON_ENV): pyproject.toml constraints/daemon.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test]'
-	touch $(STAMP)
+	$(BIN)/pip install --quiet --constraint constraints/daemon.txt -e .
+	touch $@
+
+$(TEST_ENV): pyproject.toml constraints/test.txt
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet --constraint constraints/test.txt -e '.[test]'
+	touch $@
 
 ## demo: set up, start `fcd run --sitl` in the background and open gcs-tui on it (quitting stops both)
-demo: $(STAMP)
+demo: $(DAEMON_ENV)
 	$(BIN)/gcs-tui --sitl
 
 ## square: set up, then fly the thesis's GNSS square in SITL (Kalman filter, tuned LQI, gusts);
 ## prints its table and writes out/gnss-square.png
-square: $(STAMP)
+square: $(DAEMON_ENV)
 	$(BIN)/fcd sim gnss-square --plot out/gnss-square.png
 
 ## test: set up, then run the whole test suite (needs root on a fresh machine, for apt-get)
-test: $(STAMP) toolchain
+test: $(TEST_ENV) toolchain
 	$(MAKE) firmware
 	$(BIN)/python -m pytest -q
 
 ## bench: every benchmark, as a table
-bench: $(STAMP) toolchain
+bench: $(TEST_ENV) toolchain
 	$(MAKE) firmware
 	$(BIN)/fcd bench --all
 
 ## thesis-comparison: regenerate docs/thesis-comparison.md and its plots
-thesis-comparison: $(STAMP)
+thesis-comparison: $(DAEMON_ENV)
 	$(BIN)/fcd compare
 
+## constraints: re-resolve constraints/test.txt, then constraints/daemon.txt within it, to the
+## newest releases the index serves (pip-tools' pip-compile); then `make test` before committing them
+constraints:
+	$(PYTHON) -m venv $(TOOLS_VENV)
+	$(TOOLS_VENV)/bin/pip install --quiet --upgrade pip pip-tools
+	CUSTOM_COMPILE_COMMAND="make constraints" $(TOOLS_VENV)/bin/pip-compile --quiet --upgrade --extra test \
+	    --strip-extras --no-emit-index-url --no-emit-find-links --output-file constraints/test.txt pyproject.toml
+	CUSTOM_COMPILE_COMMAND="make constraints" $(TOOLS_VENV)/bin/pip-compile --quiet --upgrade \
+	    --constraint constraints/test.txt --strip-extras --no-emit-index-url --no-emit-find-links \
+	    --output-file constraints/daemon.txt pyproject.toml
+
 clean:
-	rm -rf $(VENV) out build *.egg-info
+	rm -rf $(VENV) $(TOOLS_VENV) out build *.egg-info
 
 # Debian packages the tests need besides the AVR toolchain: gpsd and gpsfake
 # (tests/test_gnss_gpsd.py runs a real gpsd through gpsfake).
