@@ -50,14 +50,24 @@ def reference_trajectory(model: str, frame: str, motor_time_constant_s: float, v
     return np.array(rows)
 
 
+#: How far a trajectory may be from the stored one [m, m/s, rad, rad/s, N].  The file was
+#: written on one machine; numba compiles the plant for the CPU it runs on (fused
+#: multiply-adds where the CPU has them, its libm's sin and cos), so another machine may
+#: differ in the last bits: the mass changed by 1e-15 (about one unit in the last place)
+#: moves the trajectory by 4e-14, while 1e-9 of the mass moves it by 4e-9 and 1e-9 of
+#: J_xx by 9e-10, so any change to the plant's physics still shows.
+STORED_TOLERANCE = 1e-10
+
+
 @pytest.mark.parametrize("model, frame, tau_s", CASES)
 def test_with_zero_offset_the_plant_flies_bit_for_bit_as_before_it_had_one(model, frame, tau_s):
     with np.load(REFERENCE) as stored:
         expected = stored[f"{model}-{frame}-{tau_s}"]
     explicit_zero = VehicleParameters(frame=frame, cg_offset_x_m=0.0, cg_offset_y_m=-0.0, cg_offset_z_m=0.0)
-    for vehicle in (None, explicit_zero):
-        trajectory = reference_trajectory(model, frame, tau_s, vehicle)
-        assert np.array_equal(trajectory, expected), np.abs(trajectory - expected).max()
+    default = reference_trajectory(model, frame, tau_s)
+    # Bit for bit on this machine: a zero offset takes the same arithmetic as no offset.
+    assert np.array_equal(reference_trajectory(model, frame, tau_s, explicit_zero), default)
+    np.testing.assert_allclose(default, expected, rtol=0.0, atol=STORED_TOLERANCE)
 
 
 def _pitch_roll_acceleration(vehicle: VehicleParameters, model: str) -> tuple[float, float, float]:
