@@ -96,6 +96,19 @@ def test_design_refuses_unknown_names(capsys, argv, word):
     assert word in capsys.readouterr().err
 
 
+def test_design_exits_1_with_one_line_when_the_design_fails(capsys, tmp_path, monkeypatch):
+    # A valid vehicle file the design cannot serve: with g ~ 0 the hover thrust is ~ 0, so tilting
+    # gives no horizontal force and the GNSS mode's x, y integrals cannot be held (PBH rank < n).
+    monkeypatch.setenv("FCD_CACHE_DIR", str(tmp_path))
+    vehicle = tmp_path / "weightless.toml"
+    vehicle.write_text("[vehicle]\ngravity_mps2 = 1e-30\n")
+    assert main(["design", "--mode", "gnss", "--controller", "lqi", "--vehicle", str(vehicle), "--no-cache"]) == 1
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and captured.out == ""
+    assert err[0].startswith("fcd design: lqi design for gnss failed: the augmented system is not stabilizable")
+
+
 def test_control_benchmarks_report_figures_with_units(capsys, tmp_path, monkeypatch):
     monkeypatch.setenv("FCD_CACHE_DIR", str(tmp_path))
     assert main(["bench", "control-step", "design", "--json", "--seconds", "0.2"]) == 0

@@ -223,19 +223,38 @@ def test_fit_rejected_by_thrust_curve_surfaces_its_parameter_error():
     assert info.value.forward is not None and info.value.inverse is not None
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    ({"commands": [0, 10, 300]}, "commands"),
-    ({"commands": [0, 10, math.nan]}, "commands"),
-    ({"scale_readings_kg": [0.0, -0.1, 0.1]}, "scale_readings_kg"),
-    ({"scale_readings_kg": [0.0, 0.1]}, "scale_readings_kg"),
-    ({"gravity_mps2": 0.0}, "gravity_mps2"),
-    ({"gravity_mps2": math.inf}, "gravity_mps2"),
+@pytest.mark.parametrize("kwargs, name, match", [
+    ({"commands": [0, 10, 300]}, "commands", r"^commands = 300\.0 .* finite values in 0\.\.255$"),
+    ({"commands": [0, 10, math.nan]}, "commands", r"^commands = nan .* finite values in 0\.\.255$"),
+    ({"scale_readings_kg": [0.0, -0.1, 0.1]}, "scale_readings_kg", r"^scale_readings_kg = -0\.1 .* >= 0 kg$"),
+    ({"scale_readings_kg": [0.0, 0.1]}, "scale_readings_kg",
+     r"^scale_readings_kg = \(2,\) .* same length as commands \(3,\)$"),
+    # ndim != 1: a table of rows, or a single number, is not a list of points.
+    ({"commands": [[0, 10, 20]], "scale_readings_kg": [[0.0, 0.02, 0.05]]}, "commands",
+     r"^commands = \(1, 3\) .* a 1-D array$"),
+    ({"commands": 10.0, "scale_readings_kg": 0.02}, "commands", r"^commands = \(\) .* a 1-D array$"),
+    ({"gravity_mps2": 0.0}, "gravity_mps2", r"^gravity_mps2 = 0\.0 .* a finite number > 0$"),
+    ({"gravity_mps2": math.inf}, "gravity_mps2", r"^gravity_mps2 = inf .* a finite number > 0$"),
 ])
-def test_fit_rejects_bad_arrays_naming_them(kwargs, name):
+def test_fit_rejects_bad_arrays_naming_them(kwargs, name, match):
     args = {"commands": [0, 10, 20], "scale_readings_kg": [0.0, 0.02, 0.05], **kwargs}
-    with pytest.raises(ParameterError) as info:
+    with pytest.raises(ParameterError, match=match) as info:
         fit_thrust_curve(**args)
     assert info.value.name == name
+
+
+def test_a_short_dead_band_fits_a_negative_constant_and_a_long_one_a_falling_curve():
+    readings_kg = quadratic(EQ_3_5, THESIS_COMMANDS) / G
+    # Stopped at 0, 10 and 20: the constant goes negative, ThrustCurve accepts it as a dead band.
+    fit = fit_thrust_curve(THESIS_COMMANDS, np.where(THESIS_COMMANDS <= 20.0, 0.0, readings_kg))
+    assert fit.forward.c == pytest.approx(-0.1093, abs=1e-4)
+    assert fit.curve.force_n(5.0) == 0.0 and fit.forward.max_abs_residual == pytest.approx(0.2618, abs=1e-4)
+    # Stopped up to 120 still fits; up to 130 the parabola falls at command 0 and is refused.
+    fit_thrust_curve(THESIS_COMMANDS, np.where(THESIS_COMMANDS <= 120.0, 0.0, readings_kg))
+    with pytest.raises(ThrustFitError, match=r"thrust\.a_n/b_n = .* increasing on 0\.\.255 "
+                                             r"\(2 a c \+ b > 0 at c = 0 and 255\)") as info:
+        fit_thrust_curve(THESIS_COMMANDS, np.where(THESIS_COMMANDS <= 130.0, 0.0, readings_kg))
+    assert info.value.forward.b <= 0.0  # dF/dc = b at command 0
 
 
 # --- fcd identify ----------------------------------------------------------------------

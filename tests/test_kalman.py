@@ -15,7 +15,7 @@ import pytest
 from fcd.errors import ParameterError
 from fcd.estimation import EstimateFlag, KalmanConfig, KalmanFilter, ResetReason
 from fcd.frames import quaternion_from_thesis_euler
-from fcd.geodesy.projection import THESIS_HOME, pressure_from_altitude_hpa
+from fcd.geodesy.projection import THESIS_HOME, HomeLocation, LocalTangentProjection, pressure_from_altitude_hpa
 from fcd.messages import AccelSample, AttitudeSample, BaroSample, GnssSample, GyroSample
 from fcd.mixing import input_matrix
 from fcd.models.vehicle import VehicleParameters
@@ -441,11 +441,13 @@ def test_a_late_step_predicts_the_missed_periods():
 @pytest.mark.parametrize("overrides", [
     {"prediction": "ekf"}, {"period_s": 0.0}, {"gate_probability": 1.0}, {"baro_sigma_m": -1.0},
     {"attitude_sigma_rad": (0.1, 0.1)}, {"baro_calibration_samples": 0}, {"projection": "utm"},
-    {"gnss_sigma_per_h_acc": math.nan},
+    {"gnss_sigma_per_h_acc": math.nan}, {"home": (3.3752, -76.5335, 980.0)},
 ])
 def test_bad_configuration_is_refused(overrides):
-    with pytest.raises(ParameterError):
+    (name,) = overrides
+    with pytest.raises(ParameterError, match=f"^{name} = ") as err:
         KalmanConfig(**overrides)
+    assert err.value.name == name
 
 
 def test_an_estimate_is_read_only_and_outlives_the_next_step():
@@ -468,6 +470,29 @@ def test_du_may_be_any_sequence_of_four_numbers(du):
     np.testing.assert_array_equal(est.state, reference.state)
 
 
-def test_du_of_another_length_is_refused():
-    with pytest.raises(ValueError):
-        KalmanFilter(VEHICLE).step(0.01, np.zeros(3))
+_OTHER_HOME = HomeLocation(lat_deg=4.0)
+
+
+@pytest.mark.parametrize("call, error, match", [
+    (lambda kf: KalmanFilter(VEHICLE, projection=LocalTangentProjection(_OTHER_HOME)), ParameterError,
+     r"^projection = .* a projection around config\.home HomeLocation\(lat_deg=3\.3752, "),
+    (lambda kf: KalmanFilter(VEHICLE, initial_state=np.zeros(11)), ParameterError,
+     r"^initial_state = .* 12 finite numbers \(eq\. 2\.30\)$"),
+    (lambda kf: KalmanFilter(VEHICLE, initial_state=[0.0] * 11 + [math.nan]), ParameterError,
+     r"^initial_state = .* 12 finite numbers \(eq\. 2\.30\)$"),
+    (lambda kf: kf.set_ground_reference(math.nan), ParameterError, r"^pressure_hpa = nan .* finite pressure > 0 hPa$"),
+    (lambda kf: kf.set_ground_reference(0.0), ParameterError, r"^pressure_hpa = 0\.0 .* finite pressure > 0 hPa$"),
+    (lambda kf: kf.set_ground_reference(-950.0), ParameterError, r"^pressure_hpa = -950\.0 .* > 0 hPa$"),
+    (lambda kf: kf.step(math.nan, np.zeros(4)), ValueError, r"^t_s must be finite, not nan$"),
+    (lambda kf: kf.step(math.inf, np.zeros(4)), ValueError, r"^t_s must be finite, not inf$"),
+    (lambda kf: kf.step(0.02, np.zeros(3)), ValueError, r"^du must be 4 numbers, not an array of shape \(3,\)$"),
+], ids=["projection-home", "initial-state-11", "initial-state-nan", "ground-nan", "ground-0", "ground-negative",
+        "t-nan", "t-inf", "du-3"])
+def test_bad_arguments_are_refused_naming_them_and_change_nothing(call, error, match):
+    kf = KalmanFilter(VEHICLE)
+    kf.set_ground_reference(GROUND_HPA)
+    kf.step(0.01, np.zeros(4), [BaroSample(0.01, GROUND_HPA)])
+    before = (kf.ground_altitude_amsl_m, kf.estimate.flags, kf.status().steps)
+    with pytest.raises(error, match=match):
+        call(kf)
+    assert (kf.ground_altitude_amsl_m, kf.estimate.flags, kf.status().steps) == before

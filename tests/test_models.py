@@ -112,6 +112,11 @@ def test_bad_frame_and_override_names_are_refused():
         VehicleParameters().with_overrides({"mass": 1.0})
     with pytest.raises(ParameterError, match="thrust.q"):
         VehicleParameters().with_overrides({"thrust": {"q": 1.0}})
+    # A thrust that is not a ThrustCurve (nor a mapping of its fields) is refused, not used.
+    with pytest.raises(ParameterError, match=r"^thrust = \(5\.441e-05, 0\.01586, 0\.014808\) .* a ThrustCurve$"):
+        VehicleParameters(thrust=(5.441e-5, 0.01586, 0.014808))
+    with pytest.raises(ParameterError, match=r"^thrust = 3\.0 .* a ThrustCurve$"):
+        VehicleParameters().with_overrides({"thrust": 3.0})
     heavier = VehicleParameters().with_overrides({"mass_kg": 2.0, "thrust": {"b_n": 0.017}})
     assert heavier.mass_kg == 2.0 and heavier.thrust.b_n == 0.017
 
@@ -196,3 +201,25 @@ def test_a_bad_vehicle_file_names_the_key(tmp_path, text, key):
     with pytest.raises(ParameterError) as err:
         load_vehicle(str(path))
     assert str(err.value).startswith(key)
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda d: d / "missing.toml", r"^vehicle file = '.*missing\.toml' .* a readable file \(No such file"),
+    (lambda d: d, r"^vehicle file = .* a readable file \(Is a directory\)"),
+    # Latin-1 "e acute" in a comment: tomllib would raise UnicodeDecodeError, not a ParameterError.
+    (lambda d: _write_bytes(d / "latin1.toml", b"[vehicle]\nmass_kg = 1.7  # pes\xe9\n"),
+     r"^vehicle file = '.*latin1\.toml' .* UTF-8 text \(byte 0xe9 at offset 30 is not\)$"),
+    (lambda d: _write_bytes(d / "table.toml", b"[vehicle]\nthrust = 3.0\n"),
+     r"^vehicle\.thrust = 3\.0 .* a table of thrust-curve coefficients$"),
+    (lambda d: _write_bytes(d / "value.toml", b"vehicle = 3\n"), r"^vehicle = 3 .* a \[vehicle\] table$"),
+])
+def test_an_unreadable_or_misshapen_vehicle_file_is_a_parameter_error(tmp_path, make, match):
+    from fcd.models.vehicle import load_vehicle
+
+    with pytest.raises(ParameterError, match=match):
+        load_vehicle(str(make(tmp_path)))
+
+
+def _write_bytes(path, data: bytes):
+    path.write_bytes(data)
+    return path

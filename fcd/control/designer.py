@@ -62,6 +62,14 @@ def design_controller(mode: str, controller: str, vehicle: VehicleParameters | N
     ControllerDesign
         With ``report["cached"]`` telling whether it came from the cache and
         ``report["fetch_time_s"]`` the time this call took.
+
+    Raises
+    ------
+    fcd.errors.ParameterError
+        An unknown ``mode``, ``controller`` or ``design``, or ``weights`` of
+        another type than the named design's (before anything is designed).
+    fcd.control.design.DesignError
+        If the design itself fails.
     """
     started = time.perf_counter()
     vehicle = vehicle or VehicleParameters()

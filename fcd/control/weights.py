@@ -40,6 +40,10 @@ class LqiWeights:
     integrator alone (Fig. 4.1).  ``integration_band`` gives, per integrated
     output, the error size [m or rad] below which it is integrated (integral
     separation; ``None``: always).
+
+    ``r_diag`` must hold four finite numbers > 0 and ``q_diag`` finite numbers
+    >= 0, else :class:`fcd.errors.ParameterError` names the entry.  Whether the
+    lengths fit the mode is checked by the design (:mod:`fcd.control.lqi`).
     """
 
     q_diag: tuple[float, ...]
@@ -60,7 +64,11 @@ class LqiWeights:
 
 @dataclass(frozen=True)
 class HinfWeights:
-    """Parameters of W_s and W_k (eq. 4.28)."""
+    """Parameters of W_s and W_k (eq. 4.28).
+
+    Each must be a finite number > 0 (not a bool), else
+    :class:`fcd.errors.ParameterError` names it as ``hinf.<field>``.
+    """
 
     ws_rads: float   # w_s: keeps W_s's pole off the origin [rad/s]
     ms: float        # M_s: low-frequency bound on the sensitivity

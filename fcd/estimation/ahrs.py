@@ -84,6 +84,9 @@ _STATE = 8
 class AhrsConfig:
     """Gains of :class:`AttitudeEstimator` (module docstring).
 
+    Every field must be a finite number (not a bool) in its range below, ends
+    included; anything else raises :class:`fcd.errors.ParameterError` naming it.
+
     Parameters
     ----------
     accel_gain : float
@@ -97,9 +100,9 @@ class AhrsConfig:
     declination_rad : float
         Magnetic declination, positive East of true North [rad], -pi..pi.
     gravity_mps2 : float
-        g [m/s^2], > 0.
+        g [m/s^2], 1e-3..100.
     max_dt_s : float
-        A gap between gyro samples longer than this is integrated as this [s], > 0.
+        A gap between gyro samples longer than this is integrated as this [s], 1e-4..1.
     """
 
     accel_gain: float = 0.05

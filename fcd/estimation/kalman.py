@@ -903,6 +903,12 @@ class KalmanFilter:
     initial_state : array_like, optional
         x_0 (eq. 2.30), default zeros; alignment overrides the measured states.
 
+    Raises
+    ------
+    fcd.errors.ParameterError
+        If ``projection`` is around another home than ``config.home``, or
+        ``initial_state`` is not 12 finite numbers.
+
     Examples
     --------
     >>> from fcd.frames import quaternion_from_thesis_euler
@@ -1067,15 +1073,22 @@ class KalmanFilter:
             the ground).
 
         Either way z is realigned from the next barometer sample.
+
+        Raises
+        ------
+        fcd.errors.ParameterError
+            If ``pressure_hpa`` is not finite and > 0; the reference and the
+            alignment are then left as they were.
         """
-        self._aligned[1] = False
         if pressure_hpa is None:
+            self._aligned[1] = False
             self._ground_alt_m = None
             self._calib_sum, self._calib_n = 0.0, 0
             return
         alt = baro_altitude_amsl_m(BaroSample(0.0, pressure_hpa), self.config.sea_level_pressure_hpa)
         if alt is None:
             raise ParameterError("pressure_hpa", pressure_hpa, "a finite pressure > 0 hPa")
+        self._aligned[1] = False
         self._ground_alt_m = alt
 
     def reset(self, t_s: float | None = None) -> None:
@@ -1112,11 +1125,22 @@ class KalmanFilter:
         Returns
         -------
         Estimate
+
+        Raises
+        ------
+        ValueError
+            If ``t_s`` is not finite, or ``du`` is not 4 numbers.
         """
         # Runs every control period: the numerics, the input's check and the gate's
         # bookkeeping are in _step_kernel; this side reads the samples and counts.
         if not math.isfinite(t_s):
             raise ValueError(f"t_s must be finite, not {t_s!r}")
+        # ---- input: its shape here, before the clock moves (a refused step changes nothing);
+        # its values are checked in the kernel
+        if type(du) is not np.ndarray or du.dtype != np.float64:
+            du = np.asarray(du, dtype=np.float64)
+        if du.shape != (4,):
+            raise ValueError(f"du must be 4 numbers, not an array of shape {du.shape}")
         self._steps += 1
         flags = 0
         # ---- how many periods to predict
@@ -1138,11 +1162,6 @@ class KalmanFilter:
                 else:
                     n_predict = n
                     self._t_model_s += n * period
-        # ---- input (checked in the kernel)
-        if type(du) is not np.ndarray or du.dtype != np.float64:
-            du = np.asarray(du, dtype=np.float64)
-        if du.shape != (4,):
-            raise ValueError(f"du must be 4 numbers, not an array of shape {du.shape}")
         # ---- samples: the latest valid one per sensor; the accelerometer's mean
         c = self._counters
         kinds = self._kinds

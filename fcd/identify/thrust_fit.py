@@ -9,8 +9,14 @@ root of the forward curve, because that is what the thesis's flight software use
 
 Every row is fitted, including command-0 rows where the propeller is stopped, as
 the thesis did.  If a motor needs a few steps to start, its zero readings pull the
-forward constant below 0 and :class:`~fcd.models.thrust.ThrustCurve` rejects the
-result; drop those rows from the file to fit the spinning range only.
+forward constant below 0; :class:`~fcd.models.thrust.ThrustCurve` accepts that (a
+dead band: its ``force_n`` gives no pull where the curve is below 0), but the fit
+of the spinning range is worse.  Eq. 3.5 read at 0..250 in steps of 10 with zeros
+at commands 0, 10 and 20 fits c = -0.109 N, with residuals up to 0.26 N.  A longer
+dead band bends the parabola until it no longer rises on 0..255, which
+``ThrustCurve`` rejects (it needs dF/dc = 2 a c + b > 0 at c = 0 and 255; with the
+same data, zeros up to command 130 fail it).  Either way, drop the dead band's
+rows from the file to fit the spinning range only.
 
 CSV format: two comma-separated columns, command and scale reading in kg; an
 optional header line (the first data-like line, if none of its fields is a
@@ -301,8 +307,13 @@ def fit_thrust_curve(
         ``gravity_mps2`` is not a finite number > 0.
     ThrustFitError
         If fewer than 3 distinct commands or forces are given, or the fitted
-        coefficients do not make a valid ``ThrustCurve`` (not increasing on
-        0..255, negative constant...).
+        forward curve does not rise on 0..255 (2 a c + b > 0 at c = 0 and 255),
+        so that ``ThrustCurve`` rejects it: a long run of zero readings at the
+        lowest commands does that (module docstring).  A negative forward
+        constant alone is accepted.  (``ThrustCurve``'s other checks cannot
+        fail here: finite data give finite coefficients, and a least-squares
+        fit with a constant term has the data's positive mean, so it is
+        positive at 255 whenever it rises.)
 
     Examples
     --------
@@ -310,13 +321,28 @@ def fit_thrust_curve(
     >>> fit = fit_thrust_curve(c, (5.441e-5 * c**2 + 0.01586 * c + 0.014808) / 9.807)
     >>> round(fit.forward.a, 8), round(fit.forward.b, 5), round(fit.forward.c, 6)
     (5.441e-05, 0.01586, 0.014808)
+
+    A motor stopped at commands 0, 10 and 20 gives a negative constant, accepted;
+    one stopped up to 130 gives a curve that falls at 0, refused:
+
+    >>> readings = (5.441e-5 * c**2 + 0.01586 * c + 0.014808) / 9.807
+    >>> fit = fit_thrust_curve(c, np.where(c <= 20.0, 0.0, readings))
+    >>> round(fit.forward.c, 3), fit.curve.force_n(5.0)
+    (-0.109, 0.0)
+    >>> fit_thrust_curve(c, np.where(c <= 130.0, 0.0, readings))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    fcd.identify.thrust_fit.ThrustFitError: the fitted coefficients do not make a valid thrust curve: thrust.a_n/b_n = (0.000159..., -0.00607...) is invalid: allowed a thrust curve increasing on 0..255 (2 a c + b > 0 at c = 0 and 255) (if the propeller is stopped at the lowest commands, drop those rows)
     """
     if (isinstance(gravity_mps2, bool) or not isinstance(gravity_mps2, (int, float))
             or not math.isfinite(gravity_mps2) or gravity_mps2 <= 0.0):
         raise ParameterError("gravity_mps2", gravity_mps2, "a finite number > 0")
     command = np.asarray(commands, dtype=float)
     reading_kg = np.asarray(scale_readings_kg, dtype=float)
-    if command.ndim != 1 or reading_kg.shape != command.shape:
+    # Name the array that is wrong: commands by its own shape, the readings against it.
+    if command.ndim != 1:
+        raise ParameterError("commands", command.shape, "a 1-D array")
+    if reading_kg.shape != command.shape:
         raise ParameterError("scale_readings_kg", reading_kg.shape,
                              f"a 1-D array of the same length as commands {command.shape}")
     # Name the first offending value, not the whole array.

@@ -133,6 +133,11 @@ def reduced_model(mode: str, vehicle: VehicleParameters | None = None, model: st
     linear : LinearModel, optional
         A linearization to reuse.
 
+    Raises
+    ------
+    ValueError
+        If ``mode`` is not one of :data:`MODES`.
+
     Examples
     --------
     >>> m = reduced_model("althold")

@@ -161,7 +161,8 @@ def load_vehicle(path: str) -> VehicleParameters:
     Keys are the field names of :class:`VehicleParameters` and
     :class:`fcd.models.thrust.ThrustCurve`; anything not given keeps the thesis's
     value.  Every problem raises :class:`ParameterError` naming the key, with
-    the file's syntax errors reported as ``vehicle file``.
+    a file that cannot be read, is not UTF-8 (the byte offset is named) or is
+    not valid TOML reported as ``vehicle file``.
 
     Examples
     --------
@@ -180,12 +181,19 @@ def load_vehicle(path: str) -> VehicleParameters:
             document = tomllib.load(handle)
     except OSError as exc:
         raise ParameterError("vehicle file", path, f"a readable file ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        # tomllib decodes the whole file first; without this a stray Latin-1 byte escapes as a traceback.
+        byte = exc.object[exc.start]
+        raise ParameterError("vehicle file", path,
+                             f"UTF-8 text (byte 0x{byte:02x} at offset {exc.start} is not)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError("vehicle file", path, f"valid TOML ({exc})") from None
     unknown = sorted(set(document) - {"vehicle"})
     if unknown:
         raise ParameterError(unknown[0], document[unknown[0]], "only a [vehicle] table")
     table = document.get("vehicle", {})
+    if not isinstance(table, dict):  # ``vehicle = 3`` is valid TOML but no table of keys
+        raise ParameterError("vehicle", table, "a [vehicle] table")
     for key, value in table.items():
         if key == "thrust":
             if not isinstance(value, dict):
