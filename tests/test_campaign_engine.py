@@ -103,6 +103,14 @@ def stop(proc):
     proc.wait(timeout=30)
 
 
+def wait_until(condition, what: str, timeout_s: float = 240.0) -> None:
+    """Poll ``condition()`` until it holds; only a hang reaches the timeout."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"not within {timeout_s} s: {what}"
+        time.sleep(0.05)
+
+
 def test_an_external_cluster_survives_a_worker_killed_mid_campaign(tmp_path):
     from distributed import Client
 
@@ -113,29 +121,31 @@ def test_an_external_cluster_survives_a_worker_killed_mid_campaign(tmp_path):
     campaign = None
     try:
         procs += [start(["worker", *worker_args]), start(["worker", *worker_args])]
+        victim = procs[1]
         with Client(address, timeout=60) as client:
             client.wait_for_workers(2, timeout=90)
+            victim_address = next(w for w, pid in client.run(os.getpid).items() if pid == victim.pid)
+        # The victim is frozen before the campaign starts: the runs the scheduler hands it stay in its
+        # hands until it is killed, so that however fast the machine, the campaign cannot end first.
+        os.kill(victim.pid, signal.SIGSTOP)
         spec_path = write_spec(tmp_path, 5)
         out = tmp_path / "out"
         table = out / "tiny.csv"
         campaign = subprocess.Popen([str(BIN / "fcd"), "campaign", str(spec_path), "--scheduler", address,
                                      "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True, start_new_session=True)
-        deadline = time.monotonic() + 240
-        while not (table.exists() and len(rows(table)) >= 1):
+
+        def running():
             assert campaign.poll() is None, campaign.communicate()
-            assert time.monotonic() < deadline
-            time.sleep(0.05)
-        # Kill a worker while it is running one of the campaign's tasks (found through the scheduler).
+            return True
+
         with Client(address, timeout=60) as client:
-            pids = client.run(os.getpid)
-            busy = []
-            while not busy:
-                assert time.monotonic() < deadline
-                busy = [w for w, keys in client.processing().items()
-                        if any(str(k).startswith("campaign-") for k in keys)]
-            victim = next(p for p in procs[1:] if p.pid == pids[busy[0]])
-            stop(victim)
+            wait_until(lambda: running() and any(str(k).startswith("campaign-")
+                                                 for k in client.processing().get(victim_address, ())),
+                       "a run handed to the victim")
+        # The other worker writes rows meanwhile; the victim dies mid-campaign, holding its runs.
+        wait_until(lambda: running() and table.exists() and len(rows(table)) >= 1, "a first row")
+        stop(victim)
         stdout, stderr = campaign.communicate(timeout=240)
         assert campaign.returncode == 0, stderr
         assert "10 runs" in stdout

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import asyncio
 import json
+import threading
+import time
 
 import numpy as np
 
 from daemon_helpers import airborne, truth_position
 from fcd.daemon import parameters
 from fcd.daemon.commands import CommandResult
-from fcd.daemon.core import design_bank
+from fcd.daemon.core import CoreOutput, design_bank
 from fcd.daemon.parameters import ParameterService
 from fcd.daemon.runtime import Daemon, Pacing
 
@@ -32,30 +34,42 @@ async def _stop(daemon, runner, service):
 
 async def test_a_physical_change_redesigns_while_flying_and_swaps_in_bumplessly(tmp_path, monkeypatch):
     core, hardware, daemon, runner, service = await _flying_daemon(tmp_path)
-    periods_during_design = []
+    designs = []  # (the thread it ran on, whether the control loop ran periods before it returned)
 
-    def design_uncached(params):  # the real design, from scratch, with the loop's progress around it
+    def design_uncached(params):  # the real design, from scratch, returning only once the loop has flown on
         before = daemon.stats.periods
         bank = design_bank(params, use_cache=False)
-        periods_during_design.append(daemon.stats.periods - before)
+        deadline = time.monotonic() + 30.0  # a design on the control thread would stop the loop: never met
+        while daemon.stats.periods <= before and time.monotonic() < deadline:
+            time.sleep(0.01)
+        designs.append((threading.current_thread().name, daemon.stats.periods > before))
         return bank
+
+    positions = []  # every period's (time, true position): the bump is judged in simulated time
+
+    def record(item):
+        if isinstance(item, CoreOutput):
+            positions.append((item.t_s, np.array(item.sim_truth.position_enu_m)))
 
     monkeypatch.setattr(parameters, "design_bank", design_uncached)
     try:
-        hold = truth_position(hardware).copy()
+        hold = truth_position(hardware).copy()  # the control thread has not started yet
+        daemon.on_output = record
         bank = core.bank
         mass = core.params["VEH_MASS"] * 1.1
         outcome = await service.set("VEH_MASS", mass)
         assert outcome.result == CommandResult.ACCEPTED, outcome.reason
-        assert periods_during_design[0] > 20  # the loop flew on while the design ran
+        (thread, flew_on), = designs
+        assert thread.startswith("fcd-design") and flew_on  # off the control thread, which flew on meanwhile
         assert core.bank is not bank and core.params["VEH_MASS"] == mass
         stored = json.loads((tmp_path / "params.json").read_text())
         assert stored["values"] == {"VEH_MASS": mass}
-        t_end = hardware.now_s() + 3.0
-        worst = 0.0
-        while hardware.now_s() < t_end:
-            worst = max(worst, float(np.linalg.norm(truth_position(hardware) - hold)))
+        t_end = hardware.now_s() + 3.0  # the swap is behind us: 3 s of flight after it
+        deadline = time.monotonic() + 60.0
+        while not positions or positions[-1][0] < t_end:
+            assert time.monotonic() < deadline, "the loop stopped flying"
             await asyncio.sleep(0.01)
+        worst = max(float(np.linalg.norm(p - hold)) for t, p in positions if t <= t_end)
         assert worst < 0.5, f"the swap moved the vehicle {worst:.2f} m"
         assert core.armed and not core.land_detector.landed
     finally:
@@ -66,7 +80,7 @@ async def test_a_design_that_fails_its_checks_is_refused_with_its_reason_and_cha
     core, hardware, daemon, runner, service = await _flying_daemon(tmp_path)
     try:
         bank, before = core.bank, core.params["WHI_A_MK"]
-        outcome = await service.set("WHI_A_MK", 1e-9)  # in range, but no admissible gamma
+        outcome = await service.set("WHI_A_MK", 1e-9)  # in range, but no design passes its checks
         assert outcome.result == CommandResult.DENIED
         assert "WHI_A_MK" in outcome.reason and "althold" in outcome.reason and "hinf" in outcome.reason
         assert core.bank is bank and core.params["WHI_A_MK"] == before

@@ -8,6 +8,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ class Faulty:
     def __init__(self, inner) -> None:
         self.inner = inner
         self.hang = threading.Event()
+        self.hanging = threading.Event()  # the control thread is held in read()
         self.release = threading.Event()
         self.explode = False
         self.writes = []
@@ -31,7 +33,8 @@ class Faulty:
 
     def read(self):
         if self.hang.is_set():
-            self.release.wait(10.0)
+            self.hanging.set()
+            self.release.wait(120.0)  # only a failed test leaves it held that long
         if self.explode:
             raise OSError("sensor bus gone")
         return self.inner.read()
@@ -49,6 +52,26 @@ class Faulty:
     def close(self):
         self.closed = True
         self.inner.close()
+
+
+class ManualClock:
+    """A clock that only the test moves, counting its reads [s]."""
+
+    def __init__(self) -> None:
+        self.now_s = 1000.0
+        self.reads = 0
+
+    def __call__(self) -> float:
+        self.reads += 1
+        return self.now_s
+
+
+async def until(condition, what: str, timeout_s: float = 30.0) -> None:
+    """Wait on the event loop until ``condition()`` holds; only a hang reaches the timeout."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"not within {timeout_s} s: {what}"
+        await asyncio.sleep(0.01)
 
 
 def test_the_task_table_lists_every_periodic_task_with_rate_and_budget():
@@ -79,25 +102,39 @@ async def test_the_watchdog_is_fed_only_while_the_loop_runs(tmp_path, monkeypatc
     monkeypatch.setenv("WATCHDOG_USEC", "100000")  # feed every 50 ms
     core, hw = ready_vehicle()
     faulty = Faulty(hw)
-    daemon = Daemon(core, faulty, Pacing(speedup=1.0), notifier=Notifier(address))
+    clock = ManualClock()  # "stalled" is judged on it, so a slow machine never looks stalled
+    daemon = Daemon(core, faulty, Pacing(speedup=1.0), notifier=Notifier(address), clock=clock)
     runner = asyncio.ensure_future(daemon.run())
+    datagrams = []
 
-    async def feeds_within(seconds):
-        await asyncio.sleep(seconds)
-        count = 0
+    def feeds() -> int:
+        # The notifier sends synchronously from this event loop: the sink holds every feed sent so far.
         while True:
             try:
-                count += sink.recv(4096).count(b"WATCHDOG=1")
+                datagrams.append(sink.recv(4096))
             except BlockingIOError:
-                return count
+                return sum(d.count(b"WATCHDOG=1") for d in datagrams)
 
-    assert await feeds_within(1.0) >= 5
+    await until(lambda: feeds() > 0, "the first feed")
+    assert datagrams[0].startswith(b"READY=1")  # never fed before the loop ran its first period
+    fed = feeds()
+    await until(lambda: feeds() >= fed + 3, "feeds while the loop runs")
+
     faulty.hang.set()  # the control thread stops in the middle of a period
-    await feeds_within(0.7)  # the loop counts as healthy for 0.5 s after its last period
-    assert await feeds_within(1.0) == 0
+    await asyncio.get_running_loop().run_in_executor(None, faulty.hanging.wait, 30.0)
+    assert faulty.hanging.is_set()
+    clock.now_s += 0.4  # the loop counts as healthy for 0.5 s after its last period
+    fed = feeds()
+    await until(lambda: feeds() > fed, "a feed during a short stall")
+
+    clock.now_s += 0.2  # 0.6 s since the last period: stalled
+    fed, reads = feeds(), clock.reads
+    await until(lambda: clock.reads >= reads + 5, "five health judgements during the stall")
+    assert feeds() == fed
+
     faulty.hang.clear()
     faulty.release.set()
-    assert await feeds_within(1.0) >= 5
+    await until(lambda: feeds() >= fed + 3, "feeds once the loop runs again")
     daemon.request_stop("test")
     await asyncio.wait_for(runner, 30)
     sink.close()
@@ -111,7 +148,8 @@ async def test_a_failing_control_loop_stops_the_motors_and_exits_1():
     await asyncio.wrap_future(daemon.call(core.set_mode, "guided"))
     await asyncio.wrap_future(daemon.call(core.arm))
     await asyncio.wrap_future(daemon.call(core.takeoff, 5.0))
-    await asyncio.sleep(0.5)
+    await until(lambda: daemon.latest is not None and daemon.latest.armed and not daemon.latest.landed
+                and faulty.writes[-1][0].any(), "the motors spinning in the air")
     faulty.explode = True
     assert await asyncio.wait_for(runner, 30) == 1
     commands, armed = faulty.writes[-1]
@@ -125,8 +163,7 @@ async def test_a_failing_command_is_reported_and_the_loop_keeps_flying():
     with pytest.raises(ZeroDivisionError):
         await asyncio.wrap_future(daemon.call(lambda: 1 / 0))
     periods = daemon.stats.periods
-    await asyncio.sleep(0.2)
-    assert daemon.stats.periods > periods
+    await until(lambda: daemon.stats.periods > periods, "a period after the failed command")
     daemon.request_stop("test")
     assert await asyncio.wait_for(runner, 30) == 0
 

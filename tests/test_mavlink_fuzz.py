@@ -22,6 +22,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common  # noqa: E402
 
 M = mavutil.mavlink
+#: How long a reply may take [s]: only a hung daemon takes that long.
+REPLY_S = 30.0
 _RANGES = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-32768, 32767), "uint16_t": (0, 65535),
            "int32_t": (-2**31, 2**31 - 1), "uint32_t": (0, 2**32 - 1), "int64_t": (-2**63, 2**63 - 1),
            "uint64_t": (0, 2**64 - 1)}
@@ -94,17 +96,48 @@ def test_random_well_formed_messages_never_crash_it(vehicle, batch):
     assert _still_answers(vehicle), "the daemon died or stopped answering:\n" + vehicle.log_tail()
 
 
+def _fuzz_handled(vehicle, timeout_s: float = REPLY_S) -> None:
+    """Wait until the daemon has taken in every datagram sent on the fuzz link so far.
+
+    A link reads its socket in order: a command sent after the fuzz on the same socket is
+    answered only once everything before it was routed.
+    """
+    fuzz = vehicle.fuzz
+    fuzz.setblocking(False)
+    try:
+        while True:  # what the vehicle sent the fuzz's address so far: room for the answer
+            fuzz.recv(65535)
+    except BlockingIOError:
+        pass
+    marker = M.MAVLink(None, srcSystem=251, srcComponent=190)  # a system id the fuzz never used
+    fuzz.sendto(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
+                .pack(marker), ("127.0.0.1", vehicle.fuzz_port))
+    parser = M.MAVLink(None)
+    parser.robust_parsing = True
+    fuzz.settimeout(0.5)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            data = fuzz.recv(65535)
+        except socket.timeout:
+            continue
+        for m in parser.parse_buffer(data) or []:
+            if m.get_type() == "COMMAND_ACK" and m.target_system == 251:
+                return
+    raise AssertionError("the fuzz link's marker command was never answered:\n" + vehicle.log_tail())
+
+
 def test_after_the_fuzz_it_still_flies_a_mission(vehicle):
-    time.sleep(1.0)
+    _fuzz_handled(vehicle)  # no fuzz datagram still queued can undo what follows
     # whatever the fuzz did (a mode, a motor test, a stray upload), take the vehicle back to the ground state
     vehicle.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)
-    here = vehicle.recv("GLOBAL_POSITION_INT", timeout=5.0)
+    here = vehicle.recv("GLOBAL_POSITION_INT", timeout=REPLY_S)
     lat, lon = here.lat, here.lon
     items = [(0, 16, lat, lon, 0.0), (6, 22, 0, 0, 5.0), (6, 16, lat + 300, lon, 5.0), (6, 16, lat + 300, lon + 300, 5.0)]
     vehicle.drain()
     vehicle.mav.mission_count_send(1, 1, len(items), 0)
     while True:
-        m = vehicle.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], timeout=10.0)
+        m = vehicle.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], timeout=REPLY_S)
         assert m is not None
         if m.get_type() == "MISSION_ACK":
             assert m.type == 0, m
@@ -115,7 +148,7 @@ def test_after_the_fuzz_it_still_flies_a_mission(vehicle):
     vehicle.arm_when_ready()
     assert vehicle.command(M.MAV_CMD_MISSION_START, 1) == 0
     assert vehicle.recv("MISSION_ITEM_REACHED", lambda m: m.seq == 3, 120.0) is not None
-    here = vehicle.recv("GLOBAL_POSITION_INT", timeout=5.0)
+    here = vehicle.recv("GLOBAL_POSITION_INT", timeout=REPLY_S)
     assert abs(here.lat - (lat + 300)) < 60 and abs(here.lon - (lon + 300)) < 60
 
 

@@ -15,6 +15,8 @@ from fcd.mission.store import load_mission, save_mission
 from mavlink_helpers import VehicleProcess, mavutil
 
 REL = mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+#: How long a reply may take [s]: only a hung daemon takes that long.
+REPLY_S = 30.0
 
 
 def _wire(seq, command=16, frame=3, x=47.3978, y=8.5457, z=10.0, **p):
@@ -147,7 +149,7 @@ def _upload(vehicle, items, order=None, legacy=False, drop_first_request=False):
     vehicle.mav.mission_count_send(1, 1, len(items), 0)
     dropped = False
     while True:
-        m = vehicle.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], timeout=10.0)
+        m = vehicle.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], timeout=REPLY_S)
         assert m is not None, "the vehicle stopped asking"
         if m.get_type() == "MISSION_ACK":
             return m
@@ -166,13 +168,13 @@ def _upload(vehicle, items, order=None, legacy=False, drop_first_request=False):
 def _download(vehicle, order=None):
     vehicle.drain()
     vehicle.mav.mission_request_list_send(1, 1, 0)
-    count = vehicle.recv("MISSION_COUNT", timeout=5.0).count
+    count = vehicle.recv("MISSION_COUNT", timeout=REPLY_S).count
     seqs = list(order(range(count))) if order else list(range(count))
     got = {}
     for seq in seqs:  # every request at once, as MAVProxy does
         vehicle.mav.mission_request_int_send(1, 1, seq, 0)
     while len(got) < count:
-        m = vehicle.recv("MISSION_ITEM_INT", timeout=5.0)
+        m = vehicle.recv("MISSION_ITEM_INT", timeout=REPLY_S)
         assert m is not None, f"download stalled at {sorted(got)} of {count}"
         got[m.seq] = m
     vehicle.mav.mission_ack_send(1, 1, 0, 0)
@@ -181,7 +183,7 @@ def _download(vehicle, order=None):
 
 def test_upload_download_refusals_clear_and_restart(tmp_path):
     with VehicleProcess(tmp_path) as vehicle:
-        home = vehicle.recv("GLOBAL_POSITION_INT", timeout=10.0)
+        home = vehicle.recv("GLOBAL_POSITION_INT", timeout=REPLY_S)
         home = (home.lat * 1e-7, home.lon * 1e-7)
         mission = _square(home)
         ack = _upload(vehicle, mission, drop_first_request=True)
@@ -206,7 +208,7 @@ def test_upload_download_refusals_clear_and_restart(tmp_path):
         bad[3] = (REL, 16, 0.0, 0.0, home[0] + 1.0, home[1], 10.0)  # 111 km away
         assert _upload(vehicle, bad).type == mavutil.mavlink.MAV_MISSION_INVALID
         vehicle.mav.mission_count_send(1, 1, MAX_ITEMS + 1, 0)
-        assert vehicle.recv("MISSION_ACK", timeout=5.0).type == mavutil.mavlink.MAV_MISSION_NO_SPACE
+        assert vehicle.recv("MISSION_ACK", timeout=REPLY_S).type == mavutil.mavlink.MAV_MISSION_NO_SPACE
         assert len(_download(vehicle)) == len(mission)
 
         # a legacy upload, answered in kind
@@ -214,18 +216,18 @@ def test_upload_download_refusals_clear_and_restart(tmp_path):
         assert len(_download(vehicle)) == 3
         # partial write of item 2
         vehicle.mav.mission_write_partial_list_send(1, 1, 2, 2, 0)
-        req = vehicle.recv("MISSION_REQUEST_INT", timeout=5.0)
+        req = vehicle.recv("MISSION_REQUEST_INT", timeout=REPLY_S)
         assert req.seq == 2
         vehicle.mav.mission_item_int_send(1, 1, 2, REL, 16, 0, 1, 0, 0, 0, 0, int(home[0] * 1e7),
                                           int(home[1] * 1e7), 7.0, 0)
-        assert vehicle.recv("MISSION_ACK", timeout=5.0).type == 0
+        assert vehicle.recv("MISSION_ACK", timeout=REPLY_S).type == 0
         assert _download(vehicle)[2].z == 7.0
         # set current: MISSION_CURRENT says so
         vehicle.mav.mission_set_current_send(1, 1, 2)
-        assert vehicle.recv("MISSION_CURRENT", lambda m: m.seq == 2, timeout=5.0) is not None
+        assert vehicle.recv("MISSION_CURRENT", lambda m: m.seq == 2, timeout=REPLY_S) is not None
         # fence and rally lists are not kept
         vehicle.mav.mission_count_send(1, 1, 3, 1)
-        assert vehicle.recv("MISSION_ACK", timeout=5.0).type == mavutil.mavlink.MAV_MISSION_UNSUPPORTED
+        assert vehicle.recv("MISSION_ACK", timeout=REPLY_S).type == mavutil.mavlink.MAV_MISSION_UNSUPPORTED
 
         assert _upload(vehicle, mission).type == 0
     stored = json.loads((tmp_path / "mission.json").read_text())
@@ -234,13 +236,13 @@ def test_upload_download_refusals_clear_and_restart(tmp_path):
         got = _download(vehicle)
         assert [m.command for m in got] == [item[1] for item in mission]
         vehicle.mav.mission_clear_all_send(1, 1, 0)
-        assert vehicle.recv("MISSION_ACK", timeout=5.0).type == 0
+        assert vehicle.recv("MISSION_ACK", timeout=REPLY_S).type == 0
         assert len(_download(vehicle)) == 1  # home only
 
 
 def test_a_mission_flies_with_current_and_reached_reports(tmp_path):
     with VehicleProcess(tmp_path, extra_config="") as vehicle:
-        home = vehicle.recv("GLOBAL_POSITION_INT", timeout=10.0)
+        home = vehicle.recv("GLOBAL_POSITION_INT", timeout=REPLY_S)
         home = (home.lat * 1e-7, home.lon * 1e-7)
         assert _upload(vehicle, _square(home, n=2, alt=5.0)).type == 0
         vehicle.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, 4)  # Guided

@@ -13,6 +13,8 @@ from fcd.mavlink.params_protocol import ParamRefusal, ParamTable, ParamType, flo
 from fcd.params.registry import ParameterSet, declared
 from mavlink_helpers import VehicleProcess, mavutil
 
+#: How long a reply may take [s]: only a hung daemon takes that long.
+REPLY_S = 30.0
 TOOL_NAMES = ("FRAME_CLASS", "FRAME_TYPE", "PILOT_TKOFF_ALT", "WPNAV_SPEED", "RTL_ALT", "FS_GCS_ENABLE",
               "FS_GCS_TIMEOUT", "SYSID_THISMAV")
 
@@ -112,9 +114,9 @@ def _download(vehicle, silence_s=3.0, rounds=5):
     raise AssertionError(f"parameter download stalled at {len(seen)} of {count}")
 
 
-def _read(vehicle, name=None, index=-1):
+def _read(vehicle, name=None, index=-1, timeout_s=REPLY_S):
     vehicle.mav.param_request_read_send(1, 1, (name or "").encode(), index)
-    return vehicle.recv("PARAM_VALUE", lambda m: name is None or m.param_id == name, 5.0)
+    return vehicle.recv("PARAM_VALUE", lambda m: name is None or m.param_id == name, timeout_s)
 
 
 def _set(vehicle, name, value, kind=mavutil.mavlink.MAV_PARAM_TYPE_REAL32, texts=None):
@@ -128,7 +130,7 @@ def _set(vehicle, name, value, kind=mavutil.mavlink.MAV_PARAM_TYPE_REAL32, texts
             return False
         return m.param_id == name
 
-    return vehicle.recv(["PARAM_VALUE", "STATUSTEXT"], echo, 10.0)
+    return vehicle.recv(["PARAM_VALUE", "STATUSTEXT"], echo, REPLY_S)
 
 
 def test_a_ground_station_lists_reads_and_sets_parameters(tmp_path):
@@ -156,7 +158,7 @@ def test_a_ground_station_lists_reads_and_sets_parameters(tmp_path):
         assert any("RTL_ALT" in text and "0..30000 cm" in text for text in texts), texts
         echo = _set(vehicle, "FRAME_CLASS", 2.0, texts=texts)
         assert echo.param_value == 1.0 and "this vehicle is a quadrotor" in "".join(texts)
-        assert _read(vehicle, "NO_SUCH_PARAM") is None
+        assert _read(vehicle, "NO_SUCH_PARAM", timeout_s=5.0) is None
 
     stored = json.loads((tmp_path / "params.json").read_text())
     assert "WP_SPEED" in json.dumps(stored) and "ARMING_CHECK" in json.dumps(stored)
@@ -170,7 +172,7 @@ def test_mavlink_ftp_gets_a_nak_at_once(tmp_path):
         path = b"@PARAM/param.pck"
         payload = (5).to_bytes(2, "little") + bytes([0, 4, len(path), 0, 0, 0]) + bytes(4) + path
         vehicle.mav.file_transfer_protocol_send(0, 1, 1, list(payload.ljust(251, b"\0")))
-        reply = vehicle.recv("FILE_TRANSFER_PROTOCOL", timeout=5.0)
+        reply = vehicle.recv("FILE_TRANSFER_PROTOCOL", timeout=REPLY_S)
         assert reply is not None
         data = bytes(reply.payload)
         assert int.from_bytes(data[0:2], "little") == 6  # seq + 1

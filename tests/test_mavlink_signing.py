@@ -13,6 +13,8 @@ from mavlink_helpers import VehicleProcess, mavutil
 
 M = mavutil.mavlink
 KEY = key_from_passphrase("correct horse battery staple")
+#: How long a reply may take [s]: only a hung daemon takes that long.
+REPLY_S = 30.0
 
 
 def _signed(key=KEY, stamp=None, link_id=0, system=255):
@@ -64,11 +66,11 @@ def test_a_daemon_that_requires_signing(tmp_path):
     with VehicleProcess(tmp_path, extra_config=config) as vehicle:
         # no key yet: everything is accepted, and SETUP_SIGNING installs one
         vehicle.mav.setup_signing_send(1, 1, list(KEY), signing_timestamp())
+        # "signing on" is said once the key is stored and in use: the key file alone could appear
+        # before the check is on, and an unsigned command sent then would be served
+        assert vehicle.recv("STATUSTEXT", lambda m: m.text == "signing on", timeout=REPLY_S) is not None, \
+            vehicle.log_tail()
         key_file = tmp_path / "signing.key"
-        for _ in range(50):
-            if key_file.exists():
-                break
-            vehicle.recv("HEARTBEAT", timeout=0.1)
         assert load_key(key_file) == KEY and stat.S_IMODE(key_file.stat().st_mode) == 0o600
         log = vehicle.log_tail()
         assert KEY.hex() not in log and str(list(KEY)) not in log
@@ -79,7 +81,7 @@ def test_a_daemon_that_requires_signing(tmp_path):
         # a signed client is served, and the vehicle's frames are signed with the key
         _signed_client(vehicle)
         vehicle.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
-        ack = vehicle.recv("COMMAND_ACK", timeout=5.0)
+        ack = vehicle.recv("COMMAND_ACK", timeout=REPLY_S)
         assert ack is not None and ack.result == 0
         checker = SignatureChecker(KEY)
         assert checker.check(bytes(ack.get_msgbuf())) == Verdict.SIGNED
@@ -89,5 +91,5 @@ def test_a_daemon_that_requires_signing(tmp_path):
         assert vehicle.recv("COMMAND_ACK", timeout=1.5) is None
         _signed_client(vehicle)
         vehicle.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
-        assert vehicle.recv("COMMAND_ACK", timeout=5.0) is not None
+        assert vehicle.recv("COMMAND_ACK", timeout=REPLY_S) is not None
     assert "dropped unsigned 1" in vehicle.log_tail()  # counted, and reported at exit

@@ -83,29 +83,34 @@ WRITER = textwrap.dedent("""
     from fcd.params.store import save_parameters
     params = ParameterSet()
     i = 0
-    print("ready", flush=True)
     while True:
         i += 1
         params.set("RTL_ALT", float(i % 300))
         for n in range(1, 17):  # a store of some size, so that a kill can land mid-write
             params.set(f"WLQ_G_Q{n}", float(i % 1000) + n)
         save_parameters(params, sys.argv[1])
+        if i == 1:  # one whole write is on disk: from now on a kill may land anywhere
+            print("written", flush=True)
 """)
 
 
 def test_the_store_survives_a_kill_during_a_write(tmp_path):
-    """SIGKILL a process that rewrites the store continuously: every read after finds a whole store."""
+    """SIGKILL a process that rewrites the store continuously: every read after finds a whole store.
+
+    The kill lands wherever the writer happens to be (a spread of delays after its first whole
+    write); what is asserted holds at every instant of a write, so the machine's speed only moves
+    where the kills land.
+    """
     store = tmp_path / "params.json"
     kills = 0
     for attempt in range(12):
         writer = subprocess.Popen([sys.executable, "-c", WRITER, str(store)], stdout=subprocess.PIPE, text=True)
-        assert writer.stdout.readline().strip() == "ready"
-        time.sleep(0.05 + 0.013 * attempt)
+        assert writer.stdout.readline().strip() == "written"
+        time.sleep(0.013 * attempt)
         writer.send_signal(signal.SIGKILL)
         writer.wait()
         kills += 1
-        if not store.exists():
-            continue
+        assert store.exists()
         params = ParameterSet()
         report = load_parameters(store, params)
         assert report.moved_aside_to is None and not report.problems, report.problems

@@ -116,22 +116,29 @@ class Daemon:
         Called on the I/O loop with each period's :class:`CoreOutput` (flight log, telemetry).
     notifier : Notifier, optional
         systemd notifications (default: from ``$NOTIFY_SOCKET``).
+    clock : callable, optional
+        The clock of the health judgement [s]: the end of each period is stamped
+        with it and :attr:`healthy` compares the stamp with its time now (default
+        ``time.perf_counter``).  Pacing does not read it; a test passes a clock it
+        moves itself, so that "stalled" does not depend on the machine's speed.
     """
 
     def __init__(self, core: FlightCore, hardware: Hardware, pacing: Pacing = Pacing(),
-                 on_output: Callable[[CoreOutput], None] | None = None, notifier: Notifier | None = None) -> None:
+                 on_output: Callable[[CoreOutput], None] | None = None, notifier: Notifier | None = None,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
         self.core = core
         self.hardware = hardware
         self.pacing = pacing
         self.on_output = on_output
         self.notifier = notifier or Notifier()
+        self.clock = clock
         self.stats = PeriodStats()
         self.latest: CoreOutput | None = None
         self._calls: queue.SimpleQueue[_Call] = queue.SimpleQueue()
         self._outputs: queue.SimpleQueue[CoreOutput] = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._last_period_end = 0.0
+        self._last_period_end: float | None = None  # on self.clock; None until the first period ended
         self._failure: BaseException | None = None
         self.exit_reason = ""
         self._signals = 0
@@ -179,7 +186,7 @@ class Daemon:
                 self._outputs.put(out)
                 self.latest = out
                 end = time.perf_counter()
-                self._last_period_end = end
+                self._last_period_end = self.clock()
                 overruns = self.stats.overruns
                 paced = wall_period > 0 and deadline is not None
                 self.stats.record(start - deadline if paced else 0.0, end - start, wall_period if paced else 0.0)
@@ -208,10 +215,11 @@ class Daemon:
 
     @property
     def healthy(self) -> bool:
-        """The control loop ran a period recently."""
+        """The control loop ran a period recently (on :attr:`clock`; never before its first period)."""
         limit = max(_HEALTHY_PERIODS * self.pacing.wall_period_s(self.core.period_s), 0.5)
-        return self._thread is not None and self._thread.is_alive() and \
-            time.perf_counter() - self._last_period_end <= limit
+        last = self._last_period_end
+        return last is not None and self._thread is not None and self._thread.is_alive() and \
+            self.clock() - last <= limit
 
     def request_stop(self, reason: str) -> None:
         """SIGTERM's action: disarm on the ground and exit, or land and exit once disarmed."""
