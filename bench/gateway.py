@@ -1,5 +1,5 @@
-"""Benchmark ``gateway``: the codec's cost, the pty round trip to the simulated sketch, the driver's cost per
-control period, the sketch's size, simavr's speed."""
+"""Benchmark ``gateway``: the codec's cost, the link's cost on a silent and on a stalled pty, the pty round trip
+to the simulated sketch, the driver's cost per control period, the sketch's size, simavr's speed."""
 
 from __future__ import annotations
 
@@ -13,6 +13,10 @@ from bench.registry import benchmark, percentile_us
 #: The codec runs in the daemon's I/O thread beside a 10 ms control period.
 TARGET_ENCODE_P99_US = 50.0
 TARGET_DECODE_P99_US = 100.0
+#: The link's poll on a silent port and a motor frame into a port that takes nothing: both return at once
+#: (tests/test_gateway_link.py asserts that they never wait; these are what they cost).
+TARGET_POLL_IDLE_P99_US = 2000.0
+TARGET_STALLED_SEND_P99_US = 250.0
 #: A ping and its acknowledgement are 19 bytes, 1.65 ms of line time at 115200 baud.
 TARGET_ROUND_TRIP_P99_MS = 10.0
 #: The driver's share of a 10 ms control period (poll, then send) in CPU time: it never waits on the port.
@@ -44,6 +48,37 @@ def _codec_costs(samples: int) -> dict:
     return {"encode_motor_p50_us": percentile_us(encode_s, 50), "encode_motor_p99_us": percentile_us(encode_s, 99),
             "decode_telemetry_p50_us": percentile_us(decode_s, 50),
             "decode_telemetry_p99_us": percentile_us(decode_s, 99)}
+
+
+def _link_costs(samples: int) -> dict:
+    """fcd.gateway.link on a pty with nobody at the other end: an idle poll, and a motor frame the full port
+    refuses (dropped, never waited for)."""
+    import os
+
+    from fcd.gateway.link import GatewayLink
+
+    clock = time.perf_counter
+    master, slave = os.openpty()  # the slave stays open here, so the master never reads EIO
+    try:
+        with GatewayLink(os.ttyname(slave)) as link:
+            poll_s = np.empty(samples)
+            for k in range(samples):
+                t0 = clock()
+                link.poll()
+                poll_s[k] = clock() - t0
+            while link.motor_frames_dropped == 0:  # nobody reads: fill the port and the backlog
+                link.send_motor((1500,) * 4)
+            send_s = np.empty(samples)
+            for k in range(samples):
+                t0 = clock()
+                link.send_motor((1500,) * 4)
+                send_s[k] = clock() - t0
+    finally:
+        os.close(master)
+        os.close(slave)
+    return {"link_poll_idle_p50_us": percentile_us(poll_s, 50), "link_poll_idle_p99_us": percentile_us(poll_s, 99),
+            "link_send_stalled_p50_us": percentile_us(send_s, 50),
+            "link_send_stalled_p99_us": percentile_us(send_s, 99)}
 
 
 def _sizes(elf) -> dict:
@@ -125,25 +160,30 @@ def _simavr_rtf(build, sim_s: float) -> float:
         return periods * 0.01 / (time.perf_counter() - t0)
 
 
-@benchmark("gateway", "ESC gateway: codec cost, pty round trip to the simulated sketch, driver cost per period, "
-                      "flash and RAM, simavr speed")
+@benchmark("gateway", "ESC gateway: codec cost, link cost on a silent and a stalled pty, pty round trip to the "
+                      "simulated sketch, driver cost per period, flash and RAM, simavr speed")
 def run(seconds: float | None = None) -> dict:
     from sitl.gateway_mcu import build_firmware
 
     scale = 1.0 if seconds is None else max(seconds / 10.0, 0.02)
     build = build_firmware()
     figures = _codec_costs(int(20000 * scale))
+    figures.update(_link_costs(max(int(5000 * scale), 100)))
     figures.update(_round_trip(build, max(int(300 * scale), 10)))
     figures["round_trip_peer"] = "simulated sketch (gwsim --pty, real time)"
     figures.update(_driver_period_cost(build, max(int(300 * scale), 20)))
     figures.update(_sizes(build.elf))
     figures["simavr_rtf"] = _simavr_rtf(build, max(5.0 * scale, 0.2))
     figures.update(target_encode_p99_us=TARGET_ENCODE_P99_US, target_decode_p99_us=TARGET_DECODE_P99_US,
+                   target_poll_idle_p99_us=TARGET_POLL_IDLE_P99_US,
+                   target_stalled_send_p99_us=TARGET_STALLED_SEND_P99_US,
                    target_round_trip_p99_ms=TARGET_ROUND_TRIP_P99_MS, target_simavr_rtf=TARGET_SIMAVR_RTF,
                    target_driver_period_cpu_p99_us=TARGET_DRIVER_PERIOD_CPU_P99_US,
                    target_ram_bytes=TARGET_RAM_BYTES)
     figures["met"] = bool(figures["encode_motor_p99_us"] <= TARGET_ENCODE_P99_US
                           and figures["decode_telemetry_p99_us"] <= TARGET_DECODE_P99_US
+                          and figures["link_poll_idle_p99_us"] <= TARGET_POLL_IDLE_P99_US
+                          and figures["link_send_stalled_p99_us"] <= TARGET_STALLED_SEND_P99_US
                           and figures["round_trip_p99_ms"] <= TARGET_ROUND_TRIP_P99_MS
                           and figures["round_trip_lost"] == 0
                           and figures["driver_period_cpu_p99_us"] <= TARGET_DRIVER_PERIOD_CPU_P99_US

@@ -24,9 +24,13 @@ import time
 from dataclasses import dataclass
 from sitl.loopback import stop_process
 
-__all__ = ["ROOT", "FirmwareBuild", "build_firmware", "Pulses", "ScriptedMcu", "McuState", "PtyMcu"]
+__all__ = ["ROOT", "FAILSAFE_BOUND_US", "FirmwareBuild", "build_firmware", "Pulses", "ScriptedMcu", "McuState",
+           "PtyMcu", "drop_after_last_rx"]
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
+#: The failsafe bound the tests check in the gateway's own time [us]: the sketch's 100 ms without a
+#: motor frame, its 1 ms tick and one PWM period (2.04 ms), with margin.
+FAILSAFE_BOUND_US = 120_000
 
 
 @dataclass(frozen=True)
@@ -215,6 +219,47 @@ class McuState:
 
 
 _STATE = re.compile(r"state t_us=(\d+) pulse_us=([\d,]+) led=(\d)")
+_MINIMUM_US = (1000,) * 4
+
+
+def drop_after_last_rx(history: list[McuState], rx_us: list[float]) -> tuple[float, McuState]:
+    """The first fall of every output to the minimum in ``history``, and the host bytes before it.
+
+    Both in the gateway's time, which the wall clock cannot stretch: a loaded
+    machine slows the harness and the host alike, but not the simulated
+    microseconds between the last bytes in and the outputs' fall.
+
+    Parameters
+    ----------
+    history : list of McuState
+        Reported states (:attr:`PtyMcu.history`, or a tail of it); the fall is the
+        first minimum that follows a state with any output above it.
+    rx_us : list of float
+        Arrivals of host bytes (:attr:`PtyMcu.rx_us`) [us].
+
+    Returns
+    -------
+    tuple of (float, McuState)
+        The last arrival of host bytes at or before the fall [us], and the fall.
+
+    Raises
+    ------
+    StopIteration
+        When ``history`` holds no such fall.
+    ValueError
+        When no host bytes arrived before it.
+
+    Notes
+    -----
+    The harness reports an arrival before any state of the same step, and
+    :class:`PtyMcu` reads its lines in order, so every arrival before a fall it
+    has read is already in ``rx_us``.
+    """
+    history, rx_us = list(history), list(rx_us)  # the reader thread appends to both
+    drop = next(s for k, s in enumerate(history)
+                if s.pulse_us == _MINIMUM_US and any(p.pulse_us != _MINIMUM_US for p in history[:k]))
+    last_rx = max(t for t in rx_us if t <= drop.t_us)
+    return last_rx, drop
 
 
 class PtyMcu:

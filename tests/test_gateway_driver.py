@@ -3,7 +3,8 @@
 Lockstep: the core, the driver and the emulator run in this thread, one control
 period at a time, in simulated time; the bytes cross a real pty both ways
 (pyserial on the slave, the emulator on the master).  Every bound is asserted in
-simulated time.
+simulated time, and counts are exact because no frame can slip into a later
+period, however loaded the machine (the first test of the pty section shows why).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from fcd.daemon.core import FlightCore
 from fcd.gateway.codec import (Arm, Disarm, FrameType, MotorCommand, StatusFlags, StreamDecoder, Telemetry, crc16_ccitt_false,
                                encode)
 from fcd.gateway.driver import LINK_TIMEOUT_S, GatewayDriver, LinkState, pulse_us_of_command
+from fcd.gateway.link import GatewayLink
 from fcd.params.registry import ParameterSet
 from sitl.gateway_emulator import GatewayEmulator, PtyGateway, battery_adc_of_volts, battery_mv_of_adc
 from sitl.vehicle import make_sitl_gateway_vehicle
@@ -108,6 +110,25 @@ def test_battery_voltage_goes_through_the_documented_divider():
 
 
 # -- the driver against the emulator over a pty ------------------------------------------------------
+
+
+def test_a_frame_written_to_the_pty_is_read_by_the_other_end_in_the_same_period():
+    """What keeps lockstep exact: bytes written to one end of a pty are there for the other end's very next
+    poll or read, however late the kernel's worker would hand them over (Linux's n_tty flushes that hand-over
+    before it answers), so ``PtyGateway.lockstep_wait_s`` only caps a wait for bytes nobody sent."""
+    gateway = PtyGateway(lockstep_wait_s=0.0)  # never waits: what was written must be there at once
+    link = GatewayLink(gateway.device)
+    try:
+        for now_ms in range(0, 3000, 10):
+            sequence = link.send_motor((1000,) * 4)
+            gateway.receive(now_ms)
+            assert gateway.emulator.last_sequence == sequence, now_ms
+            gateway.tick(now_ms)
+            reports = [f.uptime_ms for f in link.poll() if isinstance(f, Telemetry)]
+            assert reports == ([now_ms] if now_ms >= 50 and now_ms % 50 == 0 else []), now_ms
+    finally:
+        link.close()
+        gateway.close()
 
 
 def test_motor_frames_arrive_every_period_with_the_core_commands(vehicle):

@@ -3,7 +3,9 @@
 These run in real time (the simulated board runs on the wall clock), for a few
 seconds each; every safety bound is asserted in the gateway's own time: the
 simulated microseconds the harness reports (``gwsim --pty``), or the
-emulator process's clock.
+emulator process's clock.  The driver's own timeouts run on the wall clock
+here, so a stalled host is a genuine lost link: the tests run periods until
+what they wait for holds, and count only what a stall cannot change.
 """
 
 from __future__ import annotations
@@ -20,14 +22,15 @@ import pytest
 from fcd.gateway.codec import StatusFlags, Telemetry
 from fcd.gateway.driver import GatewayDriver, LinkState, pulse_us_of_command
 from fcd.gateway.link import GatewayLink
-from sitl.gateway_mcu import PtyMcu, build_firmware
+from sitl.gateway_emulator import ORPHAN_LINGER_S
+from sitl.gateway_mcu import FAILSAFE_BOUND_US, PtyMcu, build_firmware, drop_after_last_rx
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from sitl.loopback import free_udp_port
 
-#: The failsafe bound checked in the gateway's time [us]: 100 ms and the PWM period, with margin.
-FAILSAFE_BOUND_US = 120_000
+#: Long enough that only a hang reaches it, on a loaded machine [s].
+TIMEOUT_S = 20.0
 
 
 @pytest.fixture(scope="module")
@@ -35,11 +38,13 @@ def firmware():
     return build_firmware()
 
 
-def run_periods(driver, seconds, commands, armed, period_s=0.01):
-    """The control loop's share of the driver in real time: poll, then send, every period."""
+def run_periods_until(driver, condition, commands, armed, what, period_s=0.01):
+    """The control loop's share of the driver in real time: poll, then send, every period, until
+    ``condition(samples so far)`` holds; ``commands`` None is a hung host that still reads."""
     samples = []
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    deadline = time.monotonic() + TIMEOUT_S
+    while not condition(samples):
+        assert time.monotonic() < deadline, f"never {what}: {driver.state}, {driver.counters()}"
         samples += driver.poll()
         if commands is not None:
             driver.send(np.asarray(commands, dtype=float), armed)
@@ -47,37 +52,33 @@ def run_periods(driver, seconds, commands, armed, period_s=0.01):
     return samples
 
 
-def drop_after_last_rx(mcu_history, rx_us):
-    """(last host bytes before the outputs fell to the minimum, the minimum's report), gateway time [us]."""
-    drop = next(s for s in mcu_history if s.pulse_us == (1000,) * 4 and s.t_us > mcu_history[0].t_us
-                and any(p.pulse_us != (1000,) * 4 for p in mcu_history if p.t_us < s.t_us))
-    last_rx = max(t for t in rx_us if t <= drop.t_us)
-    return last_rx, drop
-
-
 def test_the_driver_flies_the_real_sketch_and_the_sketch_stops_when_the_driver_does(firmware):
     with PtyMcu(firmware.elf, firmware.harness, battery_pin_mv=2900) as mcu:
         driver = GatewayDriver(mcu.device)
         try:
-            samples = run_periods(driver, 0.3, np.zeros(4), False)
-            assert driver.state is LinkState.LINKED
-            assert samples and abs(samples[-1].voltage_v - 4 * 2.9) <= 0.03  # the pin sees a quarter
+            linked = lambda: driver.state is LinkState.LINKED
+            reports = lambda expected: lambda: (mcu.latest is not None and mcu.latest.pulse_us == expected)
+            run_periods_until(driver, lambda samples: linked() and samples
+                              and abs(samples[-1].voltage_v - 4 * 2.9) <= 0.03,  # the pin sees a quarter
+                              np.zeros(4), False, "linked with the battery's voltage")
             commands = (64.0, 128.0, 192.0, 255.0)
             expected = tuple(pulse_us_of_command(c) for c in commands)
-            run_periods(driver, 0.3, commands, True)
-            flying = mcu.wait_for(lambda s: s.pulse_us == expected, timeout_s=2.0)
-            assert driver.telemetry.flags & StatusFlags.ARMED
+            armed = lambda: driver.telemetry.flags & StatusFlags.ARMED
+            run_periods_until(driver, lambda _: reports(expected)() and armed(), commands, True, "flew")
+            flying = mcu.latest
             # The host hangs (still reading, no longer sending): the sketch's failsafe, in its time.
-            run_periods(driver, 0.4, None, True)
+            run_periods_until(driver, lambda _: driver.telemetry.flags & StatusFlags.FAILSAFE
+                              and reports((1000,) * 4)() and mcu.latest.t_us > flying.t_us, None, True,
+                              "saw the failsafe")
             last_rx, drop = drop_after_last_rx([s for s in mcu.history if s.t_us >= flying.t_us], mcu.rx_us)
             assert drop.t_us - last_rx <= FAILSAFE_BOUND_US, (drop, last_rx)
-            assert driver.telemetry.flags & StatusFlags.FAILSAFE and driver.gateway_failsafes == 1
+            assert driver.gateway_failsafes >= 1  # a stalled host may have tripped one of its own before
             # The host comes back: the driver sees the gateway disarmed and re-arms it.
-            run_periods(driver, 0.4, commands, True)
-            mcu.wait_for(lambda s: s.pulse_us == expected and s.t_us > drop.t_us, timeout_s=2.0)
-            assert driver.telemetry.flags & StatusFlags.ARMED
-            run_periods(driver, 0.2, commands, False)
-            mcu.wait_for(lambda s: s.pulse_us == (1000,) * 4 and s.t_us > drop.t_us, timeout_s=2.0)
+            run_periods_until(driver, lambda _: reports(expected)() and mcu.latest.t_us > drop.t_us and armed(),
+                              commands, True, "re-armed and flew again")
+            flying_again = mcu.latest
+            run_periods_until(driver, lambda _: reports((1000,) * 4)() and mcu.latest.t_us > flying_again.t_us
+                              and not armed(), commands, False, "disarmed")
             assert driver.counters()["crc_errors"] == 0
         finally:
             driver.close()
@@ -87,20 +88,24 @@ def test_the_driver_reconnects_to_a_new_board_behind_the_same_path(firmware, tmp
     """The USB device vanishes and a (reset) board comes back: reopened, restart seen, linked again."""
     path = str(tmp_path / "ttyACM-gw")
     driver = GatewayDriver(path, reopen_interval_s=0.05)
+    idle = np.zeros(4)
     try:
         with PtyMcu(firmware.elf, firmware.harness, battery_pin_mv=2800) as mcu:
             os.symlink(mcu.device, path)
-            run_periods(driver, 0.4, np.zeros(4), False)
-            assert driver.state is LinkState.LINKED and driver.connects == 1
-            uptime = driver.telemetry.uptime_ms
+            # Up for 2 s by its own clock: the new board, heard within a few periods of its reset, is younger
+            # unless the host hangs for seconds, so its uptime goes back.
+            run_periods_until(driver, lambda _: driver.state is LinkState.LINKED and driver.telemetry is not None
+                              and driver.telemetry.uptime_ms >= 2000, idle, False, "linked")
+            assert driver.connects == 1  # only a vanished device reopens: a stall cannot add one
         os.unlink(path)
-        run_periods(driver, 0.2, np.zeros(4), False)
-        assert not driver.connected and driver.disconnects == 1
+        run_periods_until(driver, lambda _: not driver.connected, idle, False, "saw the device vanish")
+        assert driver.disconnects == 1
+        old_board = driver.telemetry
         with PtyMcu(firmware.elf, firmware.harness, battery_pin_mv=2800) as mcu:
             os.symlink(mcu.device, path)
-            run_periods(driver, 0.4, np.zeros(4), False)
-            assert driver.state is LinkState.LINKED and driver.connects == 2
-            assert driver.gateway_restarts == 1  # a new board: its uptime went back
+            run_periods_until(driver, lambda _: driver.state is LinkState.LINKED and driver.connects == 2
+                              and driver.telemetry is not old_board, idle, False, "heard the new board")
+            assert driver.disconnects == 1 and driver.gateway_restarts == 1  # a new board: its uptime went back
     finally:
         driver.close()
 
@@ -117,7 +122,8 @@ def _command(client, command, *params, timeout=5.0):
 
 def _read_record(path):
     pty, states, rx = None, [], []
-    for line in path.read_text().splitlines():
+    text = path.read_text()
+    for line in text[:text.rfind("\n") + 1].splitlines():  # the gateway may be writing the last line
         words = line.split()
         if words[:1] == ["pty"]:
             pty = words[1]
@@ -142,8 +148,10 @@ def test_sigkill_in_flight_makes_the_simulated_gateway_stop_every_motor_within_i
                               stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         assert client.wait_heartbeat(timeout=60) is not None
-        assert _command(client, 176, 1, 4) == 0  # Guided
         deadline = time.time() + 60
+        while _command(client, 176, 1, 4) != 0:  # Guided, once the control loop answers (a cold design cache)
+            assert time.time() < deadline, "Guided never accepted"
+            time.sleep(0.2)
         while _command(client, 400, 1) != 0:  # arm, once the filter has aligned
             assert time.time() < deadline, "never ready to arm"
             time.sleep(0.2)
@@ -156,18 +164,23 @@ def test_sigkill_in_flight_makes_the_simulated_gateway_stop_every_motor_within_i
             assert time.time() < deadline, "never climbed"
         os.kill(daemon.pid, signal.SIGKILL)
         daemon.wait(timeout=10)
-        time.sleep(0.5)  # the gateway, orphaned, runs on
-        device, states, rx = _read_record(logs / "sitl-gateway.log")
-        flying = [s for s in states if s[1] != (1000,) * 4]
-        assert flying and all(p > 1100 for p in flying[-1][1]), "the gateway never drove the motors up"
+        # The gateway, orphaned, runs on for ORPHAN_LINGER_S of wall time: its record shows the fall.
+        lingers_until = time.monotonic() + ORPHAN_LINGER_S
+        while True:
+            device, states, rx = _read_record(logs / "sitl-gateway.log")
+            flying = [s for s in states if s[1] != (1000,) * 4]
+            assert flying and all(p > 1100 for p in flying[-1][1]), "the gateway never drove the motors up"
+            if any(s[0] > flying[-1][0] for s in states):
+                break
+            assert time.monotonic() < lingers_until, "the outputs never fell"
+            time.sleep(0.02)
         drop = next(s for s in states if s[0] > flying[-1][0])
         assert drop[1] == (1000,) * 4
         last_rx = max(t for t in rx if t <= drop[0])
         assert drop[0] - last_rx <= FAILSAFE_BOUND_US, (drop, last_rx)
         # What the board says over its own serial port: the failsafe flag, every output at the minimum.
         with GatewayLink(device) as link:
-            end = time.monotonic() + 2.0
-            while not isinstance(link.last_telemetry, Telemetry) and time.monotonic() < end:
+            while not isinstance(link.last_telemetry, Telemetry) and time.monotonic() < lingers_until:
                 link.poll()
                 time.sleep(0.01)
         t = link.last_telemetry

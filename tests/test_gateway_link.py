@@ -1,6 +1,13 @@
-"""fcd.gateway.link over real ptys: against a Python peer, and against the simulated sketch in real time."""
+"""fcd.gateway.link over real ptys: against a Python peer, and against the simulated sketch in real time.
+
+Nothing here counts on how fast the machine hands pty bytes over: every read
+waits until what was sent has arrived (or a timeout only a hang would hit), and
+the failsafe bound is measured in the simulated gateway's microseconds.
+"""
 
 import os
+import select
+import threading
 import time
 
 import pytest
@@ -9,7 +16,11 @@ import serial
 from fcd.gateway.codec import (Ack, Arm, Disarm, FrameType, Led, MotorCommand, Ping, StatusFlags,
                                StreamDecoder, Telemetry, encode)
 from fcd.gateway.link import GatewayLink
-from sitl.gateway_mcu import PtyMcu, build_firmware
+from sitl.gateway_emulator import FAILSAFE_TIMEOUT_MS
+from sitl.gateway_mcu import FAILSAFE_BOUND_US, PtyMcu, build_firmware, drop_after_last_rx
+
+#: Long enough that only a hang reaches it, on a loaded machine [s].
+TIMEOUT_S = 20.0
 
 
 @pytest.fixture
@@ -25,8 +36,8 @@ def pty_pair():
             pass
 
 
-def read_all(fd, settle_s=0.02):
-    time.sleep(settle_s)
+def read_available(fd):
+    """What the master holds now, without waiting."""
     data = b""
     while True:
         try:
@@ -36,6 +47,33 @@ def read_all(fd, settle_s=0.02):
         if not chunk:
             return data
         data += chunk
+
+
+def read_frames(fd, count, decoder=None):
+    """Decode what the master receives until ``count`` frames have come, then whatever else is there."""
+    decoder = decoder or StreamDecoder()
+    frames = []
+    deadline = time.monotonic() + TIMEOUT_S
+    while len(frames) < count:
+        remaining = deadline - time.monotonic()
+        assert remaining > 0, f"{len(frames)} of {count} frames arrived: {frames}"
+        select.select([fd], [], [], min(remaining, 0.1))
+        frames += decoder.feed(read_available(fd))
+    return frames + decoder.feed(read_available(fd))
+
+
+def poll_until(link, condition, what, step=None):
+    """Poll ``link`` until ``condition(frames so far)``; ``step()`` runs between polls (a control period)."""
+    frames = []
+    deadline = time.monotonic() + TIMEOUT_S
+    while not condition(frames):
+        assert time.monotonic() < deadline, f"never {what}; frames {frames[-5:]}"
+        if step is not None:
+            step()
+        else:
+            select.select([link.fileno()], [], [], 0.01)
+        frames += link.poll()
+    return frames
 
 
 def telemetry(sequence, **changes):
@@ -51,7 +89,7 @@ def test_every_command_goes_out_as_one_frame_with_the_next_sequence(pty_pair):
     with GatewayLink(device) as link:
         sequences = [link.arm(), link.send_motor((1100, 1200, 1300, 1400)), link.set_led(True),
                      link.ping(), link.disarm()]
-        frames = StreamDecoder().feed(read_all(master))
+        frames = read_frames(master, 5)
     assert sequences == [0, 1, 2, 3, 4]
     assert frames == [Arm(0), MotorCommand(1, (1100, 1200, 1300, 1400)), Led(2, True), Ping(3), Disarm(4)]
 
@@ -62,7 +100,7 @@ def test_an_invalid_pulse_is_refused_before_anything_is_sent(pty_pair):
         with pytest.raises(ValueError):
             link.send_motor((1000, 1000, 1000, 2500))
         assert link.ping() == 0
-        assert StreamDecoder().feed(read_all(master)) == [Ping(0)]
+        assert read_frames(master, 1) == [Ping(0)]
 
 
 def test_poll_returns_telemetry_and_acks_in_pieces_among_garbage_and_counts_gaps(pty_pair):
@@ -71,11 +109,10 @@ def test_poll_returns_telemetry_and_acks_in_pieces_among_garbage_and_counts_gaps
         assert link.poll() == []
         wire = b"\x00\xa5" + encode(telemetry(10)) + encode(Ack(11, FrameType.ARM, 0, StatusFlags.ARMED))
         os.write(master, wire[:9])
-        time.sleep(0.01)
-        assert link.poll() == []
+        # The two garbage bytes counted show the piece arrived; half a frame is no frame.
+        assert poll_until(link, lambda _: link.counters.skipped_bytes == 2, "skipped the garbage") == []
         os.write(master, wire[9:] + encode(telemetry(14, battery_mv=10500)))
-        time.sleep(0.01)
-        frames = link.poll()
+        frames = poll_until(link, lambda got: len(got) >= 3, "got the three frames")
     assert [type(f) for f in frames] == [Telemetry, Ack, Telemetry]
     assert link.last_telemetry.battery_mv == 10500
     assert link.gateway_frames_dropped == 2  # 12 and 13 never came
@@ -84,35 +121,44 @@ def test_poll_returns_telemetry_and_acks_in_pieces_among_garbage_and_counts_gaps
 
 
 def test_poll_does_not_wait(pty_pair):
+    """A silent port: poll returns at once. Its cost per call is bench/gateway.py's (``fcd bench gateway``)."""
     _, device = pty_pair
     with GatewayLink(device) as link:
-        t0 = time.perf_counter()
-        for _ in range(100):
-            link.poll()
-        assert (time.perf_counter() - t0) / 100 < 0.002
+        assert not os.get_blocking(link.fileno())  # no read on it can block
+        polled = []
+        worker = threading.Thread(target=lambda: polled.extend(link.poll() for _ in range(100)), daemon=True)
+        worker.start()
+        worker.join(timeout=TIMEOUT_S)  # a blocking read on a silent pty would never return
+        assert not worker.is_alive(), "poll waited for bytes that never come"
+        assert polled == [[]] * 100
 
 
 def test_a_stalled_port_never_blocks_drops_motor_frames_and_never_cuts_one(pty_pair):
     master, device = pty_pair
     with GatewayLink(device) as link:
-        t0 = time.perf_counter()
-        sent = [link.send_motor((1500,) * 4) for _ in range(20000)]  # far more than a pty buffers
-        link.disarm()  # a command frame is never dropped
-        elapsed = time.perf_counter() - t0
+        sent = []
+
+        def control_loop():
+            sent.extend(link.send_motor((1500,) * 4) for _ in range(20000))  # far more than a pty buffers
+            link.disarm()  # a command frame is never dropped
+
+        worker = threading.Thread(target=control_loop, daemon=True)
+        worker.start()
+        worker.join(timeout=120)
+        assert not worker.is_alive(), "the link blocked on a full port"
         assert link.motor_frames_dropped > 0 and link.backlog_bytes > 0
-        assert elapsed < 5.0
+        # The port drains: the backlog goes out as it takes bytes, up to the disarm, sent last.
         decoder = StreamDecoder()
         received = []
-        for _ in range(200):
-            received += decoder.feed(read_all(master, settle_s=0.001))
+        deadline = time.monotonic() + TIMEOUT_S
+        while not (received and isinstance(received[-1], Disarm) and link.backlog_bytes == 0):
+            assert time.monotonic() < deadline, f"drained {len(received)} frames, backlog {link.backlog_bytes}"
+            select.select([master], [], [], 0.01)
+            received += decoder.feed(read_available(master))
             link.poll()
-            if link.backlog_bytes == 0:
-                break
-        received += decoder.feed(read_all(master))
     assert decoder.counters.skipped_bytes == 0 and decoder.counters.crc_errors == 0
     delivered = [s for s in sent if s is not None]
     assert [f.sequence for f in received[:-1]] == delivered
-    assert isinstance(received[-1], Disarm)
     assert len(delivered) + link.motor_frames_dropped == 20000
 
 
@@ -143,30 +189,32 @@ def firmware():
 
 def test_the_link_flies_the_simulated_sketch_over_its_pty_in_real_time(firmware):
     """The harness's --pty mode, as the daemon's end-to-end test will use it."""
+    flying_us = (1300, 1400, 1500, 1600)
     with PtyMcu(firmware.elf, firmware.harness, battery_pin_mv=2900) as mcu, GatewayLink(mcu.device) as link:
-        frames = []
-        deadline = time.monotonic() + 2.0
-        while not any(isinstance(f, Telemetry) for f in frames) and time.monotonic() < deadline:
-            frames += link.poll()
-            time.sleep(0.005)
-        arm = link.arm()
-        start = time.monotonic()
-        while time.monotonic() - start < 0.3:  # the control loop: a motor frame every 10 ms
-            link.send_motor((1300, 1400, 1500, 1600))
-            last_sent_s = time.monotonic()
-            frames += link.poll()
+        poll_until(link, lambda got: any(isinstance(f, Telemetry) for f in got), "heard telemetry")
+        arms = {link.arm()}
+
+        def control_period():  # a motor frame every 10 ms
+            t = link.last_telemetry
+            if t is not None and t.flags & StatusFlags.FAILSAFE:
+                arms.add(link.arm())  # a stalled host tripped the sketch's failsafe: re-arm, as the driver does
+            link.send_motor(flying_us)
             time.sleep(0.01)
-        flying = mcu.wait_for(lambda s: s.pulse_us == (1300, 1400, 1500, 1600), timeout_s=1.0)
-        assert any(isinstance(f, Ack) and f.acked_sequence == arm for f in frames)
-        armed = link.last_telemetry
-        assert armed.flags & StatusFlags.ARMED and armed.pulse_us == (1300, 1400, 1500, 1600)
-        assert abs(armed.battery_mv - 4 * 2900) <= 25
-        # The host stops (as a killed daemon would): the gateway's failsafe, in its own time.
-        stopped = mcu.wait_for(lambda s: s.pulse_us == (1000,) * 4 and s.t_us > flying.t_us, timeout_s=1.0)
-        # 100..104 ms of simulated time on the gateway (the 120 ms bound is tested in simulated
-        # time, in test_gateway_firmware.py); here the wall clock adds the pty, the harness's
-        # 250 us steps, its stdout, and whatever else the machine is running.
-        assert 0.09 <= stopped.wall_s - last_sent_s <= 0.3
-        time.sleep(0.12)
-        link.poll()
-        assert link.last_telemetry.flags & StatusFlags.FAILSAFE
+
+        def flying(frames):
+            t = link.last_telemetry
+            return (any(isinstance(f, Ack) and f.acked_sequence in arms for f in frames)
+                    and mcu.latest is not None and mcu.latest.pulse_us == flying_us
+                    and bool(t.flags & StatusFlags.ARMED) and t.pulse_us == flying_us)
+
+        poll_until(link, flying, "flew", step=control_period)
+        flown = mcu.latest
+        assert abs(link.last_telemetry.battery_mv - 4 * 2900) <= 25
+        # The host stops (as a killed daemon would), still reading: the gateway's failsafe, in its own time.
+        poll_until(link, lambda _: (link.last_telemetry.flags & StatusFlags.FAILSAFE
+                                    and mcu.latest.pulse_us == (1000,) * 4 and mcu.latest.t_us > flown.t_us),
+                   "saw the failsafe")
+        last_rx, drop = drop_after_last_rx([s for s in mcu.history if s.t_us >= flown.t_us], mcu.rx_us)
+        # Not before the sketch's timeout, and within the bound (test_gateway_firmware.py tests it to the
+        # microsecond in scripted time); gateway microseconds, whatever the wall clock did meanwhile.
+        assert FAILSAFE_TIMEOUT_MS * 1000 <= drop.t_us - last_rx <= FAILSAFE_BOUND_US, (drop, last_rx)
