@@ -34,6 +34,11 @@ only while ``buffer/enable`` is 1 and a reader holds it open, and a full FIFO
 drops scans as the kernel's buffer would (counted in :attr:`IioTree.dropped_scans`).
 :meth:`IioTree.vanish` removes a device (an unbound driver), :meth:`IioTree.restore`
 puts it back; ``freeze`` keeps a device's values unchanged (a stuck bus).
+
+A reader of the sysfs files polls its clock; on a simulated clock,
+:class:`fcd.sensors.iio.SysfsSchedule` (from :meth:`IioTree.sysfs_schedules`) says how many
+reads it has made once it is done with an instant, so whoever steps the clock
+can wait for exactly those before stepping on, whatever the machine's pace.
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from fcd.messages import AccelSample, BaroSample, GyroSample, MagSample, SensorSample
+from fcd.sensors.iio import SysfsSchedule
 
 __all__ = ["IioTree", "ACCEL_SCALE", "GYRO_SCALE", "MAG_SCALE_GAUSS", "MAG_ASA"]
 
@@ -205,6 +211,23 @@ class IioTree:
         f.create("in_temp_oversampling_ratio", "2", writable=True)
         f.value("in_pressure_input", "101.325000000")
         f.value("in_temp_input", str(round(self.temperature_c * 1000)))
+
+    def sysfs_schedules(self, source, start_s: float) -> dict[str, SysfsSchedule]:
+        """The :class:`SysfsSchedule` of each device of this tree that ``source`` reads through sysfs.
+
+        Keyed by the sensor kind (:data:`fcd.sensors.plausibility.KINDS`) its reader emits last in
+        each read, so ``sum(source.monitor.counts(kind))`` counts its reads, dropped ones included:
+        ``"baro"`` for the BMP280 (it has no buffer), ``"mag"`` for the MPU-9250 when it is not read
+        buffered; only the devices ``source`` was told to read.  ``start_s``: the clock when the
+        readers made their first read.
+        """
+        schedules = {}
+        if "bmp280" in source.names:
+            schedules["baro"] = SysfsSchedule(1.0 / max(source.poll_rate_hz["pressure"], 0.1), start_s)
+        if "mpu9250" in source.names and (source.buffered == "no" or not self.buffered):
+            rate_hz = float((self.imu_path / "sampling_frequency").read_text().split()[0])
+            schedules["mag"] = SysfsSchedule(1.0 / max(rate_hz, 0.1), start_s)
+        return schedules
 
     # -- faults -------------------------------------------------------------------------------
 

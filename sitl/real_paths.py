@@ -9,9 +9,9 @@ not go to the flight core.  Each period :class:`RealPathSensors`
    (:class:`sitl.iio_tree.IioTree`: raw counts in sysfs files, scans into the
    character device's FIFO) and each GNSS fix as the NMEA sentences of one
    receiver epoch (:func:`sitl.nmea_log.epoch_sentences`) onto a pty;
-3. waits (at most :data:`HAND_OVER_TIMEOUT_S` of wall time) until the IIO
-   reader thread has taken the scans it wrote, and returns what the daemon's
-   own sources read back: the IIO source
+3. hands the period over (:meth:`RealPathSensors._hand_over`): the simulated
+   clock stands still until the daemon's own sources have read back what was
+   written, and returns that: the IIO source
    (:class:`fcd.sensors.iio.IioSource`) on the tree, and the gpsd source
    (:class:`fcd.sensors.gnss.gpsd.GpsdSource`) on a real gpsd that reads the pty.
 
@@ -25,16 +25,30 @@ Why gpsd on a pty, not gpsfake
     plant writes each epoch when the simulated receiver has it.  ``-b`` keeps
     gpsd from reconfiguring the "receiver" (a pty ignores baud rates and
     u-blox configuration messages anyway).
-Timing
+Timing: the hand-over
     The sources stamp samples on the daemon's clock, which is the plant's
     simulated time: the IIO scans carry their own timestamps; sysfs reads and
-    gpsd reports are stamped when they arrive, so they are late by the wall
-    time they took multiplied by the speed-up (a few ms of gpsd at 1x).
+    gpsd reports are stamped when they arrive.  A real IMU's scans, a
+    barometer read and a receiver's fix reach their reader within microseconds
+    to milliseconds; in SITL, above all in lockstep, the simulated clock would
+    run ahead of the readers' wall-clock scheduling, so each period waits,
+    with the clock standing still, until every scan written has been decoded,
+    every sysfs read the reader's own schedule has due now is made
+    (:class:`fcd.sensors.iio.SysfsSchedule`) and gpsd has reported the epoch
+    just written.  What the daemon reads, and when in simulated time, then
+    does not depend on the machine's speed.  The readers' clock moves only
+    once the tree holds the new instant's values.  Only a hang waits
+    :data:`HAND_OVER_TIMEOUT_S`: gpsd is waited for once it reports (its
+    first epochs after connecting may go unreported while it identifies the
+    "receiver"), and again after such a wait once it reports again; the IIO
+    reader's scans likewise once it has caught up again; a sysfs reader that
+    missed its reads is not waited for again.  Each such wait is logged.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import os
 import pty
 import shutil
@@ -46,6 +60,7 @@ from datetime import timedelta
 from pathlib import Path
 
 from fcd.messages import GnssSample, SensorSample
+from fcd.sensors.iio import SysfsSchedule
 from sitl.iio_tree import IioTree
 
 __all__ = ["RealPathSensors", "GpsdOnPty", "IIO_DEVICES"]
@@ -54,8 +69,10 @@ log = logging.getLogger(__name__)
 
 #: The IIO devices the tree has, the names ``[sensors.iio] devices`` should list.
 IIO_DEVICES = ("mpu9250", "bmp280")
-#: Longest wall-clock wait for the IIO reader to take a period's scans [s].
-HAND_OVER_TIMEOUT_S = 0.05
+#: Longest wall-clock wait for the daemon's readers to take a period's samples [s]: only a hang reaches it.
+HAND_OVER_TIMEOUT_S = 10.0
+#: How close a gpsd report's time must be to the epoch written [s] (NMEA carries hundredths).
+_EPOCH_MATCH_S = 0.005
 
 
 class GpsdOnPty:
@@ -139,13 +156,27 @@ class RealPathSensors:
             self.gpsd = GpsdOnPty(config["gnss"]["port"])
             config["gnss"] = dict(config["gnss"], kind="gpsd", host="127.0.0.1")
         self._start_utc = DEFAULT_START_UTC
-        sources = make_sources(config, clock=plant.now_s, simulated_clock=True,
+        self._readers_now_s = plant.now_s()  # the sources' clock: the plant's, once the tree holds it
+        sources = make_sources(config, clock=self._readers_clock, simulated_clock=True,
                                iio_root=str(self.tree.devices_dir), iio_dev_root=str(self.tree.dev_dir))
-        self.hub = SourceHub(sources, clock=plant.now_s)
-        self.hub.start()
+        self.hub = SourceHub(sources, clock=self._readers_clock)
+        from fcd.sensors.gnss.gpsd import GpsdSource
         from fcd.sensors.iio import IioSource
 
         self._iio = next((s for s in sources if isinstance(s, IioSource)), None)
+        self._gpsd = next((s for s in sources if isinstance(s, GpsdSource)), None)
+        self._gpsd_in_step = False  # gpsd reports each epoch: wait for it
+        self._scans_in_step = True  # the IIO reader takes each scan written: wait for it
+        self._schedules: dict[str, SysfsSchedule] = {}
+        self._pending: list[SensorSample] = []  # read back before the first period
+        self.hub.start()
+        if self._iio is not None:
+            # The sysfs readers read once as they start, at this instant: their schedules start there.
+            schedules = self.tree.sysfs_schedules(self._iio, self._readers_now_s)
+            if self._wait(lambda: all(self._reads(kind) >= 1 for kind in schedules), self._pending):
+                self._schedules = schedules
+            else:
+                log.warning("sitl: the IIO sysfs readers did not start in %g s: not waited for", HAND_OVER_TIMEOUT_S)
 
     @property
     def gateway(self):
@@ -161,38 +192,78 @@ class RealPathSensors:
     def truth(self):
         return self.plant.truth()
 
-    def _write_gnss(self, sample: GnssSample) -> None:
+    def _readers_clock(self) -> float:
+        return self._readers_now_s
+
+    def _write_gnss(self, sample: GnssSample) -> float | None:
+        """Write one receiver epoch to gpsd; its UTC [s, UNIX], or None when nothing was written."""
         from sitl.nmea_log import epoch_sentences
 
         if self.gpsd is None or not (sample.fix_type >= 3):
-            return
+            return None
         velocity = self.simulation.plant.truth().velocity_enu_mps
         utc = self._start_utc + timedelta(seconds=sample.t_s)
         self.gpsd.write("".join(epoch_sentences(sample, utc, (velocity[0], velocity[1]))))
+        return utc.replace(microsecond=utc.microsecond // 10000 * 10000).timestamp()  # as the NMEA has it
 
     def read(self) -> list[SensorSample]:
         samples = self.plant.read()
         self.tree.write(samples)
-        for sample in samples:
-            if type(sample) is GnssSample:
-                self._write_gnss(sample)
-        self._hand_over()
-        return self.hub.read()
+        self._readers_now_s = self.plant.now_s()  # before the NMEA: gpsd answers within a millisecond
+        epochs = [utc for s in samples if type(s) is GnssSample and (utc := self._write_gnss(s)) is not None]
+        return self._hand_over(epochs[-1] if epochs else None)
 
-    def _hand_over(self) -> None:
-        """Wait (briefly, in wall time) until the IIO reader has queued the scans just written.
+    def _reads(self, kind: str) -> int:
+        """Sysfs reads of ``kind`` the IIO source has polled, plausible or dropped."""
+        return sum(self._iio.monitor.counts(kind))
 
-        A real IMU's scans reach the reader thread within microseconds of the
-        period; in SITL, and above all in lockstep, the simulated clock runs
-        ahead of the reader thread's wall-clock scheduling, so without this a
-        busy machine would make the simulated IMU look stale.
-        """
-        iio = self._iio
-        if iio is None:
-            return
+    def _wait(self, condition, out: list[SensorSample]) -> bool:
+        """Read the sources into ``out`` until ``condition()`` holds (True) or :data:`HAND_OVER_TIMEOUT_S` passed."""
         deadline = time.monotonic() + HAND_OVER_TIMEOUT_S
-        while iio.scans_read < self.tree.scans_written and time.monotonic() < deadline:
+        while True:
+            out += self.hub.read()
+            if condition():
+                return True
+            if time.monotonic() >= deadline:
+                return False
             time.sleep(0.0001)
+
+    def _hand_over(self, epoch_utc_s: float | None) -> list[SensorSample]:
+        """This period's samples as the daemon's sources read them back, once they have all been read (module
+        docstring, Timing); ``epoch_utc_s``: the GNSS epoch written this period, if any."""
+        out, self._pending = self._pending, []
+        iio, now_s = self._iio, self._readers_now_s
+        due = {kind: schedule.reads_done(now_s) for kind, schedule in self._schedules.items()}
+        wait_epoch = epoch_utc_s is not None and self._gpsd is not None and self._gpsd_in_step
+
+        def gnss_reported() -> bool:
+            return any(type(s) is GnssSample and abs(s.time_utc_s - epoch_utc_s) <= _EPOCH_MATCH_S for s in out)
+
+        def scans_taken() -> bool:
+            return iio is None or iio.scans_read >= self.tree.scans_written
+
+        def taken() -> bool:
+            return (not self._scans_in_step or scans_taken()) \
+                and all(self._reads(kind) >= n for kind, n in due.items()) and (not wait_epoch or gnss_reported())
+
+        if not self._wait(taken, out):
+            if self._scans_in_step and not scans_taken():
+                log.warning("sitl: the IIO reader left scans unread for %g s: waited for again once it catches up",
+                            HAND_OVER_TIMEOUT_S)
+                self._scans_in_step = False
+            if any(self._reads(kind) < n for kind, n in due.items()):
+                log.warning("sitl: an IIO sysfs reader missed its reads for %g s: no longer waited for",
+                            HAND_OVER_TIMEOUT_S)
+                self._schedules = {}
+            if wait_epoch and not gnss_reported():
+                log.warning("sitl: gpsd did not report an epoch in %g s: waited for again once it reports",
+                            HAND_OVER_TIMEOUT_S)
+                self._gpsd_in_step = False
+        if scans_taken():
+            self._scans_in_step = True
+        if any(type(s) is GnssSample and s.fix_type >= 2 and math.isfinite(s.time_utc_s) for s in out):
+            self._gpsd_in_step = True  # gpsd reports the epochs: from the next one on, each is waited for
+        return out
 
     def sensor_faults(self) -> dict[str, str]:
         return self.hub.sensor_faults()

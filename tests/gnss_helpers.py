@@ -1,42 +1,46 @@
-"""What the GNSS source tests share: waiting on a running source, seeing its loss, a re-pluggable pty."""
+"""What the GNSS source tests share: waiting on a running source, a clock that moves only when told, a
+re-pluggable pty."""
 
 import os
 import time
 
-__all__ = ["wait_status", "watch_loss", "Receiver"]
+__all__ = ["wait_status", "SteppedClock", "Receiver"]
 
 
-def wait_status(source, condition, timeout_s: float):
-    """Poll ``source`` until ``condition(status)``; (that status, the samples polled meanwhile)."""
+def wait_status(source, condition, timeout_s: float, clock=time.monotonic):
+    """Poll ``source`` until ``condition(status)``; (that status, every sample polled meanwhile).
+
+    The status is taken before the poll: a source counts a sample in its status only once it is
+    queued, so the samples returned include every one the status counted.  ``clock`` gives the
+    statuses' ``now_s``: the clock the source stamps its samples with.
+    """
     deadline = time.monotonic() + timeout_s
     samples = []
     while time.monotonic() < deadline:
-        samples += source.poll(time.monotonic())
-        status = source.status(time.monotonic())
+        status = source.status(clock())
+        samples += source.poll(clock())
         if condition(status):
             return status, samples
         time.sleep(0.02)
-    raise AssertionError(f"timed out; last status {source.status(time.monotonic())}")
+    raise AssertionError(f"timed out after {timeout_s} s; last status {source.status(clock())}")
 
 
-def watch_loss(source, timeout_s: float = 60.0):
-    """Take statuses every few ms until one is unhealthy.
+class SteppedClock:
+    """A clock that stands still until a test sets :attr:`t_s`: a source stamps what arrives with it, and its
+    statuses are judged at instants the test names, so no stall of the test machine moves either.
 
-    Returns (healthy_now_s, loss_now_s, the unhealthy status, the samples polled):
-    the monotonic times of the last healthy and the first unhealthy status.
+    Examples
+    --------
+    >>> clock = SteppedClock(100.0)
+    >>> clock(), clock()
+    (100.0, 100.0)
     """
-    samples = []
-    healthy_now_s = time.monotonic()
-    deadline = healthy_now_s + timeout_s
-    while True:
-        samples += source.poll(time.monotonic())
-        now_s = time.monotonic()
-        status = source.status(now_s)
-        if not status.healthy:
-            return healthy_now_s, now_s, status, samples + source.poll(time.monotonic())
-        healthy_now_s = now_s
-        assert now_s < deadline, "never lost"
-        time.sleep(0.005)
+
+    def __init__(self, t_s: float = 100.0) -> None:
+        self.t_s = t_s
+
+    def __call__(self) -> float:
+        return self.t_s
 
 
 class Receiver:

@@ -2,20 +2,27 @@
 
 gpsfake (Debian package gpsd-clients, with gpsd) starts its own gpsd on a free
 port and feeds it the log through a pty, as a receiver would; the source under
-test is the daemon's :class:`GpsdSource` on its own thread, unchanged.
+test is the daemon's :class:`GpsdSource` on its own thread, unchanged.  gpsfake
+and gpsd run on the wall clock, but the source stamps what arrives with a
+:class:`~gnss_helpers.SteppedClock` and is judged at instants the test names:
+the replay is collected until gpsd has reported the log's last epoch, and the
+loss bound is checked exactly, so no stall of the test machine, mid-replay or
+after it, changes an outcome.
 """
 
+import dataclasses
 import json
 import math
 import shutil
 import subprocess
+import time
 
 import pytest
-from gnss_helpers import wait_status, watch_loss
+from gnss_helpers import SteppedClock, wait_status
 
 from fcd.geodesy.projection import THESIS_HOME, make_projection
 from fcd.sensors.gnss.gpsd import GST_MAX_AGE_S, GpsdDecoder, GpsdSource
-from fcd.sensors.gnss.stream import Backoff, horizontal_accuracy_m
+from fcd.sensors.gnss.stream import Backoff, FixWatch, horizontal_accuracy_m
 from sitl.loopback import free_tcp_port, stop_process
 from sitl.nmea_log import flight_nmea_log
 
@@ -73,6 +80,22 @@ def test_no_fix_is_a_sample_without_position_and_bad_reports_are_counted_not_rai
     assert (s.lat_deg, s.t_s) == (1.0, 3.5) and d.errors == len(bad)
 
 
+def test_the_loss_rule_on_an_explicit_clock():
+    watch = FixWatch(1.5)
+    assert watch.reason(0.0) == "no fix yet"
+    watch.seen(10.0, 1)  # a sample without a fix is no fix
+    assert watch.reason(10.0) == "no fix yet"
+    watch.seen(10.0, 3)
+    watch.seen(9.0, 3)  # one that arrived out of order does not age the last fix
+    watch.seen(11.0, 1)
+    assert watch.last_fix_s == 10.0
+    # Healthy up to the bound, lost from the first instant after it.
+    assert watch.reason(11.5) == ""
+    assert watch.reason(11.5 + 1e-9) == "no fix for 1.5 s (bound 1.5 s)"
+    watch.seen(12.0, 2)  # a 2-D fix counts
+    assert watch.reason(13.5) == "" and watch.reason(14.0) == "no fix for 2.0 s (bound 1.5 s)"
+
+
 @pytest.fixture(scope="module")
 def flight_log(tmp_path_factory):
     log = flight_nmea_log(duration_s=30.0, noise="gnss-module", seed=3)
@@ -89,46 +112,60 @@ def _gpsfake(port: int, path) -> subprocess.Popen:
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
+def _samples_until_utc(source, utc_s: float, timeout_s: float) -> list:
+    """Poll ``source`` until it delivered a sample of the epoch at ``utc_s`` [s, UNIX]; every sample polled."""
+    deadline = time.monotonic() + timeout_s
+    samples = []
+    while not any(s.time_utc_s >= utc_s - 0.005 for s in samples):  # a NaN time compares False
+        assert time.monotonic() < deadline, f"gpsd never reported the epoch at {utc_s} in {timeout_s} s"
+        samples += source.poll(source.clock())
+        time.sleep(0.02)
+    return samples
+
+
 def test_gpsd_through_gpsfake_positions_loss_and_recovery(flight_log):
     log, path = flight_log
     port = free_tcp_port()
-    source = GpsdSource(port=port, backoff=Backoff(0.1, 0.5))
+    clock = SteppedClock(100.0)
+    source = GpsdSource(port=port, clock=clock, backoff=Backoff(0.1, 0.5))
     bound_s = source.loss_timeout_s
     source.start()
     fakes = []
     try:
         # No gpsd yet: absent, with the reason, and nothing delivered.
-        status, samples = wait_status(source, lambda s: "refused" in s.reason, 5.0)
+        status, samples = wait_status(source, lambda s: "refused" in s.reason, 30.0, clock)
         assert not status.present and not status.healthy and samples == []
 
         fakes.append(_gpsfake(port, path))
-        status, samples = wait_status(source, lambda s: s.healthy, 30.0)
-        # Collect until the replay ends, with a status every few ms to see the loss as it happens.
-        previous_now_s, now_s, status, more = watch_loss(source)
-        samples += more
+        status, samples = wait_status(source, lambda s: s.healthy, 30.0, clock)
+        # Collect until gpsd has reported the log's last epoch; then the stream is silent.
+        samples += _samples_until_utc(source, log.utc[-1].timestamp(), 120.0)
         fixes = [s for s in samples if s.fix_type >= 2]
-        last_fix_s = fixes[-1].t_s
+        assert {s.t_s for s in fixes} == {clock.t_s}  # stamped on arrival, on the source's clock
         # The loss is reported by the first status after the bound, and not before.
-        assert previous_now_s - last_fix_s <= bound_s < now_s - last_fix_s
-        assert status.present and status.reason.startswith("gpsd: no fix for")
-        latency_s = now_s - last_fix_s
-        print(f"loss detected {latency_s:.3f} s after the last fix (bound {bound_s} s)")
+        assert source.status(clock.t_s + bound_s).healthy
+        status = source.status(clock.t_s + bound_s + 0.01)
+        assert not status.healthy and status.present
+        assert status.reason == f"gpsd: no fix for 1.5 s (bound {bound_s:g} s)"
 
         # Every fix matches the log's epoch of the same UTC, within the projection's rounding.
         projection = make_projection("local", THESIS_HOME)
         epochs = {round(u.timestamp(), 2): i for i, u in enumerate(log.utc)}
         matched = 0
-        first_utc_s = next(s.time_utc_s for s in fixes if s.fix_type == 3)
-        for fix in (s for s in fixes if s.fix_type == 3):
-            if math.isnan(fix.time_utc_s):  # gpsd may report a fix before it has the epoch's time
-                continue
+        timed = [s for s in fixes if s.fix_type == 3 and not math.isnan(s.time_utc_s)]
+        first_utc_s = timed[0].time_utc_s
+        for fix in timed:  # gpsd may report a fix before it has the epoch's time: those are left out
             i = epochs[round(fix.time_utc_s, 2)]
             expected = log.samples[i]
+            first_epoch = fix.time_utc_s == first_utc_s
+            if math.isnan(fix.alt_amsl_m):  # in gpsd's first epoch, a TPV may come before the epoch's GGA
+                assert first_epoch, fix
+                fix = dataclasses.replace(fix, alt_amsl_m=expected.alt_amsl_m)
             e1, n1, _ = projection.to_local(fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)
             e0, n0, _ = projection.to_local(expected.lat_deg, expected.lon_deg, expected.alt_amsl_m)
             assert math.hypot(e1 - e0, n1 - n0) < PROJECTION_TOLERANCE_M
             assert fix.alt_amsl_m == pytest.approx(expected.alt_amsl_m, abs=0.002)
-            if fix.time_utc_s != first_utc_s:  # the first epoch's TPVs came before gpsd's first SKY and GST
+            if not first_epoch:  # the first epoch's TPVs came before gpsd's first SKY and GST
                 # gpsd counts the satellites GSA lists as used, which has room for 12.
                 assert fix.satellites == min(expected.satellites, 12)
                 # The accuracy is the receiver's GST (this epoch's or the one before), 1 cm per axis.
@@ -144,10 +181,11 @@ def test_gpsd_through_gpsfake_positions_loss_and_recovery(flight_log):
 
         # gpsd goes away: absent; a new gpsd on the same port: back by itself.
         stop_process(fakes.pop(), 5.0)
-        status, _ = wait_status(source, lambda s: not s.present, 10.0)
+        status, _ = wait_status(source, lambda s: not s.present, 30.0, clock)
         assert not status.healthy
+        clock.t_s += 10.0  # healthy again only by a new fix
         fakes.append(_gpsfake(port, path))
-        status, samples = wait_status(source, lambda s: s.healthy, 30.0)
+        status, samples = wait_status(source, lambda s: s.healthy, 30.0, clock)
         assert status.present and status.reason == "" and source.connections == 2
         assert any(s.fix_type >= 2 for s in samples)
     finally:

@@ -2,7 +2,10 @@
 
 The sources run unchanged on their own threads and open the pty's slave through
 pyserial; the test writes what a receiver would, corrupt sentences and frames
-included, then unplugs and plugs the receiver again.
+included, then unplugs and plugs the receiver again.  The sources stamp what
+arrives with a :class:`~gnss_helpers.SteppedClock` and their statuses are taken
+at instants the test names, so the loss bound is checked exactly, whatever the
+test machine's pace; the waits on the reader thread only guard against a hang.
 """
 
 import io
@@ -17,7 +20,10 @@ from fcd.sensors.gnss.nmea import NmeaDecoder, NmeaSource
 from fcd.sensors.gnss.stream import Backoff
 from fcd.sensors.gnss.ubx import UbxDecoder, UbxSource, nav_pvt_configuration
 from sitl.nmea_log import DEFAULT_START_UTC, epoch_sentences, nmea_sentence
-from gnss_helpers import Receiver, wait_status, watch_loss
+from gnss_helpers import Receiver, SteppedClock, wait_status
+
+#: Longest wait for the reader thread and the pty [s]: only a hang reaches it.
+HANG_S = 20.0
 
 
 def _fixes(n: int) -> list[GnssSample]:
@@ -78,28 +84,36 @@ def test_nmea_no_fix_and_midnight():
 
 def test_nmea_receiver_on_a_pty_counts_corrupt_sentences_detects_loss_and_comes_back(tmp_path):
     receiver = Receiver(tmp_path / "ttyGNSS")
-    source = NmeaSource(str(receiver.link), 9600, backoff=Backoff(0.05, 0.2))
+    clock = SteppedClock(100.0)
+    source = NmeaSource(str(receiver.link), 9600, clock=clock, backoff=Backoff(0.05, 0.2))
+    bound_s = source.loss_timeout_s
     source.start()
     try:
-        status, _ = wait_status(source, lambda s: s.present, 5.0)
+        status, _ = wait_status(source, lambda s: s.present, HANG_S, clock)
         assert not status.healthy and status.reason == "nmea: no fix yet"
         fixes = _fixes(6)
         for k, fix in enumerate(fixes):
             receiver.write(_nmea(fix, k) + BAD_NMEA[k % len(BAD_NMEA)].encode())
-        status, samples = wait_status(source, lambda s: s.samples == len(fixes) and s.errors == len(fixes), 10.0)
+        status, samples = wait_status(source, lambda s: s.samples == len(fixes) and s.errors == len(fixes), HANG_S,
+                                      clock)
         assert status.healthy and status.reason == ""
         assert [round(s.lat_deg, 9) for s in samples] == [round(f.lat_deg, 9) for f in fixes]
-        healthy_s, lost_s, status, rest = watch_loss(source)
-        assert healthy_s - samples[-1].t_s <= source.loss_timeout_s < lost_s - samples[-1].t_s
-        assert rest == [] and status.present and status.reason.startswith("nmea: no fix for")
+        assert {s.t_s for s in samples} == {clock.t_s}  # stamped on arrival, on the source's clock
+        # The loss is reported by the first status after the bound, and not before.
+        assert source.status(clock.t_s + bound_s).healthy
+        status = source.status(clock.t_s + bound_s + 0.01)
+        assert not status.healthy and status.present
+        assert status.reason == f"nmea: no fix for 1.5 s (bound {bound_s:g} s)"
+        assert source.poll(clock.t_s) == []
 
         receiver.unplug()
-        status, _ = wait_status(source, lambda s: not s.present, 5.0)
+        status, _ = wait_status(source, lambda s: not s.present, HANG_S, clock)
         assert str(receiver.link) in status.reason
         receiver.plug()
-        wait_status(source, lambda s: s.present, 5.0)
+        wait_status(source, lambda s: s.present, HANG_S, clock)
+        clock.t_s += 10.0
         receiver.write(_nmea(fixes[0], 10))
-        status, samples = wait_status(source, lambda s: s.healthy, 5.0)
+        status, samples = wait_status(source, lambda s: s.healthy, HANG_S, clock)
         assert len(samples) == 1 and source.connections == 2 and status.errors == len(fixes)
     finally:
         source.close()
@@ -156,26 +170,30 @@ def test_ubx_decoder_refuses_bad_frames_skips_nmea_and_ignores_other_messages():
 
 def test_ubx_receiver_on_a_pty_counts_corrupt_frames_detects_loss_and_comes_back(tmp_path):
     receiver = Receiver(tmp_path / "ttyUBX")
-    source = UbxSource(str(receiver.link), 38400, backoff=Backoff(0.05, 0.2))
+    clock = SteppedClock(100.0)
+    source = UbxSource(str(receiver.link), 38400, clock=clock, backoff=Backoff(0.05, 0.2))
+    bound_s = source.loss_timeout_s
     source.start()
     try:
-        wait_status(source, lambda s: s.present, 5.0)
+        wait_status(source, lambda s: s.present, HANG_S, clock)
         fixes = _fixes(4)
         bad = _bad_ubx()
         for k, fix in enumerate(fixes):
             receiver.write(_pvt(fix, k) + bad[k])
-        status, samples = wait_status(source, lambda s: s.samples == len(fixes) and s.errors == len(bad), 10.0)
+        status, samples = wait_status(source, lambda s: s.samples == len(fixes) and s.errors == len(bad), HANG_S,
+                                      clock)
         assert status.healthy and [s.satellites for s in samples] == [f.satellites for f in fixes]
-        healthy_s, lost_s, status, _ = watch_loss(source)
-        assert healthy_s - samples[-1].t_s <= source.loss_timeout_s < lost_s - samples[-1].t_s
-        assert status.reason.startswith("ubx: no fix for")
+        assert source.status(clock.t_s + bound_s).healthy
+        status = source.status(clock.t_s + bound_s + 0.01)
+        assert not status.healthy and status.reason.startswith("ubx: no fix for")
 
         receiver.unplug()
-        wait_status(source, lambda s: not s.present, 5.0)
+        wait_status(source, lambda s: not s.present, HANG_S, clock)
         receiver.plug()
-        wait_status(source, lambda s: s.present, 5.0)
+        wait_status(source, lambda s: s.present, HANG_S, clock)
+        clock.t_s += 10.0
         receiver.write(_pvt(fixes[0], 10))
-        status, _ = wait_status(source, lambda s: s.healthy, 5.0)
+        wait_status(source, lambda s: s.healthy, HANG_S, clock)
         assert source.connections == 2
     finally:
         source.close()
@@ -189,14 +207,14 @@ def test_ubx_source_configures_the_receiver_at_every_open(tmp_path):
     source.start()
     try:
         for opening in range(2):
-            wait_status(source, lambda s: s.present, 5.0)
-            sent = receiver.read(len(expected), 5.0)
+            wait_status(source, lambda s: s.present, HANG_S)
+            sent = receiver.read(len(expected), HANG_S)
             assert sent == expected, f"opening {opening}"
             messages = [m for _, m in UBXReader(io.BytesIO(sent), msgmode=SET)]
             assert [m.identity for m in messages] == ["CFG-VALSET", "CFG-MSG", "CFG-RATE"]
             assert messages[0].CFG_MSGOUT_UBX_NAV_PVT_UART1 == 1 and messages[0].CFG_RATE_MEAS == 100
             receiver.unplug()
-            wait_status(source, lambda s: not s.present, 5.0)
+            wait_status(source, lambda s: not s.present, HANG_S)
             receiver.plug()
     finally:
         source.close()
@@ -207,7 +225,7 @@ def test_a_missing_port_is_a_status_not_an_error(tmp_path):
     source = NmeaSource(str(tmp_path / "nothing"), 9600, backoff=Backoff(0.05, 0.1))
     source.start()
     try:
-        status, samples = wait_status(source, lambda s: "nothing" in s.reason, 5.0)
+        status, samples = wait_status(source, lambda s: "nothing" in s.reason, HANG_S)
         assert not status.present and not status.healthy and samples == []
     finally:
         source.close()

@@ -127,7 +127,10 @@ def test_the_source_reports_a_silent_kind():
 async def test_a_pymavlink_client_injects_through_the_vehicle_endpoint():
     core, hardware = ready_vehicle(settle_s=0.1)
     daemon = Daemon(core, hardware, Pacing(lockstep=True))
-    source = InjectionSource()
+    # Stamped on a clock that stands still, and judged at that instant: a stall of this machine
+    # between the sends and the status cannot age a kind past the loss bound.
+    arrival_s = 100.0
+    source = InjectionSource(clock=lambda: arrival_s)
     port = free_udp_port()
     endpoint = VehicleEndpoint(daemon, [f"udpin:127.0.0.1:{port}"], sensor_injection=source)
     runner = asyncio.ensure_future(endpoint.run())
@@ -143,21 +146,21 @@ async def test_a_pymavlink_client_injects_through_the_vehicle_endpoint():
         mav.vision_position_estimate_send(1, 4.0, 5.0, -1.0, 0.1, -0.2, 0.3, ZERO21, 0)
         mav.att_pos_mocap_send(1, (0.0, 0.0, 0.0, 0.0), 1.0, 2.0, -3.0)  # refused
         samples = []
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + 30.0
         while len(samples) < 8 and time.monotonic() < deadline:
-            samples += source.poll(time.monotonic())
+            samples += source.poll(arrival_s)
             await asyncio.sleep(0.01)
         kinds = [type(s) for s in samples]
         assert kinds == [AccelSample, GyroSample, MagSample, BaroSample, GnssSample, GnssSample, PositionSample,
                          PositionSample]
         assert samples[5].fix_type == 2 and math.isnan(samples[5].alt_amsl_m) and samples[5].satellites == 9
         assert samples[6].position_enu_m == (2.0, 1.0, 3.0) and samples[7].source == "vision"
-        for _ in range(100):
-            if source.decoder.errors:
-                break
+        deadline = time.monotonic() + 30.0  # the refused message was sent last
+        while not source.decoder.errors and time.monotonic() < deadline:
             await asyncio.sleep(0.01)
-        status = source.status(time.monotonic())
+        status = source.status(arrival_s)
         assert status.healthy and status.errors == 1 and status.samples == 8
+        assert not source.status(arrival_s + source.loss_timeout_s + 0.01).healthy
         assert source.decoder.refusals == {"ATT_POS_MOCAP: quaternion not unit": 1}
         assert endpoint.handler_errors == 0
     finally:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 
 from fcd.daemon.config import ConfigError, load_config
+from fcd.errors import ParameterError
 from fcd.estimation.ahrs import AhrsConfig, AttitudeEstimator, quaternion_from_accel_mag
 from fcd.frames import quaternion_from_thesis_euler, thesis_euler_from_quaternion
 from fcd.messages import AccelSample, GyroSample, MagSample
@@ -84,6 +86,28 @@ def _matrix(q):
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
+# Each AhrsConfig field's allowed range (ends included), as its docstring states it.
+_AHRS_RANGES = {"accel_gain": (0.0, 20.0), "mag_gain": (0.0, 20.0), "bias_gain": (0.0, 5.0),
+                "accel_trust_band": (0.0, 1.0), "declination_rad": (-math.pi, math.pi),
+                "gravity_mps2": (1e-3, 100.0), "max_dt_s": (1e-4, 1.0)}
+
+
+@pytest.mark.parametrize("name, value", [
+    ("accel_gain", -0.01), ("accel_gain", 20.5), ("mag_gain", -1.0), ("mag_gain", 21.0), ("bias_gain", -1e-6),
+    ("bias_gain", 5.5), ("accel_trust_band", -0.1), ("accel_trust_band", 1.5), ("declination_rad", -3.2),
+    ("declination_rad", 3.2), ("gravity_mps2", 0.0), ("gravity_mps2", 1e-4), ("gravity_mps2", 101.0),
+    ("max_dt_s", 0.0), ("max_dt_s", 5e-5), ("max_dt_s", 2.0),
+    ("accel_gain", math.nan), ("mag_gain", math.inf), ("bias_gain", True), ("max_dt_s", "0.05"),
+])
+def test_an_ahrs_gain_outside_its_range_is_refused_naming_it(name, value):
+    low, high = _AHRS_RANGES[name]
+    with pytest.raises(ParameterError, match=rf"^{name} = .* is invalid: allowed a number in "
+                                             rf"{re.escape(f'{low:g}..{high:g}')}$") as err:
+        AhrsConfig(**{name: value})
+    assert err.value.name == name
+    assert getattr(AhrsConfig(**{name: low}), name) == low and getattr(AhrsConfig(**{name: high}), name) == high
+
+
 @pytest.mark.parametrize("text, key", [
     ('[sensors]\nsource = "phone"\n', "sensors.source: 'phone': one of sitl, hardware"),
     ('[sensors]\nattitude = "dmp"\n', "sensors.attitude: 'dmp'"),
@@ -118,12 +142,19 @@ def test_fcd_run_exits_2_naming_a_bad_sensors_key(tmp_path):
     assert result.returncode == 2 and "sensors.gnss.kind" in result.stderr and len(result.stderr.splitlines()) == 1
 
 
+def _statustext(v, condition, timeout_s: float = 30.0) -> str:
+    """The text of the next STATUSTEXT satisfying ``condition``; only a hang exhausts ``timeout_s`` of wall time
+    (the lockstep daemon's simulated seconds take whatever wall time this machine gives them)."""
+    m = v.recv("STATUSTEXT", lambda m: condition(m.text), timeout=timeout_s)
+    assert m is not None, f"no such STATUSTEXT in {timeout_s} s:\n" + v.log_tail()
+    return m.text
+
+
 def test_preflight_calibration_from_a_ground_station_is_stored_reported_and_refused_armed(tmp_path):
     calibration = mavutil.mavlink.MAV_CMD_PREFLIGHT_CALIBRATION
     with VehicleProcess(tmp_path, extra_config='[sitl]\nnoise = "gnss-module"\n', params={"FS_GCS_ENABLE": 0}) as v:
         assert v.command(calibration, 1) == mavutil.mavlink.MAV_RESULT_ACCEPTED  # gyro
-        texts = v.statustexts(3.0)
-        assert any(t.startswith("gyro calibrated: bias") for t in texts), texts
+        _statustext(v, lambda t: t.startswith("gyro calibrated: bias"))
         v.mav.param_request_read_send(1, 1, b"INS_GYROFFS_X", -1)
         value = v.recv("PARAM_VALUE", lambda m: m.param_id == "INS_GYROFFS_X")
         assert value is not None and value.param_value != 0.0
@@ -132,6 +163,6 @@ def test_preflight_calibration_from_a_ground_station_is_stored_reported_and_refu
         v.mav.set_mode_send(1, mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
         v.arm_when_ready(60)
         assert v.command(calibration, 1) == mavutil.mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-        assert "Disarm before calibration" in v.statustexts(1.0)
+        _statustext(v, lambda t: t == "Disarm before calibration")
     stored = json.loads((tmp_path / "params.json").read_text())["values"]
     assert stored["INS_GYROFFS_X"] == pytest.approx(value.param_value, rel=1e-5)

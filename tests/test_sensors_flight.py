@@ -26,18 +26,31 @@ from sitl.compass_calibration import turned_compass_calibration
 from sitl.sensors import EARTH_FIELD_DECLINATION_DEG
 
 SEED = 3
-#: Targets (issue 8): attitude RMS error over the flight, and the Loiter's hold.
+#: Targets (issue 8): attitude RMS error over the flight (from lift-off to the end of the hold window; the
+#: landing at SIGTERM is the test's teardown), and the Loiter's hold.
 ATTITUDE_RMS_MAX_DEG = 1.0
-#: Horizontal distance of the true position from where Loiter began, at most, over LOITER_S: the
-#: profile's GNSS error wanders 1.2 m per axis (1-sigma, 80 s correlation) and Loiter follows it; the
-#: same seed flown on the built-in sensor models (no IIO, no gpsd, the rotation vector) drifts 1.57 m,
-#: seeds 4 and 5 1.30 and 1.19 m.  Twice the per-axis sigma.
+#: Horizontal distance of the true position from where it was at the start of the hold window, at most, over
+#: LOITER_S of Loiter: the profile's GNSS error wanders 1.2 m per axis (1-sigma, 80 s correlation) and Loiter
+#: follows it; the same seed flown on the built-in sensor models (no IIO, no gpsd, the rotation vector) drifts
+#: 1.57 m, seeds 4 and 5 1.30 and 1.19 m.  Twice the per-axis sigma.
 LOITER_DRIFT_MAX_M = 2.5
 LOITER_S = 30.0
-#: Simulated time three times faster than real time, not lockstep: gpsd and the reader threads run on the
-#: wall clock, and a fix stamped on arrival is late by its wall-clock latency times the speed-up.
-PACING = ("--speedup", "3")
-
+#: Lockstep: each period waits until the daemon's IIO readers and gpsd have read back what the plant wrote
+#: (sitl.real_paths, the hand-over), so what the daemon reads, and when in simulated time, does not depend
+#: on this machine's speed; every failsafe and bound below is judged in simulated time.
+PACING = ("--lockstep",)
+#: Longest wall-clock wait for a calibration's report [s]: only a hang reaches it.
+TEXT_TIMEOUT_S = 60.0
+#: Simulated time since boot before arming [s]: the AHRS's attitude settles over its first 20 s or so (0.7 deg
+#: falling to 0.15 deg), so the flight starts at the same point of that whatever this machine's speed made of
+#: the calibrations' wall-clock round trips.
+ARM_AFTER_S = 20.0
+#: Where the hold window starts, in simulated time since boot [s].  The GNSS error Loiter follows is a function
+#: of simulated time, and how much it wanders depends on which 30 s are taken (1.3 to 2.7 m over the windows
+#: starting 36 to 61 s into this seed's flight), so the window is fixed, not where Loiter happened to begin:
+#: that instant is the test's command, late by its wall-clock latency times the lockstep's speed.  Loiter
+#: begins 30 to 37 s in; the time between is the margin for that latency.
+HOLD_FROM_S = 60.0
 
 
 def _quat(roll, pitch, yaw):
@@ -66,6 +79,13 @@ def flight_log_errors(path):
     return np.array(rows)
 
 
+def _wait_text(v, start: str) -> str:
+    """The next STATUSTEXT beginning with ``start``, however long the simulated seconds before it take."""
+    m = v.recv("STATUSTEXT", lambda m: m.text.startswith(start), timeout=TEXT_TIMEOUT_S)
+    assert m is not None, f"no {start!r} in {TEXT_TIMEOUT_S} s:\n" + v.log_tail()
+    return m.text
+
+
 def test_a_loiter_flown_on_iio_and_gpsd_with_the_ahrs_in_the_loop(tmp_path):
     gpsd_port = free_tcp_port()
     config = f"""[sitl]
@@ -84,13 +104,14 @@ port = {gpsd_port}
 """
     params = {"FS_GCS_ENABLE": 0, **turned_compass_calibration("gnss-module", SEED)}
     with VehicleProcess(tmp_path, extra_config=config, params=params, pacing=PACING) as v:
-        texts = " | ".join(v.statustexts(2.0))
+        # Each report waited for before the next command, which drops what was queued before it.
+        _wait_text(v, "gyro calibrated")  # at start, with the AHRS
         assert v.command(mavutil.mavlink.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 0, 0, 2) == 0  # level
-        texts += " | ".join(v.statustexts(3.0))
+        _wait_text(v, "accelerometer level calibrated")
         assert v.command(mavutil.mavlink.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 1) == 0  # ground pressure
-        texts += " | ".join(v.statustexts(3.0))
-        assert "gyro calibrated" in texts and "accelerometer level calibrated" in texts \
-            and "barometer ground pressure" in texts, texts
+        _wait_text(v, "barometer ground pressure")
+        booted = v.recv("SYSTEM_TIME", lambda m: m.time_boot_ms >= ARM_AFTER_S * 1000.0, timeout=120)
+        assert booted is not None, v.log_tail()
         v.mav.set_mode_send(1, mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)  # Guided
         v.arm_when_ready(90)
         assert v.command(mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == 0
@@ -98,8 +119,8 @@ port = {gpsd_port}
         assert climbed is not None, v.log_tail()
         v.mav.set_mode_send(1, mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 5)  # Loiter
         assert v.recv("HEARTBEAT", lambda m: m.custom_mode == 5, timeout=10) is not None
-        start = v.recv("SYSTEM_TIME", timeout=5).time_boot_ms / 1000.0
-        v.recv("SYSTEM_TIME", lambda m: m.time_boot_ms / 1000.0 > start + LOITER_S + 2.0, timeout=120)
+        end_ms = (HOLD_FROM_S + LOITER_S + 2.0) * 1000.0
+        assert v.recv("SYSTEM_TIME", lambda m: m.time_boot_ms > end_ms, timeout=120) is not None, v.log_tail()
         status = v.recv("SYS_STATUS", timeout=5)
         sensors = (mavutil.mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavutil.mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
                    | mavutil.mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavutil.mavlink.MAV_SYS_STATUS_SENSOR_GPS
@@ -108,12 +129,16 @@ port = {gpsd_port}
     logs = sorted((tmp_path / "logs").glob("*.tlog"))
     rows = flight_log_errors(logs[0])
     assert "WARNING fcd.daemon.core: failsafe" not in (tmp_path / "stderr.log").read_text()
-    rms_deg = float(np.sqrt(np.mean(rows[:, 1] ** 2)))
-    loiter = rows[rows[:, 5] == 5]
-    loiter = loiter[loiter[:, 0] <= loiter[0, 0] + LOITER_S]
+    loiter_from_s = rows[rows[:, 5] == 5][0, 0]
+    loiter = rows[(rows[:, 0] >= HOLD_FROM_S) & (rows[:, 0] <= HOLD_FROM_S + LOITER_S)]
+    airborne = np.flatnonzero(rows[:, 4] > rows[0, 4] + 0.1)[0]
+    flight = rows[(rows[:, 0] >= rows[airborne, 0]) & (rows[:, 0] <= loiter[-1, 0])]
+    rms_deg = float(np.sqrt(np.mean(flight[:, 1] ** 2)))
     drift_m = float(np.max(np.hypot(loiter[:, 2] - loiter[0, 2], loiter[:, 3] - loiter[0, 3])))
-    print(f"attitude RMS {rms_deg:.2f} deg over {rows[-1, 0] - rows[0, 0]:.0f} s; Loiter drift {drift_m:.2f} m "
+    print(f"lift-off at {flight[0, 0]:.1f} s, Loiter from {loiter_from_s:.2f} s; "
+          f"attitude RMS {rms_deg:.2f} deg over {flight[-1, 0] - flight[0, 0]:.0f} s; Loiter drift {drift_m:.2f} m "
           f"over {loiter[-1, 0] - loiter[0, 0]:.0f} s, height {loiter[:, 4].min():.2f}..{loiter[:, 4].max():.2f} m")
+    assert loiter_from_s < HOLD_FROM_S and np.all(loiter[:, 5] == 5)
     assert loiter[-1, 0] - loiter[0, 0] >= LOITER_S - 0.5
     assert rms_deg <= ATTITUDE_RMS_MAX_DEG
     assert drift_m <= LOITER_DRIFT_MAX_M

@@ -4,11 +4,16 @@ The IIO tree stands in for the kernel's: a thread here advances a SITL plant at
 wall-clock pace and writes it (:class:`sitl.iio_tree.IioTree`), and the daemon,
 told only ``root`` and ``dev_root``, reads it with its monotonic clock. No ESC
 gateway is plugged in. A pymavlink ground station watches SYS_STATUS and the
-pre-arm reasons while the IMU is unbound and bound again.
+pre-arm reasons while the IMU is unbound and bound again.  The daemon judges its
+sensors on the wall clock, as a vehicle does, so a stall of this machine's
+writer thread is, to it, a stale sensor: each check waits for the state it
+means with a timeout only a hang reaches, and a refusal naming a stale sensor
+before the unbinding is asked again rather than taken as the answer.
 """
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import threading
@@ -25,6 +30,9 @@ from sitl.simulation import Simulation
 GYRO = mavutil.mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
 ACCEL = mavutil.mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
 BARO = mavutil.mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+#: A refusal this machine's pace may cause: the gyro calibration at start, or a sensor gone stale while the
+#: LiveTree thread was not scheduled (the IMU's bound is 0.1 s); neither says the sensors are read wrong.
+PASSING_REFUSAL = re.compile(r"PreArm: (.*calibration running|(gyro|accel|mag|baro): \S+: stale: .*)$")
 
 
 class LiveTree:
@@ -66,7 +74,7 @@ def _status(client, condition, timeout=20.0):
 
 def _arm_refusal(client) -> str:
     client.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
-    deadline = time.monotonic() + 5.0
+    deadline = time.monotonic() + 20.0
     while time.monotonic() < deadline:
         m = client.recv_match(type="STATUSTEXT", blocking=True, timeout=1.0)
         if m is not None and m.text.startswith("PreArm: "):
@@ -101,11 +109,11 @@ dev_root = "{live.tree.dev_dir}"
             assert client.wait_heartbeat(timeout=60) is not None, (tmp_path / "stderr.log").read_text()
             healthy = _status(client, lambda h: h & (GYRO | ACCEL | BARO) == GYRO | ACCEL | BARO)
             assert healthy is not None, (tmp_path / "stderr.log").read_text()[-2000:]
-            deadline = time.monotonic() + 20.0
-            while (refusal := _arm_refusal(client)).endswith("calibration running") and time.monotonic() < deadline:
-                time.sleep(0.5)  # the gyro is calibrated at start
             # Refused for what is really missing (no GNSS, no gateway), not for the sensors.
-            assert refusal.startswith("PreArm: estimator not aligned"), refusal
+            deadline = time.monotonic() + 60.0
+            while not (refusal := _arm_refusal(client)).startswith("PreArm: estimator not aligned"):
+                assert PASSING_REFUSAL.match(refusal) and time.monotonic() < deadline, refusal
+                time.sleep(0.5)
             live.tree.vanish("mpu9250")
             assert _status(client, lambda h: not h & GYRO and not h & ACCEL and h & BARO) is not None
             refusal = _arm_refusal(client)

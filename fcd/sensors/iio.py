@@ -69,8 +69,8 @@ from fcd.sensors.plausibility import SensorMonitor
 from fcd.sensors.queue import SampleQueue
 from fcd.sensors.source import SourceStatus
 
-__all__ = ["DEFAULT_ROOT", "ScanType", "parse_scan_type", "parse_mount_matrix", "rotation_matrix", "ROTATIONS",
-           "IioChannel", "IioDevice", "discover", "ScanLayout", "scan_layout", "decode_scans", "IioSource", "IIO_KINDS",
+__all__ = ["DEFAULT_ROOT", "SysfsSchedule", "ScanType", "parse_scan_type", "parse_mount_matrix", "rotation_matrix",
+           "ROTATIONS", "IioChannel", "IioDevice", "discover", "ScanLayout", "scan_layout", "decode_scans", "IioSource", "IIO_KINDS",
            "SAMPLE_KIND"]
 
 log = logging.getLogger(__name__)
@@ -376,6 +376,58 @@ def decode_scans(data: bytes, layout: ScanLayout, timestamp: IioChannel | None =
         yield ts, values
 
 
+class SysfsSchedule:
+    """When a sysfs reader reads: once as it starts, then whenever ``not now < next``.
+
+    Each read sets ``next = max(next + period, now)``, so a late read is followed at
+    once by the next one that falls due, never by a burst.  The reader
+    (``_DeviceReader.run_sysfs``) follows it on its clock; on a simulated clock, whoever
+    steps the clock asks :meth:`reads_done` how many reads the reader has made once it
+    is done with an instant, and waits for exactly those (:mod:`sitl.real_paths`).
+
+    Parameters
+    ----------
+    period_s : float
+        1 / the reader's rate [s]: the device's ``sampling_frequency``, else the source's ``poll_rate_hz``.
+    start_s : float
+        The clock at the reader's first read [s].
+
+    Attributes
+    ----------
+    next_s : float
+        The next read is due at this instant [s].
+    reads : int
+        Reads made since the start, the first included.
+
+    Examples
+    --------
+    >>> schedule = SysfsSchedule(0.1, 0.0)
+    >>> schedule.reads_done(0.05), schedule.reads_done(0.1), schedule.reads_done(0.35)
+    (1, 2, 4)
+    """
+
+    def __init__(self, period_s: float, start_s: float) -> None:
+        self.period_s = period_s
+        self.next_s = start_s
+        self.reads = 0
+        self.take(start_s)
+
+    def due(self, now_s: float) -> bool:
+        """Whether a read is due at ``now_s``."""
+        return not now_s < self.next_s
+
+    def take(self, now_s: float) -> None:
+        """Count the read made at ``now_s`` and schedule the next one."""
+        self.next_s = max(self.next_s + self.period_s, now_s)
+        self.reads += 1
+
+    def reads_done(self, now_s: float) -> int:
+        """:attr:`reads` once the reader is done with the instant ``now_s`` (no earlier than the last one asked)."""
+        while self.due(now_s):
+            self.take(now_s)
+        return self.reads
+
+
 class _DeviceReader:
     """One device's reader thread: buffered scans or sysfs reads, into the source's queue."""
 
@@ -468,7 +520,7 @@ class _DeviceReader:
         fds = {k: [os.open(c.path, os.O_RDONLY) for c in dev.channels[k]] for k in dev.kinds}
         name_file = dev.path / "name"
         try:
-            next_s = source.clock()
+            schedule: SysfsSchedule | None = None  # made at the first read
             next_check_s = time.monotonic() + 1.0
             while not source._stop.is_set():
                 if time.monotonic() >= next_check_s:  # an unbound device's directory goes away
@@ -476,10 +528,13 @@ class _DeviceReader:
                     if not name_file.exists():
                         raise OSError("its sysfs directory is gone")
                 now = source.clock()
-                if now < next_s:
-                    time.sleep(min(period, 0.001) if source.simulated_clock else min(period, next_s - now))
+                if schedule is None:
+                    schedule = SysfsSchedule(period, now)
+                elif schedule.due(now):
+                    schedule.take(now)
+                else:
+                    time.sleep(min(period, 0.001) if source.simulated_clock else min(period, schedule.next_s - now))
                     continue
-                next_s = max(next_s + period, now)
                 for kind in dev.kinds:
                     values = []
                     for c, fd in zip(dev.channels[kind], fds[kind]):
