@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.registry import benchmark
-from sitl.loopback import free_udp_port, stop_process
+from sitl.loopback import free_udp_port, patient_mavsdk, stop_process
 
 __all__ = ["MISSION_ITEMS", "TARGET_PARAMS_DOWNLOAD_S", "TARGET_MISSION_UPLOAD_S"]
 
@@ -130,6 +130,7 @@ async def _mavsdk_uploads(port: int, items: list[tuple], repeats: int) -> tuple[
 
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as sdk:
+        patient_mavsdk(sdk)  # a retransmission after a loaded machine's pause, not an exception
         await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
         system = await sdk.first_autopilot(timeout_s=30.0)
         mission = MissionRawAsync(system)

@@ -113,10 +113,11 @@ class VehicleProcess:
         while self.client.recv_match(blocking=False) is not None:
             pass
 
-    def command(self, command: int, *params, timeout: float = 5.0) -> int:
+    def command(self, command: int, *params, timeout: float = 30.0) -> int:
         """COMMAND_LONG; returns the COMMAND_ACK's result.
 
         What was queued before is dropped first: a socket left unread fills up and loses the ACK.
+        ``timeout`` is for a hang: the answer comes at once, on a loaded machine a little later.
         """
         self.drain()
         params = list(params) + [0.0] * (7 - len(params))

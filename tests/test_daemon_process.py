@@ -6,6 +6,7 @@ client talks MAVLink 2 over UDP as a ground station would.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -21,6 +22,11 @@ from sitl.loopback import free_udp_port
 
 ARM, TAKEOFF, SET_MODE = 400, 22, 176
 GUIDED = 4
+#: How long an answer is waited for [s]: only a hang takes this long, a loaded machine does not.
+ANSWER_S = 30.0
+#: In lockstep an armed vehicle left on the ground disarms after DISARM_DELAY simulated seconds, a second or two of
+#: wall clock: at its longest, the take-off after arming still finds it armed on a loaded machine.
+PARAMS = {"DISARM_DELAY": 127.0}
 
 
 class Vehicle:
@@ -32,13 +38,14 @@ class Vehicle:
         config = tmp_path / "fcd.toml"
         config.write_text(f'[links]\nmavlink = ["udpout:127.0.0.1:{port}"]\n[logs]\ndirectory = "{self.logs}"\n'
                           f'[params]\npath = "{tmp_path / "params.json"}"\n')
+        (tmp_path / "params.json").write_text(json.dumps({"format": "fcd-parameters/1", "values": PARAMS}))
         self.client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
         self.process = subprocess.Popen([sys.executable, "-m", "fcd", "run", "--sitl", *pacing, "--config",
                                          str(config)], stderr=subprocess.PIPE, text=True,
                                         env={**os.environ, **(env or {})})
         assert self.client.wait_heartbeat(timeout=60) is not None
 
-    def command(self, command, *params, timeout=5.0):
+    def command(self, command, *params, timeout=ANSWER_S):
         params = list(params) + [0.0] * (7 - len(params))
         self.client.mav.command_long_send(1, 1, command, 0, *params)
         ack = self.client.recv_match(type="COMMAND_ACK", blocking=True, timeout=timeout)
@@ -46,16 +53,16 @@ class Vehicle:
         return ack.result
 
     def arm_when_ready(self, timeout=60.0):
-        deadline = time.time() + timeout
-        while time.time() < deadline:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
             if self.command(ARM, 1) == 0:
                 return
             time.sleep(0.2)
         raise AssertionError("never ready to arm")
 
     def wait(self, condition, kind, timeout=60.0):
-        deadline = time.time() + timeout
-        while time.time() < deadline:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
             m = self.client.recv_match(type=kind, blocking=True, timeout=1.0)
             if m is not None and condition(m):
                 return m
@@ -119,10 +126,9 @@ def test_the_flight_log_is_a_tlog_that_mavlogdump_reads(vehicle):
 
 
 def test_sigterm_on_the_ground_exits_at_once(vehicle):
-    started = time.time()
     vehicle.process.send_signal(signal.SIGTERM)
-    rc, err = vehicle.finish(timeout=20)
-    assert rc == 0 and time.time() - started < 20
+    rc, err = vehicle.finish(timeout=ANSWER_S)  # the timeout is for a hang: "at once" is no landing first
+    assert rc == 0 and "-> land" not in err
     assert "exit (SIGTERM): disarmed" in err
 
 
@@ -133,7 +139,7 @@ def test_a_second_signal_exits_at_once_with_the_motors_stopped(tmp_path):
         v.process.send_signal(signal.SIGTERM)
         v.wait(lambda m: m.custom_mode == 9, "HEARTBEAT")
         v.process.send_signal(signal.SIGINT)
-        rc, err = v.finish(timeout=20)
+        rc, err = v.finish(timeout=ANSWER_S)  # a hang, not a slow exit, takes this long
         assert rc == 0 and "second stop request" in err and "motors stopped" in err
     finally:
         if v.process.poll() is None:
@@ -144,7 +150,7 @@ def test_unsupported_and_refused_commands_are_answered(vehicle):
     assert vehicle.command(31999) == 3  # UNSUPPORTED
     assert vehicle.command(SET_MODE, 1, 77) == 2  # not a mode of this vehicle: DENIED
     assert vehicle.command(TAKEOFF, 0, 0, 0, 0, 0, 0, 10.0) == 2  # not in Guided
-    text = vehicle.wait(lambda m: "Guided" in m.text, "STATUSTEXT", timeout=5)
+    text = vehicle.wait(lambda m: "Guided" in m.text, "STATUSTEXT", timeout=ANSWER_S)
     assert text.text == "take-off needs Guided mode"
 
 

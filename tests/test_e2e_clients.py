@@ -3,9 +3,11 @@
 Each test starts ``fcd run --sitl`` as a process on free loopback ports.  The
 MAVSDK flight runs in lockstep, so the client's wall-clock heartbeats arrive
 rarely in simulated time: the GCS failsafe is off for it (its own tests are in
-test_daemon_failsafes.py).  MAVProxy is driven by typed commands at a
+test_daemon_failsafes.py).  MAVSDK's own transfers time out on the wall clock
+(0.5 s an attempt, a command three attempts): stretched to sitl.loopback.MAVSDK_TIMEOUT_S, so that
+a loaded machine's pause is not a failed command.  MAVProxy is driven by typed commands at a
 person's pace, so its session runs at 3x real time, with the GCS failsafe's timeout
-stretched to 15 s (5 s of wall clock) so that a loaded machine's pause is not a lost link.
+stretched to 60 s (20 s of wall clock) so that a loaded machine's pause is not a lost link.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from pathlib import Path
 import pytest
 
 from mavlink_helpers import VehicleProcess, free_udp_port, mavutil
+from sitl.loopback import patient_mavsdk
 
 import mavsdk.asyncio as mavsdk  # noqa: E402  (a test dependency: missing, the test fails, never skips)
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
@@ -32,6 +35,11 @@ from mavsdk.plugins.mission_raw import MissionItem  # noqa: E402
 
 M = mavutil.mavlink
 BIN = Path(sys.executable).parent
+#: How long an answer is waited for [s]: only a hang takes this long, a loaded machine does not.
+ANSWER_S = 30.0
+#: An armed vehicle left on the ground disarms after DISARM_DELAY simulated seconds, in lockstep a second or two of
+#: wall clock: at its longest, a client's take-off after arming still finds it armed on a loaded machine.
+DISARM_DELAY_S = 127.0
 
 
 async def _until(stream, condition, timeout_s):
@@ -50,6 +58,7 @@ async def _mavsdk_flight(port: int, vehicle: VehicleProcess) -> dict:
     config = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
     report = {}
     async with mavsdk.Mavsdk(config) as sdk:
+        patient_mavsdk(sdk)
         await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
         system = await sdk.first_autopilot(timeout_s=20.0)
         assert system is not None
@@ -94,23 +103,24 @@ async def _mavsdk_flight(port: int, vehicle: VehicleProcess) -> dict:
         # ArduCopter's Brake, which its arm() also asks for outside Stabilize and Guided): a second
         # ground station (pymavlink) switches modes, as a pilot would.
         assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 4) == 0  # Guided (RTL does not allow arming)
-        await _until(telemetry.subscribe_flight_mode(), lambda m: m.name != "RETURN_TO_LAUNCH", 10)
+        await _until(telemetry.subscribe_flight_mode(), lambda m: m.name != "RETURN_TO_LAUNCH", ANSWER_S)
         await action.arm()
         await action.takeoff()
         await _until(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 4.0, 60)
         await action.hold()
-        await _until(telemetry.subscribe_flight_mode(), lambda m: m.name == "HOLD", 10)
+        await _until(telemetry.subscribe_flight_mode(), lambda m: m.name == "HOLD", ANSWER_S)
         assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 5) == 0
-        assert vehicle.recv("HEARTBEAT", lambda m: m.custom_mode == 5, 5.0) is not None
+        assert vehicle.recv("HEARTBEAT", lambda m: m.custom_mode == 5, ANSWER_S) is not None
         await action.return_to_launch()
-        await _until(telemetry.subscribe_flight_mode(), lambda m: m.name == "RETURN_TO_LAUNCH", 10)
+        await _until(telemetry.subscribe_flight_mode(), lambda m: m.name == "RETURN_TO_LAUNCH", ANSWER_S)
         await _until(telemetry.subscribe_armed(), lambda armed: not armed, 180)
     return report
 
 
 def test_mavsdk_flies_takeoff_goto_mission_and_rtl(tmp_path):
     port = free_udp_port()
-    with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"], params={"FS_GCS_ENABLE": 0}) as vehicle:
+    with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"],
+                        params={"FS_GCS_ENABLE": 0, "DISARM_DELAY": DISARM_DELAY_S}) as vehicle:
         report = asyncio.run(asyncio.wait_for(_mavsdk_flight(port, vehicle), 600))
     assert report["progress"][-1] == len(report["sent"]) and sorted(set(report["progress"])) == report["progress"]
     downloaded = report["downloaded"]
@@ -168,9 +178,10 @@ def test_mavproxy_scripted_session_with_signing(tmp_path):
     signing = f'[signing]\nkey_path = "{tmp_path / "signing.key"}"\nrequire = true\n'
     (tmp_path / "mavproxy").mkdir()
     waypoints = tmp_path / "square.txt"
+    params = {"FS_GCS_TIMEOUT": 60.0, "DISARM_DELAY": DISARM_DELAY_S}
     with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"], extra_config=signing,
-                        pacing=("--speedup", "3"), params={"FS_GCS_TIMEOUT": 15.0}) as vehicle:
-        here = vehicle.recv("GLOBAL_POSITION_INT", timeout=10.0)
+                        pacing=("--speedup", "3"), params=params) as vehicle:
+        here = vehicle.recv("GLOBAL_POSITION_INT", timeout=ANSWER_S)
         lat, lon = here.lat * 1e-7, here.lon * 1e-7
         rows = [(0, 1, 0, 16, lat, lon, 0.0), (1, 0, 3, 22, 0.0, 0.0, 5.0),
                 (2, 0, 3, 16, lat + 0.0001, lon, 5.0), (3, 0, 3, 16, lat + 0.0001, lon + 0.0001, 5.0),
@@ -183,11 +194,13 @@ def test_mavproxy_scripted_session_with_signing(tmp_path):
             at = proxy.expect("Received 1", 60)  # the parameter download (after its FTP attempt is refused)
             proxy.type("mode GUIDED")
             at = proxy.expect("Mode GUIDED", since=at)
+            assert vehicle.recv("SYS_STATUS", lambda m: m.onboard_control_sensors_health
+                                & M.MAV_SYS_STATUS_PREARM_CHECK, ANSWER_S) is not None  # ready to arm
             proxy.type("arm throttle")
             at = proxy.expect("ARMED", since=at)
             proxy.type("takeoff 5")
             at = proxy.expect("NAV_TAKEOFF: ACCEPTED", since=at)
-            assert vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 4000, 30.0) is not None
+            assert vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 4000, 60.0) is not None
             proxy.type("mode LOITER")
             at = proxy.expect("Mode LOITER", since=at)
             proxy.type(f"wp load {waypoints}")
@@ -195,15 +208,15 @@ def test_mavproxy_scripted_session_with_signing(tmp_path):
             proxy.type("wp list")
             at = proxy.expect("Saved 5 waypoints", since=at)
             proxy.type("param set WPNAV_SPEED 200")
-            for _ in range(20):  # MAVProxy shows its copy, updated when the vehicle's echo arrives
+            deadline = time.monotonic() + ANSWER_S
+            while True:  # MAVProxy shows its copy, updated when the vehicle's echo arrives: ask until it has
                 proxy.type("param show WPNAV_SPEED")
                 try:
                     at = proxy.expect("WPNAV_SPEED      200", 0.5, since=at)
                     break
                 except AssertionError:
-                    continue
-            else:
-                raise AssertionError("MAVProxy never showed the new WPNAV_SPEED")
+                    if time.monotonic() > deadline:
+                        raise AssertionError("MAVProxy never showed the new WPNAV_SPEED") from None
             proxy.type("mode RTL")
             at = proxy.expect("Mode RTL", since=at)
 

@@ -10,14 +10,22 @@ from __future__ import annotations
 
 import math
 import os
+import time
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from textual.app import ScreenStackError  # noqa: E402
+from textual.css.query import NoMatches  # noqa: E402
+
 from gcs_tui.app import GcsApp  # noqa: E402
-from gcs_tui.link.connection import HeardVehicle  # noqa: E402
+from gcs_tui.link.connection import HEARTBEAT_TIMEOUT_S, HeardVehicle  # noqa: E402
 from gcs_tui.link.mission import Waypoint  # noqa: E402
 from gcs_tui.link.params import ParamEntry, ParamInfo  # noqa: E402
+from gcs_tui.screens.confirm import ConfirmScreen  # noqa: E402
+from gcs_tui.screens.fly import FlyScreen  # noqa: E402
+from gcs_tui.screens.params import ParamsScreen  # noqa: E402
+from gcs_tui.screens.plots import PlotsScreen  # noqa: E402
 
 SIZE = (140, 44)
 NOW_S = 1000.0
@@ -101,46 +109,105 @@ def _history(app, state) -> None:
      state.wp_dist_m, state.nav_roll_deg, state.nav_pitch_deg) = saved
 
 
-async def _settle(pilot) -> None:
-    await pilot.pause(0.5)
+async def _until(pilot, condition, what: str, timeout_s: float = 20.0) -> None:
+    """Let the app run until ``condition()`` holds (a widget not composed yet counts as not yet).
+
+    The timeout is for a hang: a slow machine only takes longer to get there.
+    """
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            if condition():
+                return
+        except (NoMatches, ScreenStackError):  # composing, or between screens
+            pass
+        assert time.monotonic() < deadline, f"not within {timeout_s} s: {what}"
+        await pilot.pause(0.05)
+
+
+def _text(app, selector: str) -> str:
+    return str(app.screen.query_one(selector).render())
+
+
+async def _drawn(pilot, mode: str = "AUTO") -> None:
+    """The Fly screen as its 100 ms refresh draws it, run here rather than left to its timer.
+
+    The clock is frozen, so a refresh more or less from the timer draws the same screen.
+    """
+    app = pilot.app
+    await _until(pilot, lambda: isinstance(app.screen, FlyScreen)
+                 and app.screen.query_one("#current-mode") is not None, "the Fly screen composed")
+    app.refresh_from_vehicle()
+    await pilot.pause()
+    assert f"mode {mode}" in _text(app, "#current-mode")
 
 
 def test_fly_screen(snap_compare):
-    assert snap_compare(telemetry_app(), terminal_size=SIZE, run_before=_settle)
+    assert snap_compare(telemetry_app(), terminal_size=SIZE, run_before=_drawn)
 
 
 def test_parameters_screen(snap_compare):
     async def show(pilot):
         await pilot.press("f2")
-        await pilot.pause(0.3)
+        await _until(pilot, lambda: isinstance(pilot.app.screen, ParamsScreen)
+                     and pilot.app.screen.query_one("#params-table").row_count == 5, "the Parameters screen's table")
         pilot.app.screen.show_table()
-        await pilot.pause(0.3)
+        await pilot.pause()
 
     assert snap_compare(telemetry_app(), terminal_size=SIZE, run_before=show)
 
 
 def test_plots_screen(snap_compare):
     async def show(pilot):
+        # The plots are drawn on mount from the history, which then holds the 30 s above and the refreshes' samples
+        # at the frozen NOW_S (one or more draw the same): one refresh first, so there is at least one on any machine.
+        await _drawn(pilot)
         await pilot.press("f3")
-        await pilot.pause(0.6)
+        await _until(pilot, lambda: isinstance(pilot.app.screen, PlotsScreen)
+                     and pilot.app.screen.query_one("#plot-position") is not None, "the Plots screen composed")
+        await pilot.pause()
 
     assert snap_compare(telemetry_app(), terminal_size=SIZE, run_before=show)
 
 
 def test_confirmation_dialog(snap_compare):
     async def ask(pilot):
-        await pilot.pause(0.3)
-        await pilot.click("#mode-LOITER")
-        await pilot.pause(0.3)
+        await _drawn(pilot)
+        assert await pilot.click("#mode-LOITER")
+        await _until(pilot, lambda: isinstance(pilot.app.screen, ConfirmScreen)
+                     and pilot.app.screen.query_one("#confirm-no").has_focus, "the confirmation up")
+        await pilot.pause()
 
     assert snap_compare(telemetry_app(), terminal_size=SIZE, run_before=ask)
 
 
 def test_link_lost_banner(snap_compare):
     app = telemetry_app()
-    app.clock = lambda: NOW_S + 4.2  # 4.2 s after the last heartbeat
+    app.clock = lambda: NOW_S + 4.2  # 4.7 s after the last heartbeat (received at NOW_S - 0.5)
     app.connection.clock = app.clock
-    assert snap_compare(app, terminal_size=SIZE, run_before=_settle)
+
+    async def lost(pilot):
+        await _drawn(pilot)
+        assert pilot.app.screen.query_one("#banner").display
+
+    assert snap_compare(app, terminal_size=SIZE, run_before=lost)
+
+
+def test_the_link_is_lost_only_after_the_heartbeat_timeout():
+    """The banner's rule at a frozen clock: heard up to HEARTBEAT_TIMEOUT_S after the last heartbeat, lost after it;
+    no banner for a link the pilot closed."""
+    app = telemetry_app()
+    last = app.connection.state.heartbeat_s
+    for age_s, lost in ((0.0, False), (HEARTBEAT_TIMEOUT_S - 0.01, False), (HEARTBEAT_TIMEOUT_S, False),
+                        (HEARTBEAT_TIMEOUT_S + 0.01, True), (60.0, True)):
+        app.clock = app.connection.clock = lambda age_s=age_s: last + age_s
+        banner = app.link_banner(app.clock())
+        assert app.connection.connected() is not lost and bool(banner) is lost, age_s
+        if lost:
+            assert banner.startswith(f"LINK LOST: no heartbeat from system 1 for {age_s:.1f} s; reconnecting to ")
+            assert app.link_summary(app.clock()) == "lost on udpin:127.0.0.1:14550"
+    app.disconnected = True
+    assert app.link_banner(app.clock()) == "" and app.link_summary(app.clock()) == "disconnected"
 
 
 def test_second_vehicle_picked(snap_compare):
@@ -150,17 +217,17 @@ def test_second_vehicle_picked(snap_compare):
     app.connection.vehicles[2] = HeardVehicle(2, 1, M.MAV_AUTOPILOT_ARDUPILOTMEGA, M.MAV_TYPE_QUADROTOR, NOW_S - 0.3)
 
     async def pick(pilot):
-        await pilot.pause(0.3)
+        await _drawn(pilot)
         await pilot.press("v", "down", "enter")  # into the list at the vehicle flown, one down, fly it
-        await pilot.pause(0.3)
-        assert app.connection.target_system == 2 and not app.connection.state.console
+        await _until(pilot, lambda: app.connection.target_system == 2, "system 2 picked")
+        assert not app.connection.state.console
         assert not app.trail and app.waypoints == [] and app.vehicle.params.table == {}
         assert all(math.isnan(alt) for alt in app.history.series["alt_m"])  # sampled afresh: nothing known yet
         two = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
         app.connection._dispatch(_decoded(two, M.MAVLink_heartbeat_message(
             M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 5,
             M.MAV_STATE_STANDBY, 3)))
-        await pilot.pause(0.3)
+        await _drawn(pilot, "LOITER")
 
     assert snap_compare(app, terminal_size=SIZE, run_before=pick)
 
@@ -168,14 +235,18 @@ def test_second_vehicle_picked(snap_compare):
 async def test_parameters_screen_shows_the_picked_vehicles_own():
     app = telemetry_app()
     app.connection.vehicles[2] = HeardVehicle(2, 1, M.MAV_AUTOPILOT_ARDUPILOTMEGA, M.MAV_TYPE_QUADROTOR, NOW_S - 0.3)
+
+    def table(rows: int) -> bool:
+        """The Parameters screen is shown with ``rows`` rows."""
+        return isinstance(app.screen, ParamsScreen) and app.screen.query_one("#params-table").row_count == rows
+
     async with app.run_test(size=SIZE) as pilot:
         await pilot.press("f2")
-        await pilot.pause(0.2)
-        assert app.screen.query_one("#params-table").row_count == 5  # system 1's
-        await pilot.press("f1", "v", "down", "enter")
-        await pilot.pause(0.2)
-        assert app.connection.target_system == 2
+        await _until(pilot, lambda: table(5), "system 1's 5 parameters")
+        await pilot.press("f1")
+        await _drawn(pilot)
+        await pilot.press("v", "down", "enter")
+        await _until(pilot, lambda: app.connection.target_system == 2, "system 2 picked")
         await pilot.press("f2")
-        await pilot.pause(0.2)
-        assert app.screen.query_one("#params-table").row_count == 0  # system 2's: not downloaded yet
-        assert str(app.screen.query_one("#params-selected").render()).startswith("0 parameters")
+        await _until(pilot, lambda: table(0) and _text(app, "#params-selected").startswith("0 parameters"),
+                     "system 2's table: not downloaded yet")
