@@ -37,6 +37,8 @@ HEARTBEAT_PERIOD_S = 1.0
 #: MAV_COMP_ID_MISSIONPLANNER: the component id ground stations use.
 GCS_COMPONENT = 190
 _REOPEN_PAUSES_S = (0.2, 0.5, 1.0, 2.0)
+#: Longest wait for the port to become readable between reads [s] (as pymavlink's own blocking read waits).
+_READ_WAIT_S = 0.05
 _GCS_TYPE = mavutil.mavlink.MAV_TYPE_GCS
 
 
@@ -303,7 +305,13 @@ class MavlinkConnection:
                     self.reconnects += 1
                 self.port_error, failures = "", 0
             try:
-                m = self._port.recv_match(blocking=True, timeout=0.2)
+                # Read under the send lock, wait outside it: pymavlink's udpin adds each new sender to
+                # the set its write() walks, and a send meanwhile raised "Set changed size during iteration".
+                with self._send_lock:
+                    m = self._port.recv_match(blocking=False)
+                if m is None:
+                    self._port.select(_READ_WAIT_S)
+                    continue
             except Exception as e:  # the peer went away or the device vanished: reopen
                 self.port_error = str(e) or type(e).__name__
                 log.info("%s: %s; reopening", self.address, self.port_error)
