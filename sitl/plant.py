@@ -160,6 +160,25 @@ def _step_n(model, s, motor_force, commands, curve, alpha, mix, params, wind, pu
     return t
 
 
+_kernels_compiled = False
+
+
+def _compile_kernels() -> None:
+    """Fly a scratch plant one step, so that the first plant built compiles the kernels, not its first period.
+
+    Where numba's cache is empty (a new install) that takes about a second: in a
+    daemon's first periods, commands would time out waiting for it.
+    """
+    global _kernels_compiled
+    if _kernels_compiled:
+        return
+    _kernels_compiled = True
+    scratch = Plant(VehicleParameters(), initial_state=np.r_[np.zeros(4), 1.0, np.zeros(7)])
+    scratch.set_motor_commands([150.0] * 4)
+    scratch.step(1)
+    scratch.truth()
+
+
 class Plant:
     """The simulated quadrotor.
 
@@ -204,6 +223,7 @@ class Plant:
         self._out12 = np.zeros(12)
         self._step = 0
         self.reset(initial_state)
+        _compile_kernels()
 
     def reset(self, initial_state=None) -> None:
         """Put the vehicle back at ``initial_state`` (thesis vector) or on the ground, motors stopped."""

@@ -200,9 +200,30 @@ assert not core.armed
 """
 
 
-def test_warming_up_loads_the_flight_only_kernels_and_changes_nothing():
-    # a fresh interpreter: in this one, earlier tests have loaded the kernels already
+_WARM_UP_BEFORE_THE_FIRST_PERIOD = """
+import numpy as np
+from fcd.daemon.core import FlightCore
+from fcd.estimation.kalman import _step_kernel
+from fcd.params.registry import ParameterSet
+from sitl.plant import _step_n
+from sitl.vehicle import make_sitl_vehicle
+core = FlightCore(ParameterSet())  # not a period yet
+assert not _step_kernel.signatures
+before = core.kalman.state.copy()
+core.warm_up()
+assert len(_step_kernel.signatures) == 1  # one compiled form: a read-only du no longer makes a second
+assert np.array_equal(core.kalman.state, before)  # the filter warmed was a copy
+make_sitl_vehicle(core.vehicle, core.period_s)
+assert _step_n.signatures  # the plant's kernel, compiled as the first plant was built
+"""
+
+
+@pytest.mark.parametrize("script", [_WARM_UP, _WARM_UP_BEFORE_THE_FIRST_PERIOD], ids=["flight-only", "first-period"])
+def test_warming_up_loads_the_flight_only_kernels_and_changes_nothing(script):
+    """In a fresh interpreter (in this one, earlier tests have loaded the kernels already): the
+    kernels load before the loop starts, so its first periods, where a new install's empty cache
+    would compile them for seconds, answer commands in time."""
     tests = os.path.dirname(os.path.abspath(__file__))
-    result = subprocess.run([sys.executable, "-c", _WARM_UP], capture_output=True, text=True, cwd=tests,
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tests,
                             env={**os.environ, "PYTHONPATH": tests})
     assert result.returncode == 0, result.stderr[-2000:]

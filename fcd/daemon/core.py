@@ -24,6 +24,7 @@ heading's frame, so they hold at any heading.
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from collections import deque
@@ -642,12 +643,15 @@ class FlightCore:
         return mix.motor_command, u
 
     def warm_up(self) -> None:
-        """Run once what only flight reaches (each controller's period, the mixer); changes nothing.
+        """Run once what the periods reach (the filter, each controller, the mixer); changes nothing.
 
         numba loads a compiled kernel on its first call, which costs tens of
-        milliseconds: done here, before the loop starts, and not in the first
-        period in the air.
+        milliseconds, and compiles it first where its cache is empty (a new
+        install: the filter's takes about 5 s): done here, before the loop starts,
+        and not in the loop's first periods, when commands would time out waiting
+        for it, nor in the first period in the air.
         """
+        copy.deepcopy(self.kalman).step(0.0, np.zeros(4), [])
         for controller in self.bank.values():
             zeros = np.zeros(len(controller.design.state_names))
             controller.output(zeros, zeros)

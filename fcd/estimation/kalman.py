@@ -1137,8 +1137,8 @@ class KalmanFilter:
             raise ValueError(f"t_s must be finite, not {t_s!r}")
         # ---- input: its shape here, before the clock moves (a refused step changes nothing);
         # its values are checked in the kernel
-        if type(du) is not np.ndarray or du.dtype != np.float64:
-            du = np.asarray(du, dtype=np.float64)
+        if type(du) is not np.ndarray or du.dtype != np.float64 or not du.flags.writeable:
+            du = np.array(du, dtype=np.float64)  # a read-only array would compile the kernel a second time
         if du.shape != (4,):
             raise ValueError(f"du must be 4 numbers, not an array of shape {du.shape}")
         self._steps += 1
