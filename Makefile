@@ -33,10 +33,12 @@ demo: $(DAEMON_ENV)
 square: $(DAEMON_ENV)
 	$(BIN)/fcd sim gnss-square --plot out/gnss-square.png
 
-## test: set up, then run the whole test suite (needs root on a fresh machine, for apt-get)
+## test: set up, then run the whole test suite (needs root on a fresh machine, for apt-get), a test file
+## per worker, one worker per core and at most TEST_WORKERS
+TEST_WORKERS ?= 4
 test: $(TEST_ENV) toolchain
 	$(MAKE) firmware
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --maxprocesses $(TEST_WORKERS) --dist loadfile
 
 ## bench: every benchmark, as a table
 bench: $(TEST_ENV) toolchain
