@@ -70,8 +70,11 @@ class ScenarioResult:
 # --- the thesis's scenarios ---------------------------------------------------------------
 
 #: ``kalman``: the thesis's filter (model-driven prediction); ``kalman-imu``: the same
-#: filter with the accelerometer and gyroscope in the prediction; ``truth``: none.
-ESTIMATORS = ("kalman", "kalman-imu", "truth")
+#: filter with the accelerometer in the prediction and the gyroscope as a measurement;
+#: ``kalman-ins``: the accelerometer and the gyroscope in the prediction, both biases
+#: estimated; ``truth``: none.
+ESTIMATORS = ("kalman", "kalman-imu", "kalman-ins", "truth")
+_PREDICTION = {"kalman": "thesis", "kalman-imu": "imu", "kalman-ins": "ins"}
 #: A scenario whose vehicle tilts further than this has lost control [rad] (57 degrees).
 MAX_STABLE_TILT_RAD = 1.0
 #: The estimator a design flies with unless told otherwise.
@@ -90,8 +93,7 @@ def _fly(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, see
     if estimator == "truth":
         est = TruthEstimator(simulation)
     else:
-        prediction = "imu" if estimator == "kalman-imu" else "thesis"
-        est = KalmanEstimator(vehicle, simulation, kalman_config_for(noise, prediction))
+        est = KalmanEstimator(vehicle, simulation, kalman_config_for(noise, _PREDICTION[estimator]))
     return run_closed_loop(simulation, LinearController(design), est, vehicle, spec.reference, spec.duration_s)
 
 

@@ -203,12 +203,15 @@ __all__ = [
     "gate_thresholds",
 ]
 
-Prediction = Literal["thesis", "imu"]
+Prediction = Literal["thesis", "imu", "ins"]
+PREDICTIONS = ("thesis", "imu", "ins")
 
-#: States of eq. 2.30; the 'imu' prediction appends the accelerometer bias (3).
+#: States of eq. 2.30; 'imu' appends the accelerometer bias (3), 'ins' also the gyro bias (3).
 N_STATES = 12
 _N_IMU = 15
-_BIAS = 12  # first bias index in 'imu'
+_N_INS = 18
+_BIAS = 12  # first accelerometer bias index ('imu', 'ins')
+_GBIAS = 15  # first gyro bias index ('ins'): of the gyro-derived (psi', theta', phi')
 
 # Sensor groups: the index of each sensor's counters, and its rows' group id in the kernel.
 _GNSS, _BARO, _ATT, _GYRO, _ACCEL = range(5)
@@ -224,7 +227,9 @@ _IN_GYRO_VAR = 12
 _IN_G = 13
 _IN_MASS = 14
 _IN_IMU = 15
-_IN_SIZE = 16
+_IN_INS = 16
+_IN_RATE_PER_TORQUE = 17  # 3 values: t_k / J of (psi', theta', phi') per (tau_psi, tau_theta, tau_phi)
+_IN_SIZE = 20
 
 # Kernel return codes; 0 is healthy.
 _OK, _STATE_NOT_FINITE, _COV_NOT_FINITE, _COV_NOT_PD = range(4)
@@ -236,9 +241,11 @@ class KalmanConfig:
 
     Parameters
     ----------
-    prediction : {'thesis', 'imu'}
+    prediction : {'thesis', 'imu', 'ins'}
         ``'thesis'``: eq. 4.47 with the model's input (the reference).
         ``'imu'``: accelerometer-driven translation and gyro rate measurements.
+        ``'ins'``: accelerometer-driven translation and gyro-driven rotation,
+        with both sensors' biases estimated (module docstring).
     period_s : float
         Filter period t_k [s], 0.0005..0.1; the thesis's 0.01.
     model : {'newton-euler', 'euler-lagrange'}
@@ -252,7 +259,12 @@ class KalmanConfig:
     imu_accel_bias_initial_sigma_mps2 : float
         Their initial sigma [m/s^2], > 0.
     angular_accel_noise_rads2_per_rthz : float
-        Process noise on psi', theta', phi' [rad/s^2/sqrt(Hz)], > 0.
+        Process noise on psi', theta', phi' [rad/s^2/sqrt(Hz)], > 0 (``'thesis'``,
+        ``'imu'``, and ``'ins'`` in a period without a gyro sample).
+    ins_gyro_bias_random_walk_rads2_per_rthz : float
+        Random walk of the gyro bias states in ``'ins'`` [rad/s^2/sqrt(Hz)], > 0.
+    ins_gyro_bias_initial_sigma_rads : float
+        Their initial sigma [rad/s], > 0.
     gnss_sigma_per_h_acc : float
         Per-axis sigma of x_m, y_m per metre of reported ``h_acc_m``, > 0.
     gnss_fallback_sigma_m : float
@@ -264,7 +276,8 @@ class KalmanConfig:
     attitude_sigma_rad : tuple of 3 float
         Sigmas of (psi_m, theta_m, phi_m) [rad], each > 0.
     gyro_sigma_rads : float
-        Sigma of the gyro-derived (psi', theta', phi') [rad/s], > 0 (``'imu'`` only).
+        Sigma of the gyro-derived (psi', theta', phi') [rad/s], > 0: a measurement's in
+        ``'imu'``; in ``'ins'`` the period's mean drives the rotation with it as its noise.
     gate_probability : float
         Chi-square probability of the innovation gate, 0.9 <= p < 1.
     realign_after_s : float
@@ -285,7 +298,8 @@ class KalmanConfig:
         Most periods one late step predicts, >= 1.
     variance_cap : tuple of 5 float
         Largest variance of (position [m^2], velocity [m^2/s^2], angle [rad^2],
-        rate [rad^2/s^2], acceleration bias [m^2/s^4]); each > 0.
+        rate [rad^2/s^2], acceleration bias [m^2/s^4]); each > 0.  The gyro bias of
+        ``'ins'`` is capped as a rate.
     """
 
     prediction: Prediction = "thesis"
@@ -296,6 +310,8 @@ class KalmanConfig:
     imu_accel_bias_random_walk_mps3_per_rthz: float = 0.01
     imu_accel_bias_initial_sigma_mps2: float = 0.3
     angular_accel_noise_rads2_per_rthz: float = 0.5
+    ins_gyro_bias_random_walk_rads2_per_rthz: float = 1e-3
+    ins_gyro_bias_initial_sigma_rads: float = 0.02
     gnss_sigma_per_h_acc: float = 1.0 / 1.5096
     gnss_fallback_sigma_m: float = 10.0
     gnss_min_sigma_m: float = 0.005
@@ -316,8 +332,8 @@ class KalmanConfig:
     variance_cap: tuple[float, float, float, float, float] = (1.0e6, 1.0e4, 40.0, 1.0e4, 4.0)
 
     def __post_init__(self) -> None:
-        if self.prediction not in ("thesis", "imu"):
-            raise ParameterError("prediction", self.prediction, "'thesis' or 'imu'")
+        if self.prediction not in PREDICTIONS:
+            raise ParameterError("prediction", self.prediction, " or ".join(repr(p) for p in PREDICTIONS))
         if self.model not in MODEL_NAMES:
             raise ParameterError("model", self.model, " or ".join(repr(m) for m in MODEL_NAMES))
         if self.projection not in PROJECTION_NAMES:
@@ -419,9 +435,12 @@ class Estimate:
         The diagonal of P_k, same order and units squared.
     flags : EstimateFlag
     accel_bias_enu_mps2 : tuple of 3 float or None
-        ``'imu'`` only: the estimated bias of the accelerometer-derived ENU
+        ``'imu'`` and ``'ins'``: the estimated bias of the accelerometer-derived ENU
         acceleration [m/s^2] (accelerometer bias plus the gravity the attitude
         error leaks into it); None in ``'thesis'``.
+    gyro_bias_rads : tuple of 3 float or None
+        ``'ins'`` only: the estimated bias of the gyro-derived (psi', theta', phi')
+        [rad/s]; None otherwise.
     """
 
     t_s: float
@@ -429,6 +448,7 @@ class Estimate:
     variance_diag: np.ndarray
     flags: EstimateFlag
     accel_bias_enu_mps2: tuple[float, float, float] | None = None
+    gyro_bias_rads: tuple[float, float, float] | None = None
 
     @property
     def position_enu_m(self) -> tuple[float, float, float]:
@@ -640,7 +660,7 @@ def _period_kernel(a, a_nnz, a_cols, b, q, cap, x, p, inp, n_predict, n_rows, id
                    grp_status, grp_nis, w, vec):
     """One filter period's numerics in place.  Returns 0 (healthy) or a failure code (1, 2, 3).
 
-    n is 12 ('thesis') or 15 ('imu': + the accelerometer bias).
+    n is 12 ('thesis'), 15 ('imu': + the accelerometer bias) or 18 ('ins': + the gyro bias).
     a, b, q : A_k (n, n), B_k (n, nu), Q_k (n, n); a_nnz (n,), a_cols (n, n): the
     count and columns of each row's non-zeros of A_k.
     cap : variance caps (n,).  x, p : state (n,) and covariance (n, n), updated.
@@ -658,6 +678,7 @@ def _period_kernel(a, a_nnz, a_cols, b, q, cap, x, p, inp, n_predict, n_rows, id
         grp[r] = -1  # unused rows: the caller finds this period's rows by group alone
     n = x.shape[0]
     imu = inp[15] > 0.5
+    ins = inp[16] > 0.5
     nu = b.shape[1]
     gravity, mass = inp[13], inp[14]
     v = vec[0]
@@ -667,7 +688,7 @@ def _period_kernel(a, a_nnz, a_cols, b, q, cap, x, p, inp, n_predict, n_rows, id
     # ---- prediction, eq. 4.47-4.48 (held input, n_predict periods)
     ap = w[0]
     for _ in range(n_predict):
-        if imu:
+        if imu or ins:
             if inp[4] > 0.5:
                 ax, ay, az = world_acceleration(inp[5], inp[6], inp[7], x[6], x[8], x[10], gravity)
                 v[4], v[5], v[6] = ax, ay, az
@@ -677,6 +698,19 @@ def _period_kernel(a, a_nnz, a_cols, b, q, cap, x, p, inp, n_predict, n_rows, id
                 v[4] = gravity * x[8] + x[12]
                 v[5] = gravity * x[10] + x[13]
                 v[6] = inp[0] / mass + x[14]
+        if ins:
+            # The rotation's input: the period's gyro as Euler rates at the predicted attitude,
+            # which the model (x' = v - b) takes its bias off again.
+            dpsi = dtheta = dphi = math.nan
+            if inp[8] > 0.5:
+                dpsi, dtheta, dphi = thesis_euler_rates(inp[9], inp[10], inp[11], x[8], x[10])
+            if not (math.isfinite(dpsi) and math.isfinite(dtheta) and math.isfinite(dphi)):
+                # No gyro (or Euler rates that do not exist, theta near +-pi/2): the model's
+                # rates, advanced by the torques, plus the bias the model takes off again.
+                dpsi = x[7] + x[15] + inp[17] * inp[1]
+                dtheta = x[9] + x[16] + inp[18] * inp[2]
+                dphi = x[11] + x[17] + inp[19] * inp[3]
+            v[7], v[8], v[9] = dpsi, dtheta, dphi
         for i in range(n):
             s = 0.0
             for nz in range(a_nnz[i]):
@@ -871,6 +905,42 @@ def _zoh(a_c: np.ndarray, b_c: np.ndarray, dt: float) -> tuple[np.ndarray, np.nd
     return e[:n, :n], e[:n, n:]
 
 
+def _gyro_driven_rotation(a_d: np.ndarray, b_d: np.ndarray, q_d: np.ndarray, dt: float, gyro_sigma_rads: float,
+                          bias_walk: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The 'ins' model from the 'imu' one: the rotation driven by the gyro, three gyro bias states.
+
+    Per axis, with the period's gyro as Euler rates w (inputs 7..9) and their bias b
+    (states 15..17): angle <- angle + t_k (w - b), rate <- w - b, b <- b.  The torques
+    no longer enter; the gyro's white noise (``gyro_sigma_rads`` on the period's
+    mean) is the process noise of the rate and, through it, of the angle; the bias
+    is a random walk.  The translation (rows of A, B and Q) is the 'imu' model's.
+    """
+    n = _N_INS
+    a = np.zeros((n, n))
+    a[:_N_IMU, :_N_IMU] = a_d
+    b = np.zeros((n, 10))
+    b[:_N_IMU, :7] = b_d
+    q = np.zeros((n, n))
+    q[:_N_IMU, :_N_IMU] = q_d
+    var = gyro_sigma_rads ** 2
+    for k, (angle, rate) in enumerate(((PSI, DPSI), (THETA, DTHETA), (PHI, DPHI))):
+        bias = _GBIAS + k
+        a[angle, :] = a[rate, :] = 0.0
+        b[angle, :] = b[rate, :] = 0.0
+        a[angle, angle] = 1.0
+        a[angle, bias] = -dt
+        a[rate, bias] = -1.0
+        a[bias, bias] = 1.0
+        b[angle, 7 + k] = dt
+        b[rate, 7 + k] = 1.0
+        q[angle, :] = q[:, angle] = q[rate, :] = q[:, rate] = 0.0
+        q[angle, angle] = dt * dt * var
+        q[angle, rate] = q[rate, angle] = dt * var
+        q[rate, rate] = var
+        q[bias, bias] = bias_walk ** 2 * dt
+    return a, b, q
+
+
 def _van_loan(a_c: np.ndarray, qc_diag: np.ndarray, dt: float) -> np.ndarray:
     """Q_k = int_0^dt e^{A s} Qc e^{A^T s} ds, exactly (Van Loan, 1978)."""
     n = a_c.shape[0]
@@ -934,6 +1004,8 @@ class KalmanFilter:
             raise ParameterError("projection", projection, f"a projection around config.home {cfg.home}")
         self.projection = projection
         self.imu = cfg.prediction == "imu"
+        self.ins = cfg.prediction == "ins"
+        self._inertial = self.imu or self.ins  # the accelerometer (and gyro) are read
         # sample type -> its sensor (counters and group); the step converts by sensor
         self._kinds = {AttitudeSample: _ATT, AccelSample: _ACCEL, GyroSample: _GYRO, BaroSample: _BARO,
                        GnssSample: _GNSS}
@@ -942,15 +1014,18 @@ class KalmanFilter:
         self._period_s = cfg.period_s
         self._max_catch_up = cfg.max_catch_up_periods
         self._realign_after_s = cfg.realign_after_s
-        self._n = _N_IMU if self.imu else N_STATES
+        self._n = _N_INS if self.ins else _N_IMU if self.imu else N_STATES
         self._build_model()
 
         sig = [cfg.initial_position_sigma_m, cfg.initial_velocity_sigma_mps] * 3 \
             + [cfg.initial_angle_sigma_rad, cfg.initial_rate_sigma_rads] * 3
         cap = [cfg.variance_cap[0], cfg.variance_cap[1]] * 3 + [cfg.variance_cap[2], cfg.variance_cap[3]] * 3
-        if self.imu:
+        if self._inertial:
             sig += [cfg.imu_accel_bias_initial_sigma_mps2] * 3
             cap += [cfg.variance_cap[4]] * 3
+        if self.ins:
+            sig += [cfg.ins_gyro_bias_initial_sigma_rads] * 3
+            cap += [cfg.variance_cap[3]] * 3
         sig = np.array(sig)
         self._p0 = np.diag(sig * sig)
         self._cap = np.array(cap, dtype=float)
@@ -966,6 +1041,8 @@ class KalmanFilter:
         self._inp[_IN_G] = vehicle.gravity_mps2
         self._inp[_IN_MASS] = vehicle.mass_kg
         self._inp[_IN_IMU] = 1.0 if self.imu else 0.0
+        self._inp[_IN_INS] = 1.0 if self.ins else 0.0
+        self._inp[_IN_RATE_PER_TORQUE:_IN_RATE_PER_TORQUE + 3] = self._rate_per_torque
         self._inp[_IN_GYRO_VAR] = cfg.gyro_sigma_rads ** 2
         self._idx = np.zeros(9, dtype=np.int64)
         self._zm = np.zeros(9)
@@ -1010,31 +1087,40 @@ class KalmanFilter:
         a_c = np.asarray(mode.continuous.A, dtype=float)
         b_c = np.asarray(mode.continuous.B, dtype=float)
         n = self._n
-        qc = np.zeros(n)
-        qc[[DPSI, DTHETA, DPHI]] = cfg.angular_accel_noise_rads2_per_rthz ** 2
-        if not self.imu:
+        # Per period, the rate each torque adds to its Euler rate (B's diagonal: 1 / J).
+        self._rate_per_torque = dt * np.array([b_c[DPSI, 1], b_c[DTHETA, 2], b_c[DPHI, 3]])
+        if not self._inertial:
+            qc = np.zeros(n)
+            qc[[DPSI, DTHETA, DPHI]] = cfg.angular_accel_noise_rads2_per_rthz ** 2
+            qc[[1, 3, 5]] = cfg.translational_accel_noise_mps2_per_rthz ** 2
             self._a = np.ascontiguousarray(mode.discrete.A, dtype=float)
             self._b = np.ascontiguousarray(mode.discrete.B, dtype=float)
-            qc[[1, 3, 5]] = cfg.translational_accel_noise_mps2_per_rthz ** 2
+            self._q = np.ascontiguousarray(_van_loan(a_c, qc, dt))
         else:
             # Translation: double integrators driven by the measured world acceleration
             # (inputs 4..6) less its bias (states 12..14, random walks); the model's
             # g-coupling and thrust column are replaced by it.
-            a_imu = np.zeros((n, n))
+            m = _N_IMU
+            a_imu = np.zeros((m, m))
             a_imu[:N_STATES, :N_STATES] = a_c
             a_imu[[1, 3, 5], :] = 0.0
             a_imu[1, _BIAS] = a_imu[3, _BIAS + 1] = a_imu[5, _BIAS + 2] = -1.0
-            a_c = a_imu
-            b_imu = np.zeros((n, 7))
+            b_imu = np.zeros((m, 7))
             b_imu[:N_STATES, :4] = b_c
             b_imu[[1, 3, 5], :4] = 0.0
             b_imu[1, 4] = b_imu[3, 5] = b_imu[5, 6] = 1.0
-            a_d, b_d = _zoh(a_c, b_imu, dt)
-            self._a = np.ascontiguousarray(a_d)
-            self._b = np.ascontiguousarray(b_d)
+            a_d, b_d = _zoh(a_imu, b_imu, dt)
+            qc = np.zeros(m)
+            qc[[DPSI, DTHETA, DPHI]] = cfg.angular_accel_noise_rads2_per_rthz ** 2
             qc[[1, 3, 5]] = cfg.imu_accel_noise_mps2_per_rthz ** 2
             qc[_BIAS:] = cfg.imu_accel_bias_random_walk_mps3_per_rthz ** 2
-        self._q = np.ascontiguousarray(_van_loan(a_c, qc, dt))
+            q_d = _van_loan(a_imu, qc, dt)
+            if self.ins:
+                a_d, b_d, q_d = _gyro_driven_rotation(a_d, b_d, q_d, dt, cfg.gyro_sigma_rads,
+                                                      cfg.ins_gyro_bias_random_walk_rads2_per_rthz)
+            self._a = np.ascontiguousarray(a_d)
+            self._b = np.ascontiguousarray(b_d)
+            self._q = np.ascontiguousarray(q_d)
         # Exact zeros of the discretized model (entries below 1e-14 of the largest are roundoff).
         self._a[np.abs(self._a) < 1e-14 * np.abs(self._a).max()] = 0.0
         self._a_nnz = np.zeros(n, dtype=np.int64)
@@ -1053,7 +1139,7 @@ class KalmanFilter:
 
     @property
     def covariance(self) -> np.ndarray:
-        """A copy of P: (12, 12), or (15, 15) in 'imu' (the bias last)."""
+        """A copy of P: (12, 12), (15, 15) in 'imu' (the bias last), (18, 18) in 'ins' (the gyro's last)."""
         return self._p.copy()
 
     @property
@@ -1165,11 +1251,12 @@ class KalmanFilter:
         # ---- samples: the latest valid one per sensor; the accelerometer's mean
         c = self._counters
         kinds = self._kinds
-        imu = self.imu
+        inertial, ins = self._inertial, self.ins
         att = baro_alt = gyro = gnss_xy = gnss_sample = None
         att_t = baro_t = gyro_t = gnss_t = -math.inf
         fx = fy = fz = 0.0
-        n_accel = 0
+        wx = wy = wz = 0.0
+        n_accel = n_gyro = 0
         accel_last_t = -math.inf
         for s in samples:
             slot = kinds.get(type(s))
@@ -1177,14 +1264,15 @@ class KalmanFilter:
                 continue
             k = c[slot]
             k.received += 1
-            if slot >= _GYRO and not imu:  # gyro and accelerometer: 'imu' only
+            if slot >= _GYRO and not inertial:  # gyro and accelerometer: 'imu' and 'ins' only
                 continue
             st = s.t_s
             if st <= k.last_t_s:
                 k.stale += 1
                 continue
             # An older sample of this period than the latest kept one is superseded
-            # (before its conversion); the accelerometer's samples are all averaged.
+            # (before its conversion); the accelerometer's samples are all averaged, and in
+            # 'ins' the gyro's, which drive the prediction.
             if slot == _ATT:
                 if st < att_t:
                     continue
@@ -1192,7 +1280,7 @@ class KalmanFilter:
             elif slot == _ACCEL:
                 value = accel_flu(s)
             elif slot == _GYRO:
-                if st < gyro_t:
+                if st < gyro_t and not ins:
                     continue
                 value = gyro_rates_flu(s)
             elif slot == _BARO:
@@ -1217,7 +1305,14 @@ class KalmanFilter:
                 if st > accel_last_t:
                     accel_last_t = st
             elif slot == _GYRO:
-                gyro, gyro_t = value, st
+                if ins:
+                    wx += value[0]
+                    wy += value[1]
+                    wz += value[2]
+                    n_gyro += 1
+                    gyro_t = max(gyro_t, st)
+                else:
+                    gyro, gyro_t = value, st
             elif slot == _BARO:
                 baro_alt, baro_t = value, st
             else:
@@ -1278,12 +1373,19 @@ class KalmanFilter:
             ka.used += n_accel
             ka.last_t_s = accel_last_t
             flags |= _F_ACCEL_USED
-        elif imu:
+        elif inertial:
             inp[_IN_HAVE_ACCEL] = 0.0
+        if n_gyro:
+            inv = 1.0 / n_gyro
+            gyro = (wx * inv, wy * inv, wz * inv)
+            kg = c[_GYRO]
+            kg.used += n_gyro
+            kg.last_t_s = kg.last_accepted_t_s = gyro_t
+            flags |= _F_GYRO_UPDATED
         if gyro is not None:
             inp[_IN_HAVE_GYRO] = 1.0
             inp[_IN_GYRO], inp[_IN_GYRO + 1], inp[_IN_GYRO + 2] = gyro
-        elif imu:
+        elif inertial:
             inp[_IN_HAVE_GYRO] = 0.0
         # ---- the compiled period
         result = _step_kernel(self._a, self._a_nnz, self._a_cols, self._b, self._q, self._cap, self._x, self._p,
@@ -1362,8 +1464,9 @@ class KalmanFilter:
         data = self._out.tobytes()
         state = np.frombuffer(data, count=N_STATES)
         var = np.frombuffer(data, offset=N_STATES * 8)
-        bias = tuple(self._x[_BIAS:].tolist()) if imu else None
-        self.estimate = Estimate(t_s, state, var, flag, bias)
+        bias = tuple(self._x[_BIAS:_BIAS + 3].tolist()) if inertial else None
+        gyro_bias = tuple(self._x[_GBIAS:].tolist()) if ins else None
+        self.estimate = Estimate(t_s, state, var, flag, bias, gyro_bias)
         return self.estimate
 
     # -- internals -------------------------------------------------------------------------
