@@ -164,7 +164,8 @@ def test_the_generalized_plant_has_the_documented_channels():
     m = reduced_model("stabilize")
     g = m.continuous
     b = np.asarray(g.B)[:, 1:]
-    p = two_dof_plant(g.A, b, g.C, TUNED_HINF["stabilize"], [0, 1, 2], b)
+    outputs_only = dataclasses.replace(TUNED_HINF["stabilize"], rate_noise_scale=None, input_sensitivity_weight=None)
+    p = two_dof_plant(g.A, b, g.C, outputs_only, [0, 1, 2], b)
     # w = [r (3); d (3); n (3)], u (3); z = [z_s (3); z_m (3); z_k (3)], measured [r (3); y (3)]
     assert (p.ninputs, p.noutputs) == (12, 15)
     # 6 plant states, 3 models of order 3, 3 W_s, 3 W_k, 3 W_n
@@ -226,14 +227,14 @@ def test_tuned_gnss_hinf_answers_a_velocity_estimate_jump_about_as_gently_as_the
     assert hinf <= MAX_TILT_PER_HALF_MPS_RAD <= 1.6 * lqi
 
 
-def test_tuned_gnss_hinf_reads_the_kalman_filters_rates(designs):
+@pytest.mark.parametrize("mode", list(MODES))
+def test_tuned_hinf_reads_the_kalman_filters_rates(designs, mode):
     """The rates' columns of x_hat reach the controller (fcd.control.hinf, "Measured rates")."""
-    d, model = designs["gnss"], reduced_model("gnss")
+    d, model = designs[mode], reduced_model(mode)
     n_y = len(model.output_names)
     rates = [n_y + model.state_names.index("d" + name) for name in model.output_names]
     assert d.report["measured_rates"] == ["d" + name for name in model.output_names]
-    assert np.all(np.abs(d.d_c[2:, rates]).max(axis=1) > 0)
-    assert designs["althold"].report["measured_rates"] == []
+    assert np.all(np.abs(d.d_c[2:, rates]).max(axis=1) > 0)  # the torques read them
 
 
 # --- the flights (non-linear plant, true state) ------------------------------------------------

@@ -672,10 +672,13 @@ def two_dof_plant(a: np.ndarray, b: np.ndarray, c: np.ndarray, weights: TwoDofHi
 
     Examples
     --------
+    >>> import dataclasses
     >>> from fcd.control.weights import TUNED_HINF
     >>> m = reduced_model("althold")
     >>> g = m.continuous
-    >>> p = two_dof_plant(g.A, g.B, g.C, TUNED_HINF["althold"], [0, 1, 2, 3], g.B)
+    >>> outputs_only = dataclasses.replace(TUNED_HINF["althold"], rate_noise_scale=None,
+    ...                                    input_sensitivity_weight=None)
+    >>> p = two_dof_plant(g.A, g.B, g.C, outputs_only, [0, 1, 2, 3], g.B)
     >>> p.ninputs, p.noutputs
     (16, 20)
     """

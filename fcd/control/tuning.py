@@ -25,6 +25,15 @@ GNSS-mode weights answer a 1 m jump of the position estimate with about 0.8 rad
 of tilt, which the metre-scale GNSS errors of the thesis's Fig. 4.18 turn into a
 flip.
 
+Every candidate, LQI and H-infinity, must also trim the vehicle it was not told
+about: the torque of a :data:`CG_OFFSET_M` centre-of-gravity offset, stepped on
+tau_theta and then tau_phi in the linear loop, may tilt it by at most
+:data:`MAX_TILT_UNDER_CG_TORQUE_RAD` and must be trimmed to within
+:data:`CG_TILT_BAND_RAD` by :data:`CG_TRIM_S` (:func:`cg_torque_response`).  The
+tuned LQI designs met it as they were (0.08-0.10 rad); the H-infinity designs of
+stabilize and althold, which measured the outputs only, tilted 0.95 and 0.42 rad,
+and their candidates now measure the rates as the GNSS ones do.
+
 The H-infinity designs are tuned the same way by :func:`tune_hinf`: a small grid
 (:data:`HINF_CANDIDATES`, :func:`hinf_candidate_weights`) of weights of the
 two-degree-of-freedom problem of :mod:`fcd.control.hinf`, judged on the linear loop
@@ -55,7 +64,8 @@ from sitl.metrics import step_metrics
 
 __all__ = ["LinearLoop", "TuningResult", "tune_lqi", "CANDIDATES", "HinfTuningResult", "tune_hinf",
            "HINF_CANDIDATES", "hinf_candidate_weights", "MIN_MODULUS_MARGIN", "MAX_TILT_PER_HALF_MPS_RAD",
-           "tilt_per_velocity_jump"]
+           "tilt_per_velocity_jump", "CG_OFFSET_M", "MAX_TILT_UNDER_CG_TORQUE_RAD", "CG_TRIM_S", "CG_TILT_BAND_RAD",
+           "cg_torque_response"]
 
 
 class LinearLoop:
@@ -198,6 +208,54 @@ def _judge(mode: str, loop: LinearLoop, model: ModeModel, square: np.ndarray | N
     return float(np.hypot(states[moving, 0] - square[moving, 0], states[moving, 2] - square[moving, 2]).mean())
 
 
+#: The largest centre-of-gravity offset a design must trim without re-tuning [m] (ArduCopter and
+#: PX4 fly 2 to 3 cm): its moment, the hover thrust times the offset, is a constant pitch or roll
+#: torque the loop sees as an input disturbance (0.46 N m on the thesis's vehicle).
+CG_OFFSET_M = 0.03
+#: The tilt that torque may cause, stepped on, at most [rad] ...
+MAX_TILT_UNDER_CG_TORQUE_RAD = 0.15
+#: ... and how soon the tilt must be back, and stay, within CG_TILT_BAND_RAD [s, rad].
+CG_TRIM_S = 5.0
+CG_TILT_BAND_RAD = 0.01
+
+
+def cg_torque_response(design: ControllerDesign, model: ModeModel, vehicle: VehicleParameters) -> tuple[float, float | None]:
+    """(largest tilt [rad], time back within :data:`CG_TILT_BAND_RAD` [s] or None) under a CG offset's torque.
+
+    The torque of a :data:`CG_OFFSET_M` offset is stepped on at t = 0 on tau_theta, then
+    on tau_phi, in the linear loop at rest; the worse axis counts.
+    """
+    torque = vehicle.hover_thrust_n * CG_OFFSET_M
+    t_s = np.arange(1, int(round(10.0 / model.sample_time_s)) + 1) * model.sample_time_s
+    peak, trimmed = 0.0, 0.0
+    for column, angle in ((2, "theta"), (3, "phi")):
+        step = np.zeros(4)
+        step[column] = torque
+        states, _ = _disturbed_run(design, model, 10.0, input_disturbance=lambda t: step)
+        tilt = np.abs(states[:, model.state_names.index(angle)])
+        peak = max(peak, float(tilt.max()))
+        recovery = _recovery_time(t_s, tilt, CG_TILT_BAND_RAD)
+        trimmed = None if recovery is None or trimmed is None else max(trimmed, recovery)
+    return peak, trimmed
+
+
+def _trims_cg_offset(judge, model: ModeModel, vehicle: VehicleParameters):
+    """``judge`` with the CG-offset limit added to every candidate it finds feasible."""
+
+    def judged(design):
+        score, figures = judge(design)
+        if score is None:
+            return score, figures
+        peak, trimmed = cg_torque_response(design, model, vehicle)
+        if figures is not None:
+            figures["cg_torque_peak_tilt_rad"], figures["cg_torque_trimmed_s"] = peak, trimmed
+        if peak > MAX_TILT_UNDER_CG_TORQUE_RAD or trimmed is None or trimmed > CG_TRIM_S:
+            return None, figures
+        return score, figures
+
+    return judged
+
+
 def _grid_search(mode: str, kind: str, candidates, make_weights, design, judge, tie: float):
     """The feasible candidate with the smallest objective, ties going to the earlier grid point.
 
@@ -224,11 +282,13 @@ def _grid_search(mode: str, kind: str, candidates, make_weights, design, judge, 
 
 def tune_lqi(mode: str, vehicle: VehicleParameters | None = None) -> TuningResult:
     """Run the procedure for one mode (a few seconds) and return the winner."""
-    model = reduced_model(mode, vehicle or VehicleParameters())
+    vehicle = vehicle or VehicleParameters()
+    model = reduced_model(mode, vehicle)
     square = _square_references(model) if mode == "gnss" else None
     best, feasible = _grid_search(
         mode, "lqi", CANDIDATES[mode], lambda c: _weights(mode, *c), lambda w: lqi_from_model(model, w),
-        lambda d: (_judge(mode, LinearLoop(d, model), model, square), None), tie=1e-12)
+        _trims_cg_offset(lambda d: (_judge(mode, LinearLoop(d, model), model, square), None), model, vehicle),
+        tie=1e-12)
     return TuningResult(mode, best[1], best[0], len(CANDIDATES[mode]), feasible)
 
 
@@ -248,8 +308,8 @@ DISTURBANCE_STEADY_STATE_LIMIT = 1e-3
 
 #: The grid per mode (:func:`hinf_candidate_weights` gives the meaning of each entry).
 HINF_CANDIDATES: dict[str, list[tuple]] = {
-    "stabilize": list(itertools.product((4.0, 8.0), (0.1, 0.2), (10.0, 12.0))),
-    "althold": list(itertools.product((2.0, 4.0, 8.0), (1.0, 3.0), ((0.05, 0.01), (0.15, 0.03)))),
+    "stabilize": list(itertools.product((4.0, 8.0), (0.1, 0.3), (10.0, 12.0))),
+    "althold": list(itertools.product((2.0, 4.0, 8.0), (1.0, 3.0), (0.05, 0.15))),
     "gnss": list(itertools.product((4.0, 8.0), (0.05, 0.1), (0.2, 0.3))),
 }
 
@@ -259,14 +319,21 @@ def hinf_candidate_weights(mode: str, *params) -> TwoDofHinfWeights:
 
     Fixed in every candidate: W_k the thesis's for the mode (eq. 4.33, 4.38, 4.42);
     W_s's pole at 1e-3 rad/s; third-order reference models of 7.5 rad/s on psi and
-    3 rad/s on z; rho = 10; input disturbances of 0.05 N m on each torque.
+    3 rad/s on z; rho = 10.  In every mode the Kalman filter's rates are measured
+    (``rate_noise_scale``, :mod:`fcd.control.hinf`, "Measured rates": 0.05 rad/s on
+    psi', theta' and phi') and the input sensitivity of each torque is weighted by
+    0.3 (``input_sensitivity_weight``): the attitude loop is stiff enough to trim a
+    centre-of-gravity offset's torque (:data:`CG_OFFSET_M`).
 
-    stabilize (w_b, n, omega)
-        W_s's crossover w_b = w_s / M_s [rad/s], the noise level n on psi, theta and
-        phi [rad], the theta and phi reference models' omega_m [rad/s].
-    althold (w_b, d_T, (n_z, n_a))
-        w_b; the thrust disturbance d_T [N]; the noise levels on z [m] and on the
-        angles [rad]; theta and phi reference models of 10 rad/s.
+    stabilize (w_b, d_a, omega)
+        W_s's crossover w_b = w_s / M_s [rad/s], the torque disturbance d_a on each
+        axis [N m], the theta and phi reference models' omega_m [rad/s]; noise levels
+        of 0.2 rad on the angles.
+    althold (w_b, d_T, n_z)
+        w_b; the thrust disturbance d_T [N]; the noise level on z [m]; 0.3 N m of
+        torque disturbance, 0.2 rad of noise on the angles, 0.1 m/s on z'; the
+        thrust's input sensitivity weighted by 0.3 as well; theta and phi reference
+        models of 10 rad/s.
     gnss (w_b, d_a, n_xy)
         w_b; the torque disturbance d_a on each axis [N m]; the noise level n_xy
         on x and y [m].  Fixed: x and y reference models of 2 rad/s, third-order
@@ -282,25 +349,28 @@ def hinf_candidate_weights(mode: str, *params) -> TwoDofHinfWeights:
 
     Examples
     --------
-    >>> w = hinf_candidate_weights("althold", 2.0, 3.0, (0.15, 0.03))
+    >>> w = hinf_candidate_weights("althold", 2.0, 3.0, 0.15)
     >>> w.disturbance_scale, w.noise_scale
-    ((3.0, 0.05, 0.05, 0.05), (0.15, 0.03, 0.03, 0.03))
+    ((3.0, 0.3, 0.3, 0.3), (0.15, 0.2, 0.2, 0.2))
     """
-    torque = 0.05
+    angle_noise, angle_rate_noise, torque_weight = 0.2, 0.05, 0.3
     if mode == "stabilize":
-        w_b, noise, omega = params
+        w_b, torque, omega = params
         return TwoDofHinfWeights(
             sensitivity=HinfWeights(ws_rads=_WS_RADS, ms=_WS_RADS / w_b, ck=1e3, mk=20.0, wk_rads=50.0),
             reference_rads=(7.5, omega, omega), reference_order=(3, 3, 3), reference_lead=(0.0, 0.0, 0.0),
             matching_weight=_RHO, disturbance_scale=(1.0, torque, torque, torque), wind_force_n=0.0,
-            noise_scale=(noise, noise, noise))
+            noise_scale=(angle_noise,) * 3, rate_noise_scale=(angle_rate_noise,) * 3,
+            input_sensitivity_weight=(0.0, torque_weight, torque_weight, torque_weight))
     if mode == "althold":
-        w_b, thrust, (noise_z, noise_angle) = params
+        w_b, thrust, noise_z = params
+        torque = 0.3
         return TwoDofHinfWeights(
             sensitivity=HinfWeights(ws_rads=_WS_RADS, ms=_WS_RADS / w_b, ck=1e3, mk=20.0, wk_rads=20.0),
             reference_rads=(3.0, 7.5, 10.0, 10.0), reference_order=(3, 3, 3, 3), reference_lead=(0.0, 0.0, 0.0, 0.0),
             matching_weight=_RHO, disturbance_scale=(thrust, torque, torque, torque), wind_force_n=0.0,
-            noise_scale=(noise_z, noise_angle, noise_angle, noise_angle))
+            noise_scale=(noise_z,) + (angle_noise,) * 3, rate_noise_scale=(0.1,) + (angle_rate_noise,) * 3,
+            input_sensitivity_weight=(torque_weight,) * 4)
     if mode == "gnss":
         w_b, torque, noise_xy = params
         return TwoDofHinfWeights(
@@ -308,7 +378,8 @@ def hinf_candidate_weights(mode: str, *params) -> TwoDofHinfWeights:
             reference_rads=(2.0, 2.0, 3.0, 7.5), reference_order=(3, 3, 3, 3), reference_lead=(0.0, 0.0, 0.0, 0.0),
             matching_weight=_RHO, disturbance_scale=(1.0, torque, torque, torque), wind_force_n=1.0,
             noise_scale=(noise_xy, noise_xy, 0.05, 0.01, 0.05, 0.05), rate_lead=(True, True, False, False),
-            rate_noise_scale=(1.0, 1.0, 0.1, 0.05, 0.05, 0.05), input_sensitivity_weight=(0.0, 0.3, 0.3, 0.3))
+            rate_noise_scale=(1.0, 1.0, 0.1) + (angle_rate_noise,) * 3,
+            input_sensitivity_weight=(0.0, torque_weight, torque_weight, torque_weight))
     raise ValueError(f"unknown mode {mode!r}")
 
 
@@ -459,9 +530,11 @@ def tune_hinf(mode: str, vehicle: VehicleParameters | None = None) -> HinfTuning
     """
     from fcd.control.hinf import two_dof_from_model
 
-    model = reduced_model(mode, vehicle or VehicleParameters())
+    vehicle = vehicle or VehicleParameters()
+    model = reduced_model(mode, vehicle)
     square = _square_references(model) if mode == "gnss" else None
     best, feasible = _grid_search(
         mode, "hinf", HINF_CANDIDATES[mode], lambda c: hinf_candidate_weights(mode, *c),
-        lambda w: two_dof_from_model(model, w), lambda d: _judge_hinf(mode, d, model, square), tie=1e-9)
+        lambda w: two_dof_from_model(model, w), _trims_cg_offset(lambda d: _judge_hinf(mode, d, model, square),
+                                                                  model, vehicle), tie=1e-9)
     return HinfTuningResult(mode, best[1], best[0], len(HINF_CANDIDATES[mode]), feasible, best[2])

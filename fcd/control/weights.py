@@ -232,19 +232,23 @@ TUNED_LQI: dict[str, LqiWeights] = {
 #: :func:`fcd.control.tuning.tune_hinf` picks (a grid of 8, 12 and 8 candidates judged on
 #: the linear loop; tests/test_hinf_tuned.py re-runs it and checks it still picks these).
 #: W_k is the thesis's per mode; W_s keeps the thesis's form with its pole at 1e-3 rad/s.
-#: The GNSS design also measures the Kalman filter's rates (``rate_noise_scale``) and
-#: weights the input sensitivity of the torques (``input_sensitivity_weight``).
+#: Every design measures the Kalman filter's rates (``rate_noise_scale``) and weights the
+#: input sensitivity of the torques (``input_sensitivity_weight``), Alt Hold's thrust's too:
+#: they trim the torque of a 3 cm centre-of-gravity offset (fcd.control.tuning.CG_OFFSET_M)
+#: with at most 0.04 rad of tilt in stabilize and althold, where the designs that measured
+#: the outputs only tilted 0.95 and 0.42 rad.
 TUNED_HINF: dict[str, TwoDofHinfWeights] = {
     "stabilize": TwoDofHinfWeights(
-        sensitivity=HinfWeights(ws_rads=1e-3, ms=1e-3 / 4.0, ck=1e3, mk=20.0, wk_rads=50.0),
+        sensitivity=HinfWeights(ws_rads=1e-3, ms=1e-3 / 8.0, ck=1e3, mk=20.0, wk_rads=50.0),
         reference_rads=(7.5, 12.0, 12.0), reference_order=(3, 3, 3), reference_lead=(0.0, 0.0, 0.0),
-        matching_weight=10.0, disturbance_scale=(1.0, 0.05, 0.05, 0.05), wind_force_n=0.0,
-        noise_scale=(0.2, 0.2, 0.2)),
+        matching_weight=10.0, disturbance_scale=(1.0, 0.3, 0.3, 0.3), wind_force_n=0.0,
+        noise_scale=(0.2, 0.2, 0.2), rate_noise_scale=(0.05, 0.05, 0.05), input_sensitivity_weight=(0.0, 0.3, 0.3, 0.3)),
     "althold": TwoDofHinfWeights(
-        sensitivity=HinfWeights(ws_rads=1e-3, ms=1e-3 / 2.0, ck=1e3, mk=20.0, wk_rads=20.0),
+        sensitivity=HinfWeights(ws_rads=1e-3, ms=1e-3 / 4.0, ck=1e3, mk=20.0, wk_rads=20.0),
         reference_rads=(3.0, 7.5, 10.0, 10.0), reference_order=(3, 3, 3, 3), reference_lead=(0.0, 0.0, 0.0, 0.0),
-        matching_weight=10.0, disturbance_scale=(3.0, 0.05, 0.05, 0.05), wind_force_n=0.0,
-        noise_scale=(0.15, 0.03, 0.03, 0.03)),
+        matching_weight=10.0, disturbance_scale=(3.0, 0.3, 0.3, 0.3), wind_force_n=0.0,
+        noise_scale=(0.15, 0.2, 0.2, 0.2), rate_noise_scale=(0.1, 0.05, 0.05, 0.05),
+        input_sensitivity_weight=(0.3, 0.3, 0.3, 0.3)),
     "gnss": TwoDofHinfWeights(
         sensitivity=HinfWeights(ws_rads=1e-3, ms=1e-3 / 4.0, ck=1e4, mk=20.0, wk_rads=30.0),
         reference_rads=(2.0, 2.0, 3.0, 7.5), reference_order=(3, 3, 3, 3), reference_lead=(0.0, 0.0, 0.0, 0.0),
