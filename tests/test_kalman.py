@@ -317,6 +317,36 @@ def test_a_persistent_jump_realigns_after_the_documented_time():
     assert estimates[-1].position_enu_m[1] - truths[-1, 2] == pytest.approx(298.6, abs=2.0)
 
 
+
+@pytest.mark.parametrize("inflation_after_s, first_use_by_s", [(0.5, 6.5), (100.0, 8.5)])
+def test_a_gate_that_rejects_a_sensor_for_long_widens_until_it_is_accepted(inflation_after_s, first_use_by_s):
+    """A barometer that steps 20 m (the estimate, not the sensor, could be wrong) is taken again within ~1 s.
+
+    The gate rejects the step; after gate_inflation_after_s the covariance of z doubles at every
+    rejection until the sample passes (at 6.0 s), long before realign_after_s.  With the inflation
+    pushed past realign_after_s only the realignment, 3 s after the last accepted sample, takes the
+    sensor back (at 8.0 s).
+    """
+    step_hpa = pressure_from_altitude_hpa(THESIS_HOME.alt_amsl_m + 30.0) - pressure_from_altitude_hpa(
+        THESIS_HOME.alt_amsl_m + 10.0)
+
+    def tamper(t_s, samples, du):
+        if t_s < 5.0:
+            return samples, du
+        return [dataclasses.replace(s, pressure_hpa=s.pressure_hpa + step_hpa) if isinstance(s, BaroSample) else s
+                for s in samples], du
+
+    kf, estimates, truths = fly("ideal", KalmanConfig(gate_inflation_after_s=inflation_after_s), 10.0,
+                                tamper=tamper)
+    baro_used = [e.t_s for e in estimates if e.t_s > 5.0 and e.flags & EstimateFlag.BARO_UPDATED]
+    status = kf.status().baro
+    assert baro_used and first_use_by_s - 1.0 < baro_used[0] <= first_use_by_s
+    if inflation_after_s < KalmanConfig().realign_after_s:
+        assert status.realignments == 0 and status.gate_inflations > 0
+        assert estimates[-1].state[4] - truths[-1, 4] == pytest.approx(20.0, abs=0.5)
+    else:
+        assert status.realignments == 1 and status.gate_inflations == 0
+
 # ---------------------------------------------------------------------------------------
 # Health and resets
 # ---------------------------------------------------------------------------------------

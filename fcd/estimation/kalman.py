@@ -95,7 +95,16 @@ Innovation gate
     believed over the estimate: the next rejected sample *realigns* its states
     (the state is set to the measurement, its covariance rows to R) and is
     counted as a realignment, so a real jump (a GNSS glitch that persists, a
-    vehicle moved by hand) cannot lock the filter out for ever.
+    vehicle moved by hand) cannot lock the filter out for ever.  Before that,
+    a sensor whose samples have all been rejected for more than
+    ``gate_inflation_after_s`` = 0.5 s (from the first rejected one, so that a
+    single outlier of a 1 Hz receiver does not count) has the
+    covariance of the states it measures doubled at each further rejection
+    (rows and columns scaled by sqrt 2, so P stays positive definite), which
+    widens its gate: when the prediction, not the sensor, went wrong (an
+    unmodelled torque driving a model-based prediction), the healthy sensor
+    is accepted again within a few samples instead of once per realignment.
+    A gate that can only reject would lock it out.
 Robustness
     NaN, infinite or impossible samples are rejected before the filter sees
     them (:mod:`fcd.estimation.measurements`).  After every prediction and
@@ -216,6 +225,7 @@ _GBIAS = 15  # first gyro bias index ('ins'): of the gyro-derived (psi', theta',
 # Sensor groups: the index of each sensor's counters, and its rows' group id in the kernel.
 _GNSS, _BARO, _ATT, _GYRO, _ACCEL = range(5)
 _GATED = 4  # groups 0..3 go through the gate; the accelerometer is an input
+_SQRT2 = math.sqrt(2.0)  # a persistently rejected sensor's covariance rows and columns grow by this
 
 # Layout of the kernel's float input vector.
 _IN_DU = 0  # 4 values
@@ -282,6 +292,9 @@ class KalmanConfig:
         Chi-square probability of the innovation gate, 0.9 <= p < 1.
     realign_after_s : float
         A sensor rejected by the gate for longer than this realigns its states [s], > 0.
+    gate_inflation_after_s : float
+        A sensor rejected by the gate for longer than this has the covariance of its states
+        doubled at each further rejection [s], > 0 ("Innovation gate").
     baro_calibration_samples : int
         Valid barometer samples averaged into the ground reference, >= 1.
     sea_level_pressure_hpa : float
@@ -320,6 +333,7 @@ class KalmanConfig:
     gyro_sigma_rads: float = 0.005
     gate_probability: float = 0.9999
     realign_after_s: float = 3.0
+    gate_inflation_after_s: float = 0.5
     baro_calibration_samples: int = 10
     sea_level_pressure_hpa: float = STANDARD_SEA_LEVEL_PRESSURE_HPA
     projection: str = "local"
@@ -511,6 +525,8 @@ class SensorCounters:
         Samples that failed the innovation gate (including those that then realigned).
     realignments : int
         Times the sensor's states were set to its measurement after persistent rejection.
+    gate_inflations : int
+        Times the covariance of its states was doubled after persistent rejection.
     stale : int
         Samples not newer than the last used one of the same sensor (ignored).
     last_nis : float
@@ -522,6 +538,7 @@ class SensorCounters:
     rejected_invalid: int
     rejected_gate: int
     realignments: int
+    gate_inflations: int
     stale: int
     last_nis: float
 
@@ -565,19 +582,20 @@ class KalmanStatus:
 
 
 class _Counter:
-    __slots__ = ("received", "used", "rejected_invalid", "rejected_gate", "realignments", "stale",
-                 "last_nis", "last_t_s", "last_accepted_t_s")
+    __slots__ = ("received", "used", "rejected_invalid", "rejected_gate", "realignments", "gate_inflations",
+                 "stale", "last_nis", "last_t_s", "last_accepted_t_s", "first_rejected_t_s")
 
     def __init__(self) -> None:
         self.received = self.used = self.rejected_invalid = self.rejected_gate = 0
-        self.realignments = self.stale = 0
+        self.realignments = self.gate_inflations = self.stale = 0
         self.last_nis = math.nan
         self.last_t_s = -math.inf  # time of the last used sample (staleness)
         self.last_accepted_t_s = -math.inf  # time of the last sample the gate accepted (realignment)
+        self.first_rejected_t_s = math.inf  # first of the rejections since then (gate inflation)
 
     def snapshot(self) -> SensorCounters:
         return SensorCounters(self.received, self.used, self.rejected_invalid, self.rejected_gate,
-                              self.realignments, self.stale, self.last_nis)
+                              self.realignments, self.gate_inflations, self.stale, self.last_nis)
 
 
 # ---------------------------------------------------------------------------------------
@@ -1014,6 +1032,7 @@ class KalmanFilter:
         self._period_s = cfg.period_s
         self._max_catch_up = cfg.max_catch_up_periods
         self._realign_after_s = cfg.realign_after_s
+        self._gate_inflation_after_s = cfg.gate_inflation_after_s
         self._n = _N_INS if self.ins else _N_IMU if self.imu else N_STATES
         self._build_model()
 
@@ -1408,14 +1427,19 @@ class KalmanFilter:
                 if status[g] == 1:
                     k.used += 1
                     k.last_accepted_t_s = times[g]
+                    k.first_rejected_t_s = math.inf
                     flags |= _UPDATED_FLAG[g]
                 else:
                     k.rejected_gate += 1
+                    k.first_rejected_t_s = min(k.first_rejected_t_s, times[g])
                     flags |= _F_REJECTED
                     if code == _OK and times[g] - k.last_accepted_t_s > self._realign_after_s:
                         self._realign(g)
                         flags |= _F_REALIGNED | _UPDATED_FLAG[g]
                         changed = True
+                    elif code == _OK and times[g] - k.first_rejected_t_s > self._gate_inflation_after_s:
+                        self._inflate(g)
+                        k.gate_inflations += 1
         # ---- alignments after the kernel, so that they are exact at t_s
         if align_gnss:
             self._align((X, Y), gnss_xy, (gnss_var, gnss_var))
@@ -1491,6 +1515,13 @@ class KalmanFilter:
             p[row, row] = var
             self._last_meas[row] = value
 
+    def _inflate(self, group: int) -> None:
+        """Double the covariance of the states a persistently rejected sensor measures."""
+        states = sorted({int(self._idx[r]) for r in range(self._grp.shape[0]) if self._grp[r] == group})
+        p = self._p
+        p[states, :] *= _SQRT2
+        p[:, states] *= _SQRT2
+
     def _realign(self, group: int) -> None:
         """Believe a persistently rejected sensor: set its states to this period's measurement."""
         idx, zm, rv, grp = self._idx, self._zm, self._rv, self._grp
@@ -1500,6 +1531,7 @@ class KalmanFilter:
         k.realignments += 1
         k.used += 1
         k.last_accepted_t_s = k.last_t_s
+        k.first_rejected_t_s = math.inf
 
     def _reset(self, reason: ResetReason, t_s: float | None, fresh) -> None:
         """Restart from the last good measurements and the initial covariance (module docstring).
