@@ -15,8 +15,9 @@ from fcd.control.design import DesignError, check_design
 from fcd.control.hinf import RELATIVE_OUTPUTS, design_hinf, hinf_from_model, input_loop_margins, two_dof_plant
 from fcd.control.runtime import LinearController
 from fcd.control.lqi import design_lqi
-from fcd.control.tuning import (MAX_TILT_PER_HALF_MPS_RAD, MAX_TILT_PER_METRE_RAD, MIN_MODULUS_MARGIN, LinearLoop,
-                                _tilt_per_position_jump, tilt_per_velocity_jump, tune_hinf)
+from fcd.control.tuning import (MAX_TILT_PER_HALF_MPS_RAD, MAX_TILT_PER_METRE_RAD, MIN_MODULUS_MARGIN,
+                                MOTOR_TIME_CONSTANTS_S, LinearLoop, _tilt_per_position_jump, lagged_loop_radius,
+                                tilt_per_velocity_jump, tune_hinf)
 from fcd.control.weights import THESIS_HINF, TUNED_HINF, TUNED_LQI, TwoDofHinfWeights
 from fcd.errors import ParameterError
 from fcd.models.reduced import MODES, reduced_model
@@ -126,6 +127,9 @@ def test_weights_are_checked():
         dataclasses.replace(TUNED_HINF["gnss"], rate_noise_scale=(1.0, 1.0))
     with pytest.raises(ParameterError):
         dataclasses.replace(TUNED_HINF["gnss"], input_sensitivity_weight=(0.0, -0.3, 0.3, 0.3))
+    for lag in (-0.01, 0.5, True, "25 ms"):
+        with pytest.raises(ParameterError, match="hinf.motor_time_constant_s"):
+            dataclasses.replace(TUNED_HINF["gnss"], motor_time_constant_s=lag)
 
 
 def _renamed_rates(mode):
@@ -263,3 +267,12 @@ def test_tuned_hinf_stabilize_beats_the_thesis_simulation(variable):
     step = flown("stabilize-steps").steps[variable]
     assert step.settling_s is not None and step.settling_s <= 1.1
     assert step.overshoot_pct <= 3.0
+
+
+@pytest.mark.parametrize("mode", ["stabilize", "althold", "gnss"])
+def test_designed_without_the_motor_lag_a_loop_is_lost_within_the_campaigns_lags(mode):
+    """Why the tuned designs are synthesized for 25 ms of motor lag: designed for none, each loop
+    is unstable somewhere in the realistic campaign's 0 to 50 ms, with the thesis's vehicle."""
+    model = reduced_model(mode)
+    unaware = hinf_from_model(model, dataclasses.replace(TUNED_HINF[mode], motor_time_constant_s=0.0))
+    assert max(lagged_loop_radius(unaware, model, tau) for tau in MOTOR_TIME_CONSTANTS_S) > 1.0

@@ -989,6 +989,24 @@ def input_loop_margins(design: ControllerDesign, model: ModeModel, points: int =
     return result
 
 
+def _with_motor_lag(a: np.ndarray, b_u: np.ndarray, c: np.ndarray, b_disturbance: np.ndarray,
+                    c_rate: np.ndarray | None, time_constant_s: float):
+    """The synthesis model with a first-order lag of ``time_constant_s`` on each input (0: as it is).
+
+    The state grows by the lagged inputs u_a, u_a' = (u - u_a) / tau, which drive the
+    plant where u did; disturbances still enter the plant directly (a CG offset's
+    torque does not pass through the motors) and nothing measures u_a.
+    """
+    if time_constant_s <= 0.0:
+        return a, b_u, c, b_disturbance, c_rate
+    n_x, n_u = b_u.shape
+    a_lag = np.block([[a, b_u], [np.zeros((n_u, n_x)), -np.eye(n_u) / time_constant_s]])
+    b_lag = np.vstack([np.zeros((n_x, n_u)), np.eye(n_u) / time_constant_s])
+    pad = np.zeros((n_u, b_disturbance.shape[1]))
+    widen = (lambda m: None if m is None else np.hstack([m, np.zeros((m.shape[0], n_u))]))
+    return a_lag, b_lag, widen(c), np.vstack([b_disturbance, pad]), widen(c_rate)
+
+
 def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
                        weighted_outputs: tuple[str, ...] | None = None) -> ControllerDesign:
     """Design the tuned two-degree-of-freedom H-infinity controller (module docstring, "tuned").
@@ -1042,7 +1060,9 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
     input_scale = [weights.disturbance_scale[j] for j in active]
     input_weight = (None if weights.input_sensitivity_weight is None
                     else [weights.input_sensitivity_weight[j] for j in active])
-    plant = two_dof_plant(a, b[:, active], c, weights, weighted, b_dist, c_rate=c_rate, input_scale=input_scale,
+    a, b_u, c, b_dist, c_synthesis = _with_motor_lag(a, b[:, active], c, b_dist, c_rate,
+                                                     weights.motor_time_constant_s)
+    plant = two_dof_plant(a, b_u, c, weights, weighted, b_dist, c_rate=c_synthesis, input_scale=input_scale,
                           input_weight=input_weight)
     unposable = synthesis_conditions(plant, n_meas, n_con)
     if unposable:
@@ -1054,7 +1074,7 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
             raise fail(f"two-degree-of-freedom synthesis failed: {_reason(exc)}") from exc
         divisor = gamma_initial * (1.0 + TWO_DOF_BACKOFF)
         plant_normalized, k_full, gamma_normalized = _normalized_synthesis(
-            lambda scale: two_dof_plant(a, b[:, active], c, weights, weighted, b_dist, scale=scale, c_rate=c_rate,
+            lambda scale: two_dof_plant(a, b_u, c, weights, weighted, b_dist, scale=scale, c_rate=c_synthesis,
                                         input_scale=input_scale, input_weight=input_weight),
             divisor, n_meas, n_con, fail)
 

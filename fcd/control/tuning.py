@@ -32,7 +32,13 @@ tau_theta and then tau_phi in the linear loop, may tilt it by at most
 :data:`CG_TILT_BAND_RAD` by :data:`CG_TRIM_S` (:func:`cg_torque_response`).  The
 tuned LQI designs met it as they were (0.08-0.10 rad); the H-infinity designs of
 stabilize and althold, which measured the outputs only, tilted 0.95 and 0.42 rad,
-and their candidates now measure the rates as the GNSS ones do.
+and their candidates now measure the rates as the GNSS ones do.  And every
+candidate must keep the loop stable on every vehicle of the realistic campaign's
+box (:func:`vehicle_box_radius`): input gains of :data:`VEHICLE_INPUT_GAINS` (mass
+and inertia +-30 %) times first-order motor lags of :data:`MOTOR_TIME_CONSTANTS_S`
+(0 to 50 ms).  The tuned Alt Hold LQI of before lost stability at 50 ms and at the
+light corner, and now weights thrust and torques apart (r_thrust, r_torque); the
+H-infinity candidates are synthesized for :data:`DESIGN_MOTOR_TIME_CONSTANT_S`.
 
 The H-infinity designs are tuned the same way by :func:`tune_hinf`: a small grid
 (:data:`HINF_CANDIDATES`, :func:`hinf_candidate_weights`) of weights of the
@@ -53,6 +59,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from fcd.control.design import ControllerDesign, DesignError, closed_loop_matrix
 from fcd.control.lqi import lqi_from_model
@@ -65,7 +72,8 @@ from sitl.metrics import step_metrics
 __all__ = ["LinearLoop", "TuningResult", "tune_lqi", "CANDIDATES", "HinfTuningResult", "tune_hinf",
            "HINF_CANDIDATES", "hinf_candidate_weights", "MIN_MODULUS_MARGIN", "MAX_TILT_PER_HALF_MPS_RAD",
            "tilt_per_velocity_jump", "CG_OFFSET_M", "MAX_TILT_UNDER_CG_TORQUE_RAD", "CG_TRIM_S", "CG_TILT_BAND_RAD",
-           "cg_torque_response"]
+           "cg_torque_response", "VEHICLE_INPUT_GAINS", "MOTOR_TIME_CONSTANTS_S", "lagged_loop_radius",
+           "vehicle_box_radius"]
 
 
 class LinearLoop:
@@ -156,28 +164,30 @@ POSITION_BAND_M = 0.2
 ANGLE_BAND_RAD = 0.1
 
 
-def _weights(mode: str, qp: float, qv: float, qi: float, qa: float, r: float, feedforward: bool) -> LqiWeights:
+def _weights(mode: str, qp: float, qv: float, qi: float, qa: float, r: tuple[float, float],
+             feedforward: bool) -> LqiWeights:
     attitude = (qa, 0.1 * qa) * 3
     angle, pos = ANGLE_BAND_RAD, POSITION_BAND_M
+    r_diag = (r[0],) + (r[1],) * 3
     if mode == "stabilize":
-        return LqiWeights(attitude + (qi,) * 3, (r,) * 4, feedforward=feedforward,
+        return LqiWeights(attitude + (qi,) * 3, r_diag, feedforward=feedforward,
                           integration_band=(angle,) * 3 if feedforward else None)
     if mode == "althold":
-        return LqiWeights((qp, qv) + attitude + (qi,) * 4, (r,) * 4, feedforward=feedforward,
+        return LqiWeights((qp, qv) + attitude + (qi,) * 4, r_diag, feedforward=feedforward,
                           integration_band=(pos, angle, angle, angle) if feedforward else None)
-    return LqiWeights((qp, qv) * 3 + attitude + (qi,) * 4, (r,) * 4, integrate=("x", "y", "z", "psi"),
+    return LqiWeights((qp, qv) * 3 + attitude + (qi,) * 4, r_diag, integrate=("x", "y", "z", "psi"),
                       feedforward=feedforward, integration_band=(pos, pos, pos, angle) if feedforward else None)
 
 
 _STRUCTURE = (False, True)
-#: The grid per mode: (q_position, q_rate, q_integral, q_attitude, r, feedforward).
+#: The grid per mode: (q_position, q_rate, q_integral, q_attitude, (r_thrust, r_torque), feedforward).
 CANDIDATES: dict[str, list[tuple]] = {
-    "stabilize": list(itertools.product((1.0,), (0.1,), (1.0, 10.0, 40.0, 100.0), (1.0, 3.0, 10.0), (0.3, 1.0, 3.0),
-                                        _STRUCTURE)),
-    "althold": list(itertools.product((1.0, 3.0, 10.0, 30.0), (0.1, 1.0, 3.0), (1.0, 10.0, 40.0), (10.0,), (0.3, 3.0),
-                                      _STRUCTURE)),
+    "stabilize": list(itertools.product((1.0,), (0.1,), (1.0, 10.0, 40.0, 100.0), (1.0, 3.0, 10.0),
+                                        ((0.3, 0.3), (1.0, 1.0), (3.0, 3.0)), _STRUCTURE)),
+    "althold": list(itertools.product((3.0, 10.0, 30.0), (0.1, 1.0), (10.0, 40.0), (3.0, 10.0),
+                                      ((0.1, 1.0), (0.3, 1.0), (0.3, 0.3)), _STRUCTURE)),
     "gnss": list(itertools.product((0.01, 0.03, 0.1, 0.3, 1.0), (0.1, 1.0), (0.01, 0.1, 1.0), (1.0, 10.0),
-                                   (0.3, 3.0), (True,))),
+                                   ((0.3, 0.3), (3.0, 3.0)), (True,))),
 }
 
 
@@ -239,17 +249,65 @@ def cg_torque_response(design: ControllerDesign, model: ModeModel, vehicle: Vehi
     return peak, trimmed
 
 
-def _trims_cg_offset(judge, model: ModeModel, vehicle: VehicleParameters):
-    """``judge`` with the CG-offset limit added to every candidate it finds feasible."""
+#: The vehicles every tuned design must fly without re-tuning, as the realistic campaign spans them
+#: (``campaigns/realistic.toml``): mass and inertia within +-30 % scale the loop's input gain by
+#: 1 / 1.3 .. 1 / 0.7 (all inputs at once, the worst case) ...
+VEHICLE_INPUT_GAINS = (1.0 / 1.3, 1.0, 1.0 / 0.7)
+#: ... and the motors lag the command by a first-order time constant of 0 to 50 ms [s].
+MOTOR_TIME_CONSTANTS_S = (0.0, 0.0125, 0.025, 0.0375, 0.05)
+
+
+def lagged_loop_radius(design: ControllerDesign, model: ModeModel, motor_time_constant_s: float,
+                       input_gain: float = 1.0) -> float:
+    """Spectral radius of the discrete loop whose plant has a first-order motor lag and a scaled input gain.
+
+    The plant's inputs pass through u_a' = (u - u_a) / tau (tau = 0: no lag) and drive the
+    model's continuous dynamics times ``input_gain``; plant and lag are discretized together
+    (zero-order hold over the control period), the controller sees what it sees in flight.
+    Below 1 the loop is stable.
+
+    Examples
+    --------
+    >>> from fcd.control.designer import design_controller
+    >>> lqi = design_controller("stabilize", "lqi", design="tuned")
+    >>> lagged_loop_radius(lqi, reduced_model("stabilize"), 0.05) < 1.0
+    True
+    """
+    a_c, b_c, c = (np.asarray(m, dtype=float) for m in (model.continuous.A, model.continuous.B, model.discrete.C))
+    n_x, n_u = b_c.shape
+    if motor_time_constant_s > 0.0:
+        a_c = np.block([[a_c, input_gain * b_c], [np.zeros((n_u, n_x)), -np.eye(n_u) / motor_time_constant_s]])
+        b_c = np.vstack([np.zeros((n_x, n_u)), np.eye(n_u) / motor_time_constant_s])
+    else:
+        b_c = input_gain * b_c
+    n = a_c.shape[0]
+    zoh = scipy.linalg.expm(np.block([[a_c, b_c], [np.zeros((n_u, n + n_u))]]) * model.sample_time_s)
+    a, b = zoh[:n, :n], zoh[:n, n:]
+    seen = np.zeros((c.shape[0] + n_x, n))  # v = [e; x_hat] at r = 0: the controller sees the mode's states
+    seen[:, :n_x] = np.vstack([-c, np.eye(n_x)])
+    loop = np.block([[a + b @ design.d_c @ seen, b @ design.c_c], [design.b_c @ seen, design.a_c]])
+    return float(np.abs(np.linalg.eigvals(loop)).max())
+
+
+def vehicle_box_radius(design: ControllerDesign, model: ModeModel) -> float:
+    """The largest :func:`lagged_loop_radius` over :data:`VEHICLE_INPUT_GAINS` x :data:`MOTOR_TIME_CONSTANTS_S`."""
+    return max(lagged_loop_radius(design, model, tau, gain)
+               for gain in VEHICLE_INPUT_GAINS for tau in MOTOR_TIME_CONSTANTS_S)
+
+
+def _flies_other_vehicles(judge, model: ModeModel, vehicle: VehicleParameters):
+    """``judge`` with the CG-offset and the vehicle-box limits added to every candidate it finds feasible."""
 
     def judged(design):
         score, figures = judge(design)
         if score is None:
             return score, figures
         peak, trimmed = cg_torque_response(design, model, vehicle)
+        radius = vehicle_box_radius(design, model)
         if figures is not None:
             figures["cg_torque_peak_tilt_rad"], figures["cg_torque_trimmed_s"] = peak, trimmed
-        if peak > MAX_TILT_UNDER_CG_TORQUE_RAD or trimmed is None or trimmed > CG_TRIM_S:
+            figures["vehicle_box_radius"] = radius
+        if peak > MAX_TILT_UNDER_CG_TORQUE_RAD or trimmed is None or trimmed > CG_TRIM_S or radius >= 1.0 - 1e-9:
             return None, figures
         return score, figures
 
@@ -287,7 +345,7 @@ def tune_lqi(mode: str, vehicle: VehicleParameters | None = None) -> TuningResul
     square = _square_references(model) if mode == "gnss" else None
     best, feasible = _grid_search(
         mode, "lqi", CANDIDATES[mode], lambda c: _weights(mode, *c), lambda w: lqi_from_model(model, w),
-        _trims_cg_offset(lambda d: (_judge(mode, LinearLoop(d, model), model, square), None), model, vehicle),
+        _flies_other_vehicles(lambda d: (_judge(mode, LinearLoop(d, model), model, square), None), model, vehicle),
         tie=1e-12)
     return TuningResult(mode, best[1], best[0], len(CANDIDATES[mode]), feasible)
 
@@ -361,7 +419,8 @@ def hinf_candidate_weights(mode: str, *params) -> TwoDofHinfWeights:
             reference_rads=(7.5, omega, omega), reference_order=(3, 3, 3), reference_lead=(0.0, 0.0, 0.0),
             matching_weight=_RHO, disturbance_scale=(1.0, torque, torque, torque), wind_force_n=0.0,
             noise_scale=(angle_noise,) * 3, rate_noise_scale=(angle_rate_noise,) * 3,
-            input_sensitivity_weight=(0.0, torque_weight, torque_weight, torque_weight))
+            input_sensitivity_weight=(0.0, torque_weight, torque_weight, torque_weight),
+            motor_time_constant_s=DESIGN_MOTOR_TIME_CONSTANT_S)
     if mode == "althold":
         w_b, thrust, noise_z = params
         torque = 0.3
@@ -370,7 +429,7 @@ def hinf_candidate_weights(mode: str, *params) -> TwoDofHinfWeights:
             reference_rads=(3.0, 7.5, 10.0, 10.0), reference_order=(3, 3, 3, 3), reference_lead=(0.0, 0.0, 0.0, 0.0),
             matching_weight=_RHO, disturbance_scale=(thrust, torque, torque, torque), wind_force_n=0.0,
             noise_scale=(noise_z,) + (angle_noise,) * 3, rate_noise_scale=(0.1,) + (angle_rate_noise,) * 3,
-            input_sensitivity_weight=(torque_weight,) * 4)
+            input_sensitivity_weight=(torque_weight,) * 4, motor_time_constant_s=DESIGN_MOTOR_TIME_CONSTANT_S)
     if mode == "gnss":
         w_b, torque, noise_xy = params
         return TwoDofHinfWeights(
@@ -379,12 +438,17 @@ def hinf_candidate_weights(mode: str, *params) -> TwoDofHinfWeights:
             matching_weight=_RHO, disturbance_scale=(1.0, torque, torque, torque), wind_force_n=1.0,
             noise_scale=(noise_xy, noise_xy, 0.05, 0.01, 0.05, 0.05), rate_lead=(True, True, False, False),
             rate_noise_scale=(1.0, 1.0, 0.1) + (angle_rate_noise,) * 3,
-            input_sensitivity_weight=(0.0, torque_weight, torque_weight, torque_weight))
+            input_sensitivity_weight=(0.0, torque_weight, torque_weight, torque_weight),
+            motor_time_constant_s=DESIGN_MOTOR_TIME_CONSTANT_S)
     raise ValueError(f"unknown mode {mode!r}")
 
 
 _WS_RADS = 1e-3
 _RHO = 10.0
+#: The motor lag every H-infinity candidate is synthesized with [s]: the middle of
+#: :data:`MOTOR_TIME_CONSTANTS_S` (:func:`fcd.control.hinf.two_dof_from_model` adds the lag
+#: to the synthesis model); the figures are in :data:`fcd.control.weights.TUNED_HINF`.
+DESIGN_MOTOR_TIME_CONSTANT_S = 0.025
 
 
 @dataclass(frozen=True)
@@ -535,6 +599,6 @@ def tune_hinf(mode: str, vehicle: VehicleParameters | None = None) -> HinfTuning
     square = _square_references(model) if mode == "gnss" else None
     best, feasible = _grid_search(
         mode, "hinf", HINF_CANDIDATES[mode], lambda c: hinf_candidate_weights(mode, *c),
-        lambda w: two_dof_from_model(model, w), _trims_cg_offset(lambda d: _judge_hinf(mode, d, model, square),
+        lambda w: two_dof_from_model(model, w), _flies_other_vehicles(lambda d: _judge_hinf(mode, d, model, square),
                                                                   model, vehicle), tie=1e-9)
     return HinfTuningResult(mode, best[1], best[0], len(HINF_CANDIDATES[mode]), feasible, best[2])

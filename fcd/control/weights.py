@@ -153,9 +153,13 @@ class TwoDofHinfWeights:
     rate_lead: tuple[bool, ...] | None = None
     rate_noise_scale: tuple[float, ...] | None = None
     input_sensitivity_weight: tuple[float, ...] | None = None
+    motor_time_constant_s: float = 0.0
 
     def __post_init__(self) -> None:
         n = len(self.reference_rads)
+        if (isinstance(self.motor_time_constant_s, bool) or not isinstance(self.motor_time_constant_s, (int, float))
+                or not 0.0 <= self.motor_time_constant_s <= 0.2):
+            raise ParameterError("hinf.motor_time_constant_s", self.motor_time_constant_s, "a number in 0..0.2 s")
         if self.rate_noise_scale is not None:
             if len(self.rate_noise_scale) != len(self.noise_scale):
                 raise ParameterError("hinf.rate_noise_scale", self.rate_noise_scale,
@@ -223,8 +227,7 @@ THESIS_HINF: dict[str, HinfWeights] = {
 #: flies; tests/test_tuning.py re-runs it and checks it still picks these).
 TUNED_LQI: dict[str, LqiWeights] = {
     "stabilize": LqiWeights((1.0, 0.1, 1.0, 0.1, 1.0, 0.1, 40.0, 40.0, 40.0), (0.3, 0.3, 0.3, 0.3)),
-    "althold": LqiWeights((10.0, 0.1, 10.0, 1.0, 10.0, 1.0, 10.0, 1.0, 40.0, 40.0, 40.0, 40.0),
-                          (0.3, 0.3, 0.3, 0.3)),
+    "althold": LqiWeights((10.0, 0.1) + (3.0, 0.1 * 3.0) * 3 + (40.0,) * 4, (0.1, 1.0, 1.0, 1.0)),
     "gnss": LqiWeights((0.1, 1.0) * 3 + (1.0, 0.1) * 3 + (0.01,) * 4, (0.3, 0.3, 0.3, 0.3),
                        integrate=("x", "y", "z", "psi"), feedforward=True, integration_band=(0.2, 0.2, 0.2, 0.1)),
 }
@@ -235,24 +238,30 @@ TUNED_LQI: dict[str, LqiWeights] = {
 #: Every design measures the Kalman filter's rates (``rate_noise_scale``) and weights the
 #: input sensitivity of the torques (``input_sensitivity_weight``), Alt Hold's thrust's too:
 #: they trim the torque of a 3 cm centre-of-gravity offset (fcd.control.tuning.CG_OFFSET_M)
-#: with at most 0.04 rad of tilt in stabilize and althold, where the designs that measured
-#: the outputs only tilted 0.95 and 0.42 rad.
+#: with at most 0.08 rad of tilt in stabilize and althold, where the designs that measured
+#: the outputs only tilted 0.95 and 0.42 rad.  Every design is synthesized for motors that
+#: lag by 25 ms (``motor_time_constant_s``): designed for none, the loops lost stability
+#: at 28 ms (stabilize), 25 ms (althold) and 38 ms (gnss); designed for 25 ms they hold to
+#: 70, 68 and 72 ms, and every vehicle of fcd.control.tuning.VEHICLE_INPUT_GAINS x
+#: MOTOR_TIME_CONSTANTS_S (0 to 50 ms) is stable.
 TUNED_HINF: dict[str, TwoDofHinfWeights] = {
     "stabilize": TwoDofHinfWeights(
         sensitivity=HinfWeights(ws_rads=1e-3, ms=1e-3 / 8.0, ck=1e3, mk=20.0, wk_rads=50.0),
         reference_rads=(7.5, 12.0, 12.0), reference_order=(3, 3, 3), reference_lead=(0.0, 0.0, 0.0),
         matching_weight=10.0, disturbance_scale=(1.0, 0.3, 0.3, 0.3), wind_force_n=0.0,
-        noise_scale=(0.2, 0.2, 0.2), rate_noise_scale=(0.05, 0.05, 0.05), input_sensitivity_weight=(0.0, 0.3, 0.3, 0.3)),
+        noise_scale=(0.2, 0.2, 0.2), rate_noise_scale=(0.05, 0.05, 0.05), input_sensitivity_weight=(0.0, 0.3, 0.3, 0.3),
+        motor_time_constant_s=0.025),
     "althold": TwoDofHinfWeights(
         sensitivity=HinfWeights(ws_rads=1e-3, ms=1e-3 / 4.0, ck=1e3, mk=20.0, wk_rads=20.0),
         reference_rads=(3.0, 7.5, 10.0, 10.0), reference_order=(3, 3, 3, 3), reference_lead=(0.0, 0.0, 0.0, 0.0),
         matching_weight=10.0, disturbance_scale=(3.0, 0.3, 0.3, 0.3), wind_force_n=0.0,
         noise_scale=(0.15, 0.2, 0.2, 0.2), rate_noise_scale=(0.1, 0.05, 0.05, 0.05),
-        input_sensitivity_weight=(0.3, 0.3, 0.3, 0.3)),
+        input_sensitivity_weight=(0.3, 0.3, 0.3, 0.3), motor_time_constant_s=0.025),
     "gnss": TwoDofHinfWeights(
         sensitivity=HinfWeights(ws_rads=1e-3, ms=1e-3 / 4.0, ck=1e4, mk=20.0, wk_rads=30.0),
         reference_rads=(2.0, 2.0, 3.0, 7.5), reference_order=(3, 3, 3, 3), reference_lead=(0.0, 0.0, 0.0, 0.0),
         matching_weight=10.0, disturbance_scale=(1.0, 0.1, 0.1, 0.1), wind_force_n=1.0,
         noise_scale=(0.3, 0.3, 0.05, 0.01, 0.05, 0.05), rate_lead=(True, True, False, False),
-        rate_noise_scale=(1.0, 1.0, 0.1, 0.05, 0.05, 0.05), input_sensitivity_weight=(0.0, 0.3, 0.3, 0.3)),
+        rate_noise_scale=(1.0, 1.0, 0.1, 0.05, 0.05, 0.05), input_sensitivity_weight=(0.0, 0.3, 0.3, 0.3),
+        motor_time_constant_s=0.025),
 }
