@@ -20,8 +20,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--design", default="tuned", help="thesis (the thesis's weights) or tuned (ours)")
     p.add_argument("--noise", default="ideal", help="sensor noise: ideal, thesis-phone or gnss-module")
     p.add_argument("--estimator", default=None,
-                   help="kalman (the thesis's), kalman-imu, or truth; default kalman for --design thesis, "
-                        "kalman-imu for tuned")
+                   help="kalman (the thesis's), kalman-imu, kalman-ins, or truth; default kalman for --design "
+                        "thesis, kalman-ins for tuned")
     p.add_argument("--model", default="newton-euler", help="plant model: newton-euler or euler-lagrange")
     p.add_argument("--frame", default=None, help="motor geometry: + or X (default: the vehicle's, X)")
     p.add_argument("--vehicle", metavar="FILE.toml", help="override the thesis's vehicle parameters")

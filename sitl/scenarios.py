@@ -78,7 +78,7 @@ _PREDICTION = {"kalman": "thesis", "kalman-imu": "imu", "kalman-ins": "ins"}
 #: A scenario whose vehicle tilts further than this has lost control [rad] (57 degrees).
 MAX_STABLE_TILT_RAD = 1.0
 #: The estimator a design flies with unless told otherwise.
-DEFAULT_ESTIMATOR = {"thesis": "kalman", "tuned": "kalman-imu"}
+DEFAULT_ESTIMATOR = {"thesis": "kalman", "tuned": "kalman-ins"}
 
 
 def _fly(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, seed: int, estimator: str,
@@ -150,9 +150,10 @@ def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", nois
     noise : {'ideal', 'thesis-phone', 'gnss-module'}
     seed : int
         Seeds the sensor noise.
-    estimator : {'kalman', 'kalman-imu', 'truth'}, optional
-        The thesis's Kalman filter (4.4), the same with the IMU in its
-        prediction, or the plant's true state; default per design
+    estimator : {'kalman', 'kalman-imu', 'kalman-ins', 'truth'}, optional
+        The thesis's Kalman filter (4.4), the same with the accelerometer in its
+        prediction, with the accelerometer and the gyroscope (:data:`ESTIMATORS`), or
+        the plant's true state; default per design
         (:data:`DEFAULT_ESTIMATOR`).
     vehicle : VehicleParameters, optional
         The vehicle the controller is designed for and believes in (default:

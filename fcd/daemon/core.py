@@ -181,7 +181,7 @@ class FlightCore:
         self.period_s = loop_period_s(params)
         self.vehicle = vehicle_from_params(params)
         home = home or HomeLocation()
-        config = kalman_config or KalmanConfig(prediction="imu", period_s=self.period_s, home=home)
+        config = kalman_config or KalmanConfig(prediction="ins", period_s=self.period_s, home=home)
         self.kalman = KalmanFilter(self.vehicle, config)
         self.projection = self.kalman.projection
         self.bank = bank if bank is not None else design_bank(params)
