@@ -82,7 +82,8 @@ class PlantConfig:
 
 @njit(cache=True)
 def _thrust_curve(command, a, b, c):
-    if command <= 0.0:
+    # ``not command > 0`` also catches NaN: a NaN command stops the propeller, like 0.
+    if not command > 0.0:
         return 0.0
     if command > 255.0:
         command = 255.0
@@ -160,6 +161,66 @@ def _step_n(model, s, motor_force, commands, curve, alpha, mix, params, wind, pu
     return t
 
 
+#: A truth row: :class:`~fcd.messages.PlantTruth`'s fields flattened in their order, without
+#: ``t_s`` (the step's time).  The kernels write rows; :meth:`Plant.truth` and the sensor
+#: models (:meth:`sitl.sensors.SensorSuite.measure`) read them by these offsets.
+TRUTH_POSITION_ENU_M = 0
+TRUTH_VELOCITY_ENU_MPS = 3
+TRUTH_EULER_RAD = 6
+TRUTH_EULER_RATE_RADS = 9
+TRUTH_RATE_FLU_RADS = 12
+TRUTH_SPECIFIC_FORCE_FLU_MPS2 = 15
+TRUTH_MOTOR_FORCE_N = 18
+TRUTH_LANDED = 22
+TRUTH_ROW_SIZE = 23
+
+
+@njit(cache=True)
+def _truth_row(model, s, motor_force, mix, params, wind, pushes, t, landed, work, out):
+    """Write the truth at time ``t`` into ``out`` (layout ``TRUTH_*``); ``work`` is a (2, 12) scratch array."""
+    x = work[0]
+    rates = work[1, 0:3]
+    force = work[1, 3:6]
+    torque = work[1, 6:9]
+    sf = work[1, 9:12]
+    rb.thesis_state(model, s, x)
+    rb.body_rates(model, s, rates)
+    _external(t, wind, pushes, force, torque)
+    # Row 0 of the input matrix is all ones: T is the sum of the motor forces, summed in the
+    # order _step_n sums u[0] (and numpy's dot product of that row: bit for bit the same).
+    thrust = 0.0
+    for c in range(4):
+        thrust += mix[0, c] * motor_force[c]
+    rb.specific_force(s, thrust, params, force, landed, sf)
+    out[0], out[1], out[2] = x[0], x[2], x[4]
+    out[3], out[4], out[5] = x[1], x[3], x[5]
+    out[6], out[7], out[8] = x[6], x[8], x[10]
+    out[9], out[10], out[11] = x[7], x[9], x[11]
+    out[12], out[13], out[14] = rates[0], rates[1], rates[2]
+    out[15], out[16], out[17] = sf[0], sf[1], sf[2]
+    for i in range(4):
+        out[18 + i] = motor_force[i]
+    out[22] = 1.0 if landed else 0.0
+
+
+@njit(cache=True)
+def _step_recording(model, s, motor_force, commands, curve, alpha, mix, params, wind, pushes,
+                    step, dt, chunks, status, work, truth_work, rows):
+    """Run ``chunks[j]`` steps after each other, writing the truth before each chunk and after the last.
+
+    ``rows`` (len(chunks) + 1, TRUTH_ROW_SIZE) receives them.  Each chunk starts its clock
+    from ``step * dt``, as :meth:`Plant.step` does: the same steps give the same bits.
+    """
+    for j in range(chunks.shape[0]):
+        t = step * dt
+        _truth_row(model, s, motor_force, mix, params, wind, pushes, t, status[0] > 0.5, truth_work, rows[j])
+        _step_n(model, s, motor_force, commands, curve, alpha, mix, params, wind, pushes, t, dt, chunks[j],
+                status, work)
+        step += chunks[j]
+    _truth_row(model, s, motor_force, mix, params, wind, pushes, step * dt, status[0] > 0.5, truth_work,
+               rows[chunks.shape[0]])
+
+
 _kernels_compiled = False
 
 
@@ -177,6 +238,7 @@ def _compile_kernels() -> None:
     scratch.set_motor_commands([150.0] * 4)
     scratch.step(1)
     scratch.truth()
+    scratch.step_recording([1])
 
 
 class Plant:
@@ -219,8 +281,8 @@ class Plant:
         self._commands = np.zeros(4)
         self._motor_force = np.zeros(4)
         self._work = np.zeros((7, 12))
-        self._out3 = np.zeros(3)
-        self._out12 = np.zeros(12)
+        self._truth_work = np.zeros((2, 12))
+        self._row = np.zeros(TRUTH_ROW_SIZE)
         self._step = 0
         self.reset(initial_state)
         _compile_kernels()
@@ -243,8 +305,13 @@ class Plant:
 
     @property
     def time_s(self) -> float:
-        """Simulated time [s], an exact multiple of the step."""
+        """Simulated time [s], an exact multiple of the step: ``step_count * dt_s``."""
         return self._step * self.dt_s
+
+    @property
+    def step_count(self) -> int:
+        """Integration steps since the last :meth:`reset`."""
+        return self._step
 
     @property
     def landed(self) -> bool:
@@ -260,7 +327,9 @@ class Plant:
         c = np.asarray(commands, dtype=float)
         if c.shape != (4,):
             raise ValueError("four motor commands expected")
-        self._commands[:] = np.nan_to_num(np.clip(c, 0.0, 255.0), nan=0.0)
+        # Saturated where they are used (_thrust_curve), not here: np.clip and np.nan_to_num
+        # cost 15 us a call, a sixth of a SITL control period.
+        self._commands[:] = c
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` integration steps."""
@@ -281,27 +350,52 @@ class Plant:
         rb.thesis_state(self.model, self._state, out)
         return out
 
+    def step_recording(self, chunks) -> list[list[float]]:
+        """Advance ``chunks[0]``, then ``chunks[1]``, ... steps; the truth before each chunk and after the last.
+
+        The same as calling :meth:`truth` and :meth:`step` in turn, bit for bit, in one
+        compiled call: what :class:`sitl.simulation.Simulation` does every control period.
+
+        Returns
+        -------
+        list of list of float
+            ``len(chunks) + 1`` truth rows (layout ``TRUTH_*``: PlantTruth's fields
+            flattened, without ``t_s``); row j at :attr:`time_s` before chunk j.
+        """
+        # Checked in Python, not with numpy: at a few chunks per call numpy's overhead is the cost.
+        if chunks and min(chunks) <= 0:
+            raise ValueError("chunks must be step counts > 0")
+        rows = np.empty((len(chunks) + 1, TRUTH_ROW_SIZE))
+        _step_recording(self.model, self._state, self._motor_force, self._commands, self._curve, self._alpha,
+                        self._mix, self._params, self._wind, self._pushes, self._step, self.dt_s,
+                        np.array(chunks, dtype=np.int64), self._status, self._work, self._truth_work, rows)
+        self._step += sum(chunks)
+        return rows.tolist()
+
     def truth(self) -> PlantTruth:
         """The true state now, as a typed message."""
-        x = self._out12
-        rb.thesis_state(self.model, self._state, x)
-        rates = self._out3
-        rb.body_rates(self.model, self._state, rates)
-        rate_flu = (float(rates[0]), float(rates[1]), float(rates[2]))
-        force = np.zeros(3)
-        torque = np.zeros(3)
-        _external(self.time_s, self._wind, self._pushes, force, torque)
-        thrust = float(self._mix[0] @ self._motor_force)
-        sf = np.zeros(3)
-        rb.specific_force(self._state, thrust, self._params, force, self.landed, sf)
-        return PlantTruth(
-            t_s=self.time_s,
-            position_enu_m=(float(x[0]), float(x[2]), float(x[4])),
-            velocity_enu_mps=(float(x[1]), float(x[3]), float(x[5])),
-            euler_rad=(float(x[6]), float(x[8]), float(x[10])),
-            euler_rate_rads=(float(x[7]), float(x[9]), float(x[11])),
-            rate_flu_rads=rate_flu,
-            specific_force_flu_mps2=(float(sf[0]), float(sf[1]), float(sf[2])),
-            motor_force_n=tuple(float(f) for f in self._motor_force),
-            landed=self.landed,
-        )
+        row = self._row
+        _truth_row(self.model, self._state, self._motor_force, self._mix, self._params, self._wind,
+                   self._pushes, self.time_s, self.landed, self._truth_work, row)
+        return truth_from_row(self.time_s, row.tolist())
+
+
+def truth_from_row(t_s: float, row) -> PlantTruth:
+    """The :class:`~fcd.messages.PlantTruth` at ``t_s`` [s] of a truth row (layout ``TRUTH_*``)."""
+    return PlantTruth(
+        t_s=t_s,
+        position_enu_m=tuple(row[TRUTH_POSITION_ENU_M:TRUTH_POSITION_ENU_M + 3]),
+        velocity_enu_mps=tuple(row[TRUTH_VELOCITY_ENU_MPS:TRUTH_VELOCITY_ENU_MPS + 3]),
+        euler_rad=tuple(row[TRUTH_EULER_RAD:TRUTH_EULER_RAD + 3]),
+        euler_rate_rads=tuple(row[TRUTH_EULER_RATE_RADS:TRUTH_EULER_RATE_RADS + 3]),
+        rate_flu_rads=tuple(row[TRUTH_RATE_FLU_RADS:TRUTH_RATE_FLU_RADS + 3]),
+        specific_force_flu_mps2=tuple(row[TRUTH_SPECIFIC_FORCE_FLU_MPS2:TRUTH_SPECIFIC_FORCE_FLU_MPS2 + 3]),
+        motor_force_n=tuple(row[TRUTH_MOTOR_FORCE_N:TRUTH_MOTOR_FORCE_N + 4]),
+        landed=bool(row[TRUTH_LANDED]),
+    )
+
+
+def truth_row(truth: PlantTruth) -> list[float]:
+    """The truth row (layout ``TRUTH_*``) of a :class:`~fcd.messages.PlantTruth`: the inverse of :func:`truth_from_row`."""
+    return [*truth.position_enu_m, *truth.velocity_enu_mps, *truth.euler_rad, *truth.euler_rate_rads,
+            *truth.rate_flu_rads, *truth.specific_force_flu_mps2, *truth.motor_force_n, float(truth.landed)]

@@ -80,11 +80,19 @@ from fcd.messages import (
 )
 from fcd.models.rigid_body import rotation_body_to_world
 from sitl.noise import NoiseProfile, get_profile
+from sitl.plant import (
+    TRUTH_EULER_RAD,
+    TRUTH_POSITION_ENU_M,
+    TRUTH_RATE_FLU_RADS,
+    TRUTH_SPECIFIC_FORCE_FLU_MPS2,
+    truth_row,
+)
 
 __all__ = [
     "SensorRates",
     "SensorSuite",
     "STREAMS",
+    "SENSOR_ORDER",
     "EARTH_FIELD_TOTAL_UT",
     "EARTH_FIELD_INCLINATION_DEG",
     "EARTH_FIELD_DECLINATION_DEG",
@@ -103,6 +111,9 @@ EARTH_FIELD_TOTAL_UT = 30.38
 EARTH_FIELD_INCLINATION_DEG = 26.68
 #: Declination at home [deg], positive East of true North: here it points West of North.
 EARTH_FIELD_DECLINATION_DEG = -5.31
+
+#: The sensors in the order of their schedules and of the samples within one instant.
+SENSOR_ORDER = ("accel", "gyro", "mag", "baro", "gnss", "attitude")
 
 #: Names of the random streams, in SeedSequence.spawn order (append, never reorder).
 STREAMS = ("bias", "accel", "gyro", "mag", "baro", "baro-jumps", "gnss", "attitude")
@@ -277,6 +288,8 @@ class SensorSuite:
         self._due = [self.start_s] * 6
         self._next_due = self.start_s
         self._init_noise(profile)
+        # In SENSOR_ORDER, the order of the schedules.
+        self._measurers = (self._accel, self._gyro, self._mag, self._baro, self._gnss, self._attitude)
 
     # -- noise state -------------------------------------------------------------------
 
@@ -347,57 +360,62 @@ class SensorSuite:
         self._count[i] = n
         self._due[i] = due
 
+    def take_due(self, t_s: float) -> list[int]:
+        """The sensors due at ``t_s`` (indices into :data:`SENSOR_ORDER`), their schedules moved on.
+
+        What :meth:`sample` does before it measures: a caller that knows the times
+        ahead (:class:`sitl.simulation.Simulation`) takes the due sensors first and
+        measures them with :meth:`measure` once it has the truth.
+        """
+        t_limit = t_s + self.tolerance_s
+        if t_limit < self._next_due:
+            return []
+        due = self._due
+        taken = [i for i in range(6) if due[i] <= t_limit]
+        for i in taken:
+            self._advance(i, t_limit)
+        self._next_due = min(due)
+        return taken
+
+    def measure(self, t_s: float, due: list[int], row) -> list[SensorSample]:
+        """The samples of the ``due`` sensors (from :meth:`take_due`), stamped ``t_s``, from a truth row.
+
+        ``row`` is the truth at ``t_s`` as a sequence of floats in the layout of
+        :mod:`sitl.plant` (``TRUTH_*``).  Each sensor's random stream moves on only
+        when it is measured.
+        """
+        measurers = self._measurers
+        return [measurers[i](row, t_s) for i in due]
+
     def sample(self, truth: PlantTruth) -> list[SensorSample]:
         """Every sample due at ``truth.t_s``, stamped ``truth.t_s``.
 
         Order within one call: accel, gyro, mag, baro, GNSS, attitude.  Call it at
         every plant step; a call with nothing due costs about 0.3 microseconds.
         """
-        t = truth.t_s
-        t_limit = t + self.tolerance_s
-        if t_limit < self._next_due:
-            return []
-        due = self._due
-        out: list[SensorSample] = []
-        if due[0] <= t_limit:
-            out.append(self._accel(truth, t))
-            self._advance(0, t_limit)
-        if due[1] <= t_limit:
-            out.append(self._gyro(truth, t))
-            self._advance(1, t_limit)
-        if due[2] <= t_limit:
-            out.append(self._mag(truth, t))
-            self._advance(2, t_limit)
-        if due[3] <= t_limit:
-            out.append(self._baro(truth, t))
-            self._advance(3, t_limit)
-        if due[4] <= t_limit:
-            out.append(self._gnss(truth, t))
-            self._advance(4, t_limit)
-        if due[5] <= t_limit:
-            out.append(self._attitude(truth, t))
-            self._advance(5, t_limit)
-        self._next_due = min(due)
-        return out
+        due = self.take_due(truth.t_s)
+        return self.measure(truth.t_s, due, truth_row(truth)) if due else []
 
-    # -- the sensors -------------------------------------------------------------------
+    # -- the sensors: each measures from a truth row (sitl.plant's TRUTH_* layout) ---------
 
-    def _accel(self, truth: PlantTruth, t: float) -> AccelSample:
-        f = truth.specific_force_flu_mps2
+    def _accel(self, row, t: float) -> AccelSample:
+        i = TRUTH_SPECIFIC_FORCE_FLU_MPS2
         if self._accel_noisy:
             z, s, b = self._accel_z, self._accel_sigma, self._accel_bias
-            f = (f[0] + b[0] + s * z(), f[1] + b[1] + s * z(), f[2] + b[2] + s * z())
-        return AccelSample(t, f)
+            return AccelSample(t, (row[i] + b[0] + s * z(), row[i + 1] + b[1] + s * z(),
+                                   row[i + 2] + b[2] + s * z()))
+        return AccelSample(t, (row[i], row[i + 1], row[i + 2]))
 
-    def _gyro(self, truth: PlantTruth, t: float) -> GyroSample:
-        w = truth.rate_flu_rads
+    def _gyro(self, row, t: float) -> GyroSample:
+        i = TRUTH_RATE_FLU_RADS
         if self._gyro_noisy:
             z, s, b = self._gyro_z, self._gyro_sigma, self._gyro_bias
-            w = (w[0] + b[0] + s * z(), w[1] + b[1] + s * z(), w[2] + b[2] + s * z())
-        return GyroSample(t, w)
+            return GyroSample(t, (row[i] + b[0] + s * z(), row[i + 1] + b[1] + s * z(),
+                                  row[i + 2] + b[2] + s * z()))
+        return GyroSample(t, (row[i], row[i + 1], row[i + 2]))
 
-    def _mag(self, truth: PlantTruth, t: float) -> MagSample:
-        psi, theta, phi = truth.euler_rad
+    def _mag(self, row, t: float) -> MagSample:
+        psi, theta, phi = row[TRUTH_EULER_RAD:TRUTH_EULER_RAD + 3]
         # R_b^w = Rz(psi) Ry(theta) Rx(-phi) (fcd.frames); the body sees R^T B_world.
         r = rotation_body_to_world(-phi, theta, psi)
         ex, ey, ez = self.earth_field_enu_ut
@@ -409,8 +427,8 @@ class SensorSuite:
             bx, by, bz = bx + b[0] + s * z(), by + b[1] + s * z(), bz + b[2] + s * z()
         return MagSample(t, (bx, by, bz))
 
-    def _baro(self, truth: PlantTruth, t: float) -> BaroSample:
-        alt_m = self.home.alt_amsl_m + truth.position_enu_m[2]
+    def _baro(self, row, t: float) -> BaroSample:
+        alt_m = self.home.alt_amsl_m + row[TRUTH_POSITION_ENU_M + 2]
         if self._baro_noisy:
             b = self.profile.baro
             z = self._baro_z
@@ -425,8 +443,8 @@ class SensorSuite:
             alt_m += -limit if error_m < -limit else (limit if error_m > limit else error_m)
         return BaroSample(t, pressure_from_altitude_hpa(alt_m, self.sea_level_pressure_hpa))
 
-    def _gnss(self, truth: PlantTruth, t: float) -> GnssSample:
-        x, y, z_up = truth.position_enu_m
+    def _gnss(self, row, t: float) -> GnssSample:
+        x, y, z_up = row[TRUTH_POSITION_ENU_M:TRUTH_POSITION_ENU_M + 3]
         g = self.profile.gnss
         if self._gnss_noisy:
             z = self._gnss_z
@@ -442,8 +460,8 @@ class SensorSuite:
         return GnssSample(t_s=t, lat_deg=lat, lon_deg=lon, alt_amsl_m=alt, h_acc_m=h_acc,
                           v_acc_m=h_acc * g.v_acc_per_h_acc, fix_type=3, satellites=g.satellites)
 
-    def _attitude(self, truth: PlantTruth, t: float) -> AttitudeSample:
-        psi, theta, phi = truth.euler_rad
+    def _attitude(self, row, t: float) -> AttitudeSample:
+        psi, theta, phi = row[TRUTH_EULER_RAD:TRUTH_EULER_RAD + 3]
         if self._att_noisy:
             z, s, d = self._att_z, self._att_sigma, self._att_drift
             approach = -math.expm1(-max(0.0, t - self.start_s) / self._att_tau_s)
