@@ -66,14 +66,22 @@ class KalmanEstimator:
     The barometer's ground reference is the pressure at home's ground, as the
     filter would read it on the ground before take-off, so a scenario that starts
     in the air still measures height above home.
+
+    ``template``, a fresh filter for the same vehicle and config, is copied instead
+    of building one (12 ms): a scenario flies twice with the same filter settings.
     """
 
-    def __init__(self, vehicle: VehicleParameters, simulation: Simulation, config=None) -> None:
+    def __init__(self, vehicle: VehicleParameters, simulation: Simulation, config=None, template=None) -> None:
+        import copy
+
         from fcd.estimation.kalman import KalmanFilter
         from fcd.geodesy.projection import pressure_from_altitude_hpa
 
         self.simulation = simulation
-        self.filter = KalmanFilter(vehicle, config or kalman_config_for(simulation.sensors.profile))
+        if template is not None:
+            self.filter = copy.deepcopy(template)
+        else:
+            self.filter = KalmanFilter(vehicle, config or kalman_config_for(simulation.sensors.profile))
         sensors = simulation.sensors
         self.filter.set_ground_reference(
             pressure_from_altitude_hpa(sensors.home.alt_amsl_m, sensors.sea_level_pressure_hpa))
@@ -137,17 +145,19 @@ def run_closed_loop(simulation: Simulation, controller: LinearController, estima
                         np.empty((n, 4)), np.empty((n, 4)), np.zeros(n, dtype=bool))
     du_applied = np.zeros(4)
     saturated = False
+    plant = simulation.plant
     samples = simulation.advance(0.0)
     for k in range(n):
         t = simulation.time_s
         x_hat = estimator.estimate(du_applied, samples)
         r = reference(t)
+        x_mode = x_hat[index]
         seen = leash_reference(r, x_hat, position_leash_m)[index]
         if k == 0:
             # Entering the mode in a hover where the estimate says it is: start from the input
             # that holds it there, not from a kick.
-            controller.transfer(du_applied, x_hat[index], x_hat[index])
-        du = controller.step(seen, x_hat[index], saturated)
+            controller.transfer(du_applied, x_mode, x_mode)
+        du = controller.step(seen, x_mode, saturated)
         u = u_bar + du
         u[0] = compensate_thrust(u[0], x_hat[8], x_hat[10])
         mix = mixer.mix(u)
@@ -156,9 +166,9 @@ def run_closed_loop(simulation: Simulation, controller: LinearController, estima
         # the mixer's achieved inputs, the thrust taken back to its vertical part (eq. 2.48).
         du_applied = mix.achieved_u - u_bar
         du_applied[0] = mix.achieved_u[0] * np.cos(x_hat[8]) * np.cos(x_hat[10]) - u_bar[0]
-        simulation.plant.set_motor_commands(mix.motor_command)
+        plant.set_motor_commands(mix.motor_command)
         log.t_s[k] = t
-        log.state[k] = simulation.plant.thesis_state()
+        plant.thesis_state(out=log.state[k])
         log.estimate[k] = x_hat
         log.reference[k] = r
         log.u[k] = u

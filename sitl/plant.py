@@ -210,7 +210,11 @@ def _step_recording(model, s, motor_force, commands, curve, alpha, mix, params, 
 
     ``rows`` (len(chunks) + 1, TRUTH_ROW_SIZE) receives them.  Each chunk starts its clock
     from ``step * dt``, as :meth:`Plant.step` does: the same steps give the same bits.
+    Returns the step count after the last chunk.
     """
+    for j in range(chunks.shape[0]):
+        if chunks[j] <= 0:
+            raise ValueError("chunks must be step counts > 0")
     for j in range(chunks.shape[0]):
         t = step * dt
         _truth_row(model, s, motor_force, mix, params, wind, pushes, t, status[0] > 0.5, truth_work, rows[j])
@@ -219,6 +223,7 @@ def _step_recording(model, s, motor_force, commands, curve, alpha, mix, params, 
         step += chunks[j]
     _truth_row(model, s, motor_force, mix, params, wind, pushes, step * dt, status[0] > 0.5, truth_work,
                rows[chunks.shape[0]])
+    return step
 
 
 _kernels_compiled = False
@@ -344,9 +349,10 @@ class Plant:
         """Advance by ``duration_s`` rounded to whole steps."""
         self.step(int(round(duration_s / self.dt_s)))
 
-    def thesis_state(self) -> np.ndarray:
-        """A copy of the eq. 2.30 state vector."""
-        out = np.empty(12)
+    def thesis_state(self, out: np.ndarray | None = None) -> np.ndarray:
+        """A copy of the eq. 2.30 state vector, written into ``out`` (shape (12,), float) when given."""
+        if out is None:
+            out = np.empty(12)
         rb.thesis_state(self.model, self._state, out)
         return out
 
@@ -356,20 +362,24 @@ class Plant:
         The same as calling :meth:`truth` and :meth:`step` in turn, bit for bit, in one
         compiled call: what :class:`sitl.simulation.Simulation` does every control period.
 
+        Parameters
+        ----------
+        chunks : sequence of int
+            Step counts, each > 0 (else ValueError, before any step).
+
         Returns
         -------
         list of list of float
             ``len(chunks) + 1`` truth rows (layout ``TRUTH_*``: PlantTruth's fields
             flattened, without ``t_s``); row j at :attr:`time_s` before chunk j.
         """
-        # Checked in Python, not with numpy: at a few chunks per call numpy's overhead is the cost.
-        if chunks and min(chunks) <= 0:
-            raise ValueError("chunks must be step counts > 0")
-        rows = np.empty((len(chunks) + 1, TRUTH_ROW_SIZE))
-        _step_recording(self.model, self._state, self._motor_force, self._commands, self._curve, self._alpha,
-                        self._mix, self._params, self._wind, self._pushes, self._step, self.dt_s,
-                        np.array(chunks, dtype=np.int64), self._status, self._work, self._truth_work, rows)
-        self._step += sum(chunks)
+        chunks = np.asarray(chunks, dtype=np.int64)
+        if chunks.ndim != 1:
+            raise ValueError("chunks must be a sequence of step counts")
+        rows = np.empty((chunks.shape[0] + 1, TRUTH_ROW_SIZE))
+        self._step = _step_recording(self.model, self._state, self._motor_force, self._commands, self._curve,
+                                     self._alpha, self._mix, self._params, self._wind, self._pushes, self._step,
+                                     self.dt_s, chunks, self._status, self._work, self._truth_work, rows)
         return rows.tolist()
 
     def truth(self) -> PlantTruth:

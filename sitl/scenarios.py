@@ -78,20 +78,20 @@ MAX_STABLE_TILT_RAD = 1.0
 DEFAULT_ESTIMATOR = {"thesis": "kalman", "tuned": "kalman-imu"}
 
 
-def _fly(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, seed: int, estimator: str,
+def _fly(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, seed: int, filter_template,
          disturbances: Disturbances, model: str, plant_vehicle: VehicleParameters,
          motor_time_constant_s: float) -> ClosedLoopLog:
+    """One flight; ``filter_template`` is the Kalman filter to start a copy of, None to fly on the truth."""
     x0 = np.zeros(12)
     x0[0], x0[2], x0[4] = spec.hover_m
     plant = Plant(plant_vehicle, PlantConfig(model=model, disturbances=disturbances,
                                              motor_time_constant_s=motor_time_constant_s), x0)
     plant.set_motor_commands([vehicle.thrust.command_fit(vehicle.hover_thrust_n / 4.0)] * 4)
     simulation = Simulation(plant, SensorSuite(noise, seed=seed))
-    if estimator == "truth":
+    if filter_template is None:
         est = TruthEstimator(simulation)
     else:
-        prediction = "imu" if estimator == "kalman-imu" else "thesis"
-        est = KalmanEstimator(vehicle, simulation, kalman_config_for(noise, prediction))
+        est = KalmanEstimator(vehicle, simulation, template=filter_template)
     return run_closed_loop(simulation, LinearController(design), est, vehicle, spec.reference, spec.duration_s)
 
 
@@ -183,9 +183,16 @@ def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", nois
     plant_vehicle = plant_vehicle or vehicle
     disturbances = spec.disturbances if disturbances is None else disturbances
     ctl_design = design_controller(spec.mode, controller, vehicle, design)
-    log = _fly(spec, ctl_design, vehicle, noise, seed, estimator, disturbances, model, plant_vehicle,
+    template = None
+    if estimator != "truth":
+        # Both flights start the same filter: build it once (12 ms), copy it for each.
+        from fcd.estimation.kalman import KalmanFilter
+
+        prediction = "imu" if estimator == "kalman-imu" else "thesis"
+        template = KalmanFilter(vehicle, kalman_config_for(noise, prediction))
+    log = _fly(spec, ctl_design, vehicle, noise, seed, template, disturbances, model, plant_vehicle,
                motor_time_constant_s)
-    calm = _fly(spec, ctl_design, vehicle, noise, seed, estimator, Disturbances(), model, plant_vehicle,
+    calm = _fly(spec, ctl_design, vehicle, noise, seed, template, Disturbances(), model, plant_vehicle,
                 motor_time_constant_s)
     result = ScenarioResult(name, log.t_s, log.state, log.reference, log.motor_command, {}, log.saturation_s,
                             settings={"controller": controller, "design": design, "noise": noise, "seed": seed,

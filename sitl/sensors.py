@@ -57,6 +57,7 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
+from numba import njit
 
 from fcd.errors import ParameterError
 from fcd.frames import quaternion_from_thesis_euler
@@ -93,6 +94,7 @@ __all__ = [
     "SensorSuite",
     "STREAMS",
     "SENSOR_ORDER",
+    "DUE_SENSORS",
     "EARTH_FIELD_TOTAL_UT",
     "EARTH_FIELD_INCLINATION_DEG",
     "EARTH_FIELD_DECLINATION_DEG",
@@ -166,6 +168,89 @@ class SensorRates:
     def as_tuple(self) -> tuple[float, ...]:
         """(accel, gyro, mag, baro, gnss, attitude) [Hz], the order of the suite's schedules."""
         return (self.accel_hz, self.gyro_hz, self.mag_hz, self.baro_hz, self.gnss_hz, self.attitude_hz)
+
+
+#: The sensors (indices into SENSOR_ORDER) of each due bitmask (bit i: SENSOR_ORDER[i]).
+DUE_SENSORS = tuple(tuple(i for i in range(6) if mask >> i & 1) for mask in range(64))
+
+
+@njit(cache=True)
+def _take_due(t_s, start_s, tolerance_s, rates_hz, count, due, next_due, missed):
+    """The bitmask of the sensors due at ``t_s``; each moved to its next slot on its own grid.
+
+    Sensor i's slots are ``start_s + n / rates_hz[i]``; ``count[i]`` is the n of its
+    next one, ``due[i]`` its time, ``next_due[0]`` the earliest.  A call later than a
+    whole period drops the slots it skipped (added to ``missed[0]``), so the schedule
+    stays on its grid.
+    """
+    t_limit = t_s + tolerance_s
+    mask = 0
+    if t_limit < next_due[0]:
+        return mask
+    for i in range(6):
+        if due[i] <= t_limit:
+            mask |= 1 << i
+            rate = rates_hz[i]
+            n = count[i] + 1
+            slot = start_s + n / rate
+            if slot <= t_limit:
+                k = int(math.floor((t_limit - start_s) * rate)) + 1
+                while start_s + k / rate <= t_limit:
+                    k += 1
+                missed[0] += k - n
+                n = k
+                slot = start_s + n / rate
+            count[i] = n
+            due[i] = slot
+    next_due[0] = due.min()
+    return mask
+
+
+@njit(cache=True)
+def _take_due_on_grid(step, dt, n_steps, start_s, tolerance_s, rates_hz, count, due, next_due, missed):
+    """:meth:`SensorSuite.take_due_on_grid`, compiled: (chunks, instants' chunk, time, bitmask)."""
+    chunks = np.empty(max(n_steps, 1), dtype=np.int64)
+    at_chunk = np.empty(n_steps + 1, dtype=np.int64)
+    at_t = np.empty(n_steps + 1)
+    masks = np.empty(n_steps + 1, dtype=np.int64)
+    n_chunks = n_instants = 0
+    remaining = n_steps
+    while True:
+        t = step * dt
+        if next_due[0] <= t + 1e-9:
+            mask = _take_due(t, start_s, tolerance_s, rates_hz, count, due, next_due, missed)
+            if mask:
+                at_chunk[n_instants], at_t[n_instants], masks[n_instants] = n_chunks, t, mask
+                n_instants += 1
+        if remaining <= 0:
+            break
+        # To the first step at or past the next due time; the 1e-9 (of a step) absorbs rounding.
+        n = min(remaining, max(1, math.ceil((next_due[0] - t) / dt - 1e-9)))
+        chunks[n_chunks] = n
+        n_chunks += 1
+        step += n
+        remaining -= n
+        if remaining == 0:
+            break
+    return chunks[:n_chunks], at_chunk[:n_instants], at_t[:n_instants], masks[:n_instants]
+
+
+_kernels_compiled = False
+
+
+def _compile_kernels() -> None:
+    """Run the schedule's kernels once on scratch arrays, so that the first suite built compiles them.
+
+    As :func:`sitl.plant._compile_kernels`: where numba's cache is empty, compiling in a
+    daemon's first periods would make its commands time out.
+    """
+    global _kernels_compiled
+    if _kernels_compiled:
+        return
+    _kernels_compiled = True
+    scratch = (np.ones(6), np.zeros(6, dtype=np.int64), np.zeros(6), np.zeros(1), np.zeros(1, dtype=np.int64))
+    _take_due(0.0, 0.0, 1e-9, *scratch)
+    _take_due_on_grid(0, 1e-3, 1, 0.0, 1e-9, *scratch)
 
 
 def _normals(rng: np.random.Generator):
@@ -280,16 +365,19 @@ class SensorSuite:
         if len(field) != 3 or not all(isinstance(b, (int, float)) and math.isfinite(b) for b in field):
             raise ParameterError("earth_field_enu_ut", earth_field_enu_ut, "3 finite numbers in uT")
         self.earth_field_enu_ut = tuple(float(b) for b in field)
-        #: Due slots skipped because a call came later than a whole period, per sensor.
-        self.missed_samples = 0
 
         self._rates_hz = self.rates.as_tuple()
-        self._count = [0] * 6
-        self._due = [self.start_s] * 6
-        self._next_due = self.start_s
+        # The schedules, in arrays the compiled _take_due moves on (SENSOR_ORDER): slots taken,
+        # next due time [s], their minimum [s], and the slots skipped by late calls.
+        self._rates = np.array(self._rates_hz)
+        self._count = np.zeros(6, dtype=np.int64)
+        self._due = np.full(6, self.start_s)
+        self._next_due = np.array([self.start_s])
+        self._missed = np.zeros(1, dtype=np.int64)
         self._init_noise(profile)
         # In SENSOR_ORDER, the order of the schedules.
         self._measurers = (self._accel, self._gyro, self._mag, self._baro, self._gnss, self._attitude)
+        _compile_kernels()
 
     # -- noise state -------------------------------------------------------------------
 
@@ -343,41 +431,50 @@ class SensorSuite:
     @property
     def next_due_s(self) -> float:
         """The earliest time any sensor is due [s]."""
-        return self._next_due
+        return float(self._next_due[0])
 
-    def _advance(self, i: int, t_limit: float) -> None:
-        """Move sensor ``i`` to its next slot on its own grid, dropping slots a late call skipped."""
-        rate = self._rates_hz[i]
-        n = self._count[i] + 1
-        due = self.start_s + n / rate
-        if due <= t_limit:
-            k = int(math.floor((t_limit - self.start_s) * rate)) + 1
-            while self.start_s + k / rate <= t_limit:
-                k += 1
-            self.missed_samples += k - n
-            n = k
-            due = self.start_s + n / rate
-        self._count[i] = n
-        self._due[i] = due
+    @property
+    def missed_samples(self) -> int:
+        """Due slots skipped because a call came later than a whole period, all sensors together."""
+        return int(self._missed[0])
 
-    def take_due(self, t_s: float) -> list[int]:
+    def take_due(self, t_s: float) -> tuple[int, ...]:
         """The sensors due at ``t_s`` (indices into :data:`SENSOR_ORDER`), their schedules moved on.
 
         What :meth:`sample` does before it measures: a caller that knows the times
-        ahead (:class:`sitl.simulation.Simulation`) takes the due sensors first and
-        measures them with :meth:`measure` once it has the truth.
+        ahead takes the due sensors first and measures them with :meth:`measure`
+        once it has the truth.
         """
-        t_limit = t_s + self.tolerance_s
-        if t_limit < self._next_due:
-            return []
-        due = self._due
-        taken = [i for i in range(6) if due[i] <= t_limit]
-        for i in taken:
-            self._advance(i, t_limit)
-        self._next_due = min(due)
-        return taken
+        if t_s + self.tolerance_s < self._next_due[0]:
+            return ()
+        return DUE_SENSORS[_take_due(t_s, self.start_s, self.tolerance_s, self._rates, self._count, self._due,
+                                     self._next_due, self._missed)]
 
-    def measure(self, t_s: float, due: list[int], row) -> list[SensorSample]:
+    def take_due_on_grid(self, step: int, dt_s: float, n_steps: int) \
+            -> tuple[np.ndarray, list[tuple[int, float, tuple[int, ...]]]]:
+        """Plan ``n_steps`` steps of ``dt_s`` from ``step * dt_s``, stopping at every due instant; take their sensors.
+
+        The rule of :meth:`sitl.simulation.Simulation.advance`: a sample due now is
+        taken before stepping, one due at the end is left for the next call; a
+        sensor is due at step k when its slot is at most 1e-9 s after ``k * dt_s``
+        (and within :attr:`tolerance_s`).  Compiled, as it runs every control period.
+
+        Returns
+        -------
+        chunks : ndarray of int64
+            Step counts (> 0) that add up to ``n_steps``, each ending where a sensor is due
+            (:meth:`sitl.plant.Plant.step_recording` takes them as they are).
+        instants : list of (int, float, tuple of int)
+            For each instant with sensors due: the chunk it starts (``len(chunks)``
+            for the end), its time ``k * dt_s`` [s], and the sensors as :meth:`take_due` gives them.
+        """
+        chunks, at_chunk, at_t, masks = _take_due_on_grid(
+            step, dt_s, n_steps, self.start_s, self.tolerance_s, self._rates, self._count, self._due,
+            self._next_due, self._missed)
+        return chunks, [(j, t, DUE_SENSORS[m]) for j, t, m in
+                                 zip(at_chunk.tolist(), at_t.tolist(), masks.tolist())]
+
+    def measure(self, t_s: float, due: tuple[int, ...], row) -> list[SensorSample]:
         """The samples of the ``due`` sensors (from :meth:`take_due`), stamped ``t_s``, from a truth row.
 
         ``row`` is the truth at ``t_s`` as a sequence of floats in the layout of

@@ -8,8 +8,6 @@ called a few hundred times per simulated second rather than once per step.
 
 from __future__ import annotations
 
-import math
-
 from fcd.messages import SensorSample
 from sitl.plant import Plant
 from sitl.sensors import SensorSuite
@@ -57,27 +55,10 @@ class Simulation:
         # chunks of steps between them) are known before the plant moves: plan them, let
         # the plant fly every chunk in one compiled call that records the truth at each
         # chunk's start, then measure.  Per instant this is what stepping to it, taking
-        # plant.truth() and calling sensors.sample() did, bit for bit, at a fifth of the cost.
-        step = plant.step_count
-        chunks: list[int] = []
-        due_at: list[tuple[int, float, list[int]]] = []  # (chunk index, time, due sensors)
-        while True:
-            t_s = step * dt  # what plant.time_s will be
-            if sensors.next_due_s <= t_s + 1e-9:
-                due = sensors.take_due(t_s)
-                if due:
-                    due_at.append((len(chunks), t_s, due))
-            if remaining <= 0:
-                break
-            steps_to_due = max(1, math.ceil((sensors.next_due_s - t_s) / dt - 1e-9))
-            n = min(remaining, steps_to_due)
-            chunks.append(n)
-            step += n
-            remaining -= n
-            if remaining == 0:
-                break
+        # plant.truth() and calling sensors.sample() did, bit for bit, at a fraction of the cost.
+        chunks, instants = sensors.take_due_on_grid(plant.step_count, dt, remaining)
         rows = plant.step_recording(chunks)
         samples: list[SensorSample] = []
-        for j, t_s, due in due_at:
+        for j, t_s, due in instants:
             samples.extend(sensors.measure(t_s, due, rows[j]))
         return samples
