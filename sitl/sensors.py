@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Callable
 
 import numpy as np
 from numba import njit
@@ -208,7 +209,7 @@ def _take_due(t_s, start_s, tolerance_s, rates_hz, count, due, next_due, missed)
 
 @njit(cache=True)
 def _take_due_on_grid(step, dt, n_steps, start_s, tolerance_s, rates_hz, count, due, next_due, missed):
-    """:meth:`SensorSuite.take_due_on_grid`, compiled: (chunks, instants' chunk, time, bitmask)."""
+    """The plan of :meth:`SensorSuite.sample_on_grid`: (chunks, each due instant's chunk, time, bitmask)."""
     chunks = np.empty(max(n_steps, 1), dtype=np.int64)
     at_chunk = np.empty(n_steps + 1, dtype=np.int64)
     at_t = np.empty(n_steps + 1)
@@ -450,29 +451,44 @@ class SensorSuite:
         return DUE_SENSORS[_take_due(t_s, self.start_s, self.tolerance_s, self._rates, self._count, self._due,
                                      self._next_due, self._missed)]
 
-    def take_due_on_grid(self, step: int, dt_s: float, n_steps: int) \
-            -> tuple[np.ndarray, list[tuple[int, float, tuple[int, ...]]]]:
-        """Plan ``n_steps`` steps of ``dt_s`` from ``step * dt_s``, stopping at every due instant; take their sensors.
+    def sample_on_grid(self, step: int, dt_s: float, n_steps: int,
+                       fly: Callable[[np.ndarray], list]) -> list[SensorSample]:
+        """Every sample due while ``fly`` advances ``n_steps`` steps of ``dt_s`` from ``step * dt_s``.
 
-        The rule of :meth:`sitl.simulation.Simulation.advance`: a sample due now is
-        taken before stepping, one due at the end is left for the next call; a
-        sensor is due at step k when its slot is at most 1e-9 s after ``k * dt_s``
-        (and within :attr:`tolerance_s`).  Compiled, as it runs every control period.
+        The schedules depend on time only, so the instants where sensors are due
+        are planned first (compiled, as this runs every control period): a sample
+        due now is taken before stepping, one due at the end is left for the next
+        call, a sensor is due at step k when its slot is at most 1e-9 s after
+        ``k * dt_s`` (and within :attr:`tolerance_s`).  ``fly(chunks)`` then steps
+        the chunks between those instants and returns the truth row (``TRUTH_*``)
+        before each chunk and after the last (:meth:`sitl.plant.Plant.step_recording`),
+        and every due sensor is measured from its instant's row, in time order and
+        in :data:`SENSOR_ORDER` within an instant: what stepping to each instant and
+        calling :meth:`sample` there gives, bit for bit.
 
-        Returns
-        -------
-        chunks : ndarray of int64
-            Step counts (> 0) that add up to ``n_steps``, each ending where a sensor is due
-            (:meth:`sitl.plant.Plant.step_recording` takes them as they are).
-        instants : list of (int, float, tuple of int)
-            For each instant with sensors due: the chunk it starts (``len(chunks)``
-            for the end), its time ``k * dt_s`` [s], and the sensors as :meth:`take_due` gives them.
+        Parameters
+        ----------
+        step : int
+            The caller's step count now; its time is ``step * dt_s`` [s].
+        dt_s : float
+            The step [s].
+        n_steps : int
+            Steps to advance (>= 0).
+        fly : callable
+            ``fly(chunks)`` with ``chunks`` an int64 array of step counts (> 0)
+            adding up to ``n_steps``; returns ``len(chunks) + 1`` truth rows.
         """
         chunks, at_chunk, at_t, masks = _take_due_on_grid(
             step, dt_s, n_steps, self.start_s, self.tolerance_s, self._rates, self._count, self._due,
             self._next_due, self._missed)
-        return chunks, [(j, t, DUE_SENSORS[m]) for j, t, m in
-                                 zip(at_chunk.tolist(), at_t.tolist(), masks.tolist())]
+        rows = fly(chunks)
+        measurers = self._measurers
+        samples: list[SensorSample] = []
+        for j, t_s, mask in zip(at_chunk.tolist(), at_t.tolist(), masks.tolist()):
+            row = rows[j]
+            for i in DUE_SENSORS[mask]:
+                samples.append(measurers[i](row, t_s))
+        return samples
 
     def measure(self, t_s: float, due: tuple[int, ...], row) -> list[SensorSample]:
         """The samples of the ``due`` sensors (from :meth:`take_due`), stamped ``t_s``, from a truth row.

@@ -2,8 +2,10 @@
 
 :meth:`Simulation.advance` integrates the plant and collects every sensor sample
 due on the way, sampling the truth at the integration step where each is due.
-The plant runs in chunks up to the next due sample, so the compiled kernel is
-called a few hundred times per simulated second rather than once per step.
+The plant runs in chunks up to each due instant, all chunks of one call in one
+compiled call (:meth:`sitl.plant.Plant.step_recording`), planned by the sensors'
+schedules (:meth:`sitl.sensors.SensorSuite.sample_on_grid`): per control period
+two compiled calls, and Python only to make the samples.
 """
 
 from __future__ import annotations
@@ -51,14 +53,8 @@ class Simulation:
         plant, sensors = self.plant, self.sensors
         dt = plant.dt_s
         remaining = int(round(duration_s / dt))
-        # The schedules depend on time only, so the instants where samples are due (and the
-        # chunks of steps between them) are known before the plant moves: plan them, let
-        # the plant fly every chunk in one compiled call that records the truth at each
-        # chunk's start, then measure.  Per instant this is what stepping to it, taking
-        # plant.truth() and calling sensors.sample() did, bit for bit, at a fraction of the cost.
-        chunks, instants = sensors.take_due_on_grid(plant.step_count, dt, remaining)
-        rows = plant.step_recording(chunks)
-        samples: list[SensorSample] = []
-        for j, t_s, due in instants:
-            samples.extend(sensors.measure(t_s, due, rows[j]))
-        return samples
+        # The sensors plan the due instants (their schedules depend on time only), the plant
+        # flies the chunks between them in one compiled call that records the truth at each
+        # chunk's start, and the sensors measure from those rows: what stepping to each
+        # instant, taking plant.truth() and calling sensors.sample() there did, bit for bit.
+        return sensors.sample_on_grid(plant.step_count, dt, remaining, plant.step_recording)
