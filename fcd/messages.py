@@ -126,8 +126,12 @@ class PlantTruth:
     """The plant's true state at one instant, in the thesis's variables.
 
     ``euler_rad`` is (psi, theta, phi) and ``euler_rate_rads`` their time
-    derivatives; ``rate_flu_rads`` is the right-handed body rate a gyroscope sees;
-    ``specific_force_flu_mps2`` what an accelerometer sees.
+    derivatives; ``rate_flu_rads`` is the right-handed body rate and
+    ``specific_force_flu_mps2`` the specific force at the centre of mass.
+    ``imu_rate_rads`` and ``imu_specific_force_mps2`` are what an ideal gyroscope
+    and accelerometer at the vehicle's IMU mount measure, in the IMU's own axes
+    (:mod:`sitl.plant`); None: the IMU sits at the centre of mass, aligned with
+    the body, and measures the two before.
     """
 
     t_s: float
@@ -139,6 +143,16 @@ class PlantTruth:
     specific_force_flu_mps2: tuple[float, float, float]
     motor_force_n: tuple[float, float, float, float]
     landed: bool
+    imu_specific_force_mps2: tuple[float, float, float] | None = None
+    imu_rate_rads: tuple[float, float, float] | None = None
+
+    def imu_specific_force(self) -> tuple[float, float, float]:
+        """What the accelerometer measures [m/s^2, IMU axes]: ``imu_specific_force_mps2`` or the body's."""
+        return self.specific_force_flu_mps2 if self.imu_specific_force_mps2 is None else self.imu_specific_force_mps2
+
+    def imu_rate(self) -> tuple[float, float, float]:
+        """What the gyroscope measures [rad/s, IMU axes]: ``imu_rate_rads`` or the body's."""
+        return self.rate_flu_rads if self.imu_rate_rads is None else self.imu_rate_rads
 
     def thesis_state(self) -> tuple[float, ...]:
         """The 12-vector x = [x x' y y' z z' psi psi' theta theta' phi phi'] (eq. 2.30)."""

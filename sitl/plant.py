@@ -16,20 +16,30 @@ Ground contact
     contact is recorded in ``touchdown_speed_mps``.
 Motors
     Thrust per motor from eq. 3.5 with the command saturated to 0..255 (a command
-    of 0 stops the propeller, zero thrust); yaw torque K_m F (eq. 2.3) through the
-    input matrix (eq. 2.7 / 2.12).  An optional first-order lag
-    ``motor_time_constant_s`` (0 = none, the thesis's assumption; about 0.03 s is
-    typical of a 2216-size motor with a 10" propeller) is discretised exactly at
-    each step.  Commands are held constant over a step (zero-order hold).
+    of 0 stops the propeller, zero thrust), times that motor's
+    ``vehicle.motor_thrust_scale``; yaw torque K_m F (eq. 2.3) through the input
+    matrix (eq. 2.7 / 2.12).  Each motor's first-order lag
+    ``vehicle.motor_time_constant_s`` (0 = none, the thesis's assumption) is
+    discretised exactly at each step.  Commands are held constant over a step
+    (zero-order hold).  With unit scales and no lag this is exactly the plant
+    without them (a factor of 1 and a lag coefficient of 1 change no bits).
 Centre of gravity
     The rigid body is written about the centre of mass; the motors are placed
     around the geometric centre, ``vehicle.cg_offset_flu_m`` from it (default 0).
     Each motor's thrust acts at (motor position - offset), so a horizontal offset
     adds the moment -offset x T e_z (a forward CG pitches the nose down,
     theta > 0); a vertical one adds nothing, the thrust being parallel to it.
-    Disturbance forces act at the centre of mass, and the accelerometer is taken
-    to sit there.  The offset enters through the input matrix, so with zero
-    offset the plant is exactly the plant without one.
+    Disturbance forces act at the centre of mass.  The offset enters through the
+    input matrix, so with zero offset the plant is exactly the plant without one.
+IMU mount
+    The truth carries what an ideal IMU at ``vehicle.imu_offset_m`` from the
+    centre of mass, its axes turned by ``vehicle.imu_misalignment_deg``,
+    measures (``PlantTruth.imu_specific_force_mps2``, ``imu_rate_rads``): the
+    specific force there, f + omega' x r + omega x (omega x r), and the body
+    rate, both in the IMU's axes.  omega' is Euler's equation
+    J omega' = tau - omega x J omega of the body rates (zero on the ground),
+    for either model.  At the centre of mass and aligned, these are the
+    body's values, bit for bit.
 """
 
 from __future__ import annotations
@@ -60,15 +70,12 @@ class PlantConfig:
         Which of the thesis's non-linear models to integrate.
     rate_hz : float
         Integration rate [Hz], 500..20000.
-    motor_time_constant_s : float
-        First-order motor thrust lag [s], 0 (none) .. 1.
     disturbances : Disturbances
         Wind, gusts and pushes.
     """
 
     model: str = "newton-euler"
     rate_hz: float = 1000.0
-    motor_time_constant_s: float = 0.0
     disturbances: Disturbances = field(default_factory=Disturbances)
 
     def __post_init__(self) -> None:
@@ -76,8 +83,6 @@ class PlantConfig:
             raise ParameterError("model", self.model, " or ".join(rb.MODEL_NAMES))
         if not (math.isfinite(self.rate_hz) and 500.0 <= self.rate_hz <= 20000.0):
             raise ParameterError("rate_hz", self.rate_hz, "500 <= rate_hz <= 20000 Hz")
-        if not (math.isfinite(self.motor_time_constant_s) and 0.0 <= self.motor_time_constant_s <= 1.0):
-            raise ParameterError("motor_time_constant_s", self.motor_time_constant_s, "0 <= tau <= 1 s")
 
 
 @njit(cache=True)
@@ -111,11 +116,12 @@ def _external(t, wind, pushes, force_out, torque_out):
 
 
 @njit(cache=True)
-def _step_n(model, s, motor_force, commands, curve, alpha, mix, params, wind, pushes,
+def _step_n(model, s, motor_force, commands, curve, motors, mix, params, wind, pushes,
             t, dt, n, status, work):
     """Advance ``n`` RK4 steps of ``dt``; returns the new time.
 
-    ``status`` = [landed, touchdown_speed_mps]; ``work`` is a (7, 12) scratch array.
+    ``motors`` = [thrust scales, lag coefficients] (2, 4); ``status`` = [landed,
+    touchdown_speed_mps]; ``work`` is a (7, 12) scratch array.
     """
     k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     u = work[5, :4]
@@ -124,8 +130,8 @@ def _step_n(model, s, motor_force, commands, curve, alpha, mix, params, wind, pu
     m, g = params[0], params[1]
     for _ in range(n):
         for i in range(4):
-            target = _thrust_curve(commands[i], curve[0], curve[1], curve[2])
-            motor_force[i] += alpha * (target - motor_force[i])
+            target = _thrust_curve(commands[i], curve[0], curve[1], curve[2]) * motors[0, i]
+            motor_force[i] += motors[1, i] * (target - motor_force[i])
         for r in range(4):
             acc = 0.0
             for c in range(4):
@@ -172,11 +178,36 @@ TRUTH_RATE_FLU_RADS = 12
 TRUTH_SPECIFIC_FORCE_FLU_MPS2 = 15
 TRUTH_MOTOR_FORCE_N = 18
 TRUTH_LANDED = 22
-TRUTH_ROW_SIZE = 23
+TRUTH_IMU_SPECIFIC_FORCE_MPS2 = 23
+TRUTH_IMU_RATE_RADS = 26
+TRUTH_ROW_SIZE = 29
+#: Layout of the kernels' IMU mount array: [mounted (0 or 1), lever arm FLU [m] (3),
+#: body-to-IMU rotation, row-major (9)].
+IMU_MOUNT_SIZE = 13
+
+
+def imu_mount(offset_flu_m, misalignment_deg) -> np.ndarray:
+    """The kernels' IMU mount array (layout above) of a lever arm [m] and a misalignment (roll, pitch, yaw) [deg].
+
+    Examples
+    --------
+    >>> float(imu_mount((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))[0])   # at the centre of mass, aligned: not mounted
+    0.0
+    >>> [round(float(v), 6) + 0.0 for v in imu_mount((0.1, 0.0, 0.0), (0.0, 0.0, 90.0))[4:7]]   # IMU x along body y
+    [0.0, 1.0, 0.0]
+    """
+    out = np.zeros(IMU_MOUNT_SIZE)
+    roll, pitch, yaw = (math.radians(a) for a in misalignment_deg)
+    # rotation_body_to_world(roll, pitch, yaw) is Rz Ry Rx: here it takes IMU axes to body axes.
+    r = np.array(rb.rotation_body_to_world(roll, pitch, yaw)).reshape(3, 3)
+    out[1:4] = offset_flu_m
+    out[4:13] = r.T.ravel()
+    out[0] = 1.0 if any(offset_flu_m) or any(misalignment_deg) else 0.0
+    return out
 
 
 @njit(cache=True)
-def _truth_row(model, s, motor_force, mix, params, wind, pushes, t, landed, work, out):
+def _truth_row(model, s, motor_force, mix, params, imu, wind, pushes, t, landed, work, out):
     """Write the truth at time ``t`` into ``out`` (layout ``TRUTH_*``); ``work`` is a (2, 12) scratch array."""
     x = work[0]
     rates = work[1, 0:3]
@@ -201,10 +232,40 @@ def _truth_row(model, s, motor_force, mix, params, wind, pushes, t, landed, work
     for i in range(4):
         out[18 + i] = motor_force[i]
     out[22] = 1.0 if landed else 0.0
+    if imu[0] == 0.0:
+        for k in range(3):
+            out[23 + k] = sf[k]
+            out[26 + k] = rates[k]
+        return
+    # The IMU's lever arm r about the centre of mass adds omega' x r + omega x (omega x r).
+    p, q, r = rates[0], rates[1], rates[2]
+    ax = ay = az = 0.0
+    if not landed:
+        u1 = u2 = u3 = 0.0
+        for c in range(4):
+            u1 += mix[1, c] * motor_force[c]
+            u2 += mix[2, c] * motor_force[c]
+            u3 += mix[3, c] * motor_force[c]
+        jxx, jyy, jzz = params[2], params[3], params[4]
+        # Right-handed body torques from the thesis's (tau_psi, tau_theta, tau_phi), as rb.derivative.
+        ax = ((jyy - jzz) * q * r - (u3 + torque[2])) / jxx
+        ay = ((jzz - jxx) * p * r + (u2 + torque[1])) / jyy
+        az = ((jxx - jyy) * p * q + (u1 + torque[0])) / jzz
+    rx, ry, rz = imu[1], imu[2], imu[3]
+    wx = q * rz - r * ry
+    wy = r * rx - p * rz
+    wz = p * ry - q * rx
+    fx = sf[0] + (ay * rz - az * ry) + (q * wz - r * wy)
+    fy = sf[1] + (az * rx - ax * rz) + (r * wx - p * wz)
+    fz = sf[2] + (ax * ry - ay * rx) + (p * wy - q * wx)
+    for k in range(3):
+        m0, m1, m2 = imu[4 + 3 * k], imu[5 + 3 * k], imu[6 + 3 * k]
+        out[23 + k] = m0 * fx + m1 * fy + m2 * fz
+        out[26 + k] = m0 * p + m1 * q + m2 * r
 
 
 @njit(cache=True)
-def _step_recording(model, s, motor_force, commands, curve, alpha, mix, params, wind, pushes,
+def _step_recording(model, s, motor_force, commands, curve, motors, mix, params, imu, wind, pushes,
                     step, dt, chunks, status, work, truth_work, rows):
     """Run ``chunks[j]`` steps after each other, writing the truth before each chunk and after the last.
 
@@ -217,11 +278,12 @@ def _step_recording(model, s, motor_force, commands, curve, alpha, mix, params, 
             raise ValueError("chunks must be step counts > 0")
     for j in range(chunks.shape[0]):
         t = step * dt
-        _truth_row(model, s, motor_force, mix, params, wind, pushes, t, status[0] > 0.5, truth_work, rows[j])
-        _step_n(model, s, motor_force, commands, curve, alpha, mix, params, wind, pushes, t, dt, chunks[j],
+        _truth_row(model, s, motor_force, mix, params, imu, wind, pushes, t, status[0] > 0.5, truth_work,
+                   rows[j])
+        _step_n(model, s, motor_force, commands, curve, motors, mix, params, wind, pushes, t, dt, chunks[j],
                 status, work)
         step += chunks[j]
-    _truth_row(model, s, motor_force, mix, params, wind, pushes, step * dt, status[0] > 0.5, truth_work,
+    _truth_row(model, s, motor_force, mix, params, imu, wind, pushes, step * dt, status[0] > 0.5, truth_work,
                rows[chunks.shape[0]])
     return step
 
@@ -254,7 +316,7 @@ class Plant:
     vehicle : VehicleParameters
         The true vehicle (which may differ from the one the controller assumes).
     config : PlantConfig
-        Model, integration rate, motor lag, disturbances.
+        Model, integration rate, disturbances.
     initial_state : array_like, optional
         Thesis state vector (eq. 2.30); default at rest on the ground at home.
 
@@ -272,8 +334,11 @@ class Plant:
         self.config = config or PlantConfig()
         self.model = rb.MODEL_NAMES[self.config.model]
         self.dt_s = 1.0 / self.config.rate_hz
-        tau = self.config.motor_time_constant_s
-        self._alpha = 1.0 if tau == 0.0 else 1.0 - math.exp(-self.dt_s / tau)
+        # Per motor: the thrust scale, and the lag's coefficient exp-discretised (1: no lag).
+        self._motors = np.array([vehicle.motor_thrust_scale,
+                                 [1.0 if tau == 0.0 else 1.0 - math.exp(-self.dt_s / tau)
+                                  for tau in vehicle.motor_time_constant_s]])
+        self._imu = imu_mount(vehicle.imu_offset_m, vehicle.imu_misalignment_deg)
         # The true lever arms, about the centre of mass: a CG offset costs the kernel nothing.
         self._mix = input_matrix(vehicle.frame, vehicle.arm_length_m, vehicle.yaw_torque_constant_m,
                                  vehicle.cg_offset_flu_m)
@@ -340,7 +405,7 @@ class Plant:
         """Advance ``n`` integration steps."""
         if n <= 0:
             return
-        _step_n(self.model, self._state, self._motor_force, self._commands, self._curve, self._alpha,
+        _step_n(self.model, self._state, self._motor_force, self._commands, self._curve, self._motors,
                 self._mix, self._params, self._wind, self._pushes, self.time_s, self.dt_s, n,
                 self._status, self._work)
         self._step += n
@@ -378,14 +443,15 @@ class Plant:
             raise ValueError("chunks must be a sequence of step counts")
         rows = np.empty((chunks.shape[0] + 1, TRUTH_ROW_SIZE))
         self._step = _step_recording(self.model, self._state, self._motor_force, self._commands, self._curve,
-                                     self._alpha, self._mix, self._params, self._wind, self._pushes, self._step,
-                                     self.dt_s, chunks, self._status, self._work, self._truth_work, rows)
+                                     self._motors, self._mix, self._params, self._imu, self._wind, self._pushes,
+                                     self._step, self.dt_s, chunks, self._status, self._work, self._truth_work,
+                                     rows)
         return rows.tolist()
 
     def truth(self) -> PlantTruth:
         """The true state now, as a typed message."""
         row = self._row
-        _truth_row(self.model, self._state, self._motor_force, self._mix, self._params, self._wind,
+        _truth_row(self.model, self._state, self._motor_force, self._mix, self._params, self._imu, self._wind,
                    self._pushes, self.time_s, self.landed, self._truth_work, row)
         return truth_from_row(self.time_s, row.tolist())
 
@@ -402,10 +468,13 @@ def truth_from_row(t_s: float, row) -> PlantTruth:
         specific_force_flu_mps2=tuple(row[TRUTH_SPECIFIC_FORCE_FLU_MPS2:TRUTH_SPECIFIC_FORCE_FLU_MPS2 + 3]),
         motor_force_n=tuple(row[TRUTH_MOTOR_FORCE_N:TRUTH_MOTOR_FORCE_N + 4]),
         landed=bool(row[TRUTH_LANDED]),
+        imu_specific_force_mps2=tuple(row[TRUTH_IMU_SPECIFIC_FORCE_MPS2:TRUTH_IMU_SPECIFIC_FORCE_MPS2 + 3]),
+        imu_rate_rads=tuple(row[TRUTH_IMU_RATE_RADS:TRUTH_IMU_RATE_RADS + 3]),
     )
 
 
 def truth_row(truth: PlantTruth) -> list[float]:
     """The truth row (layout ``TRUTH_*``) of a :class:`~fcd.messages.PlantTruth`: the inverse of :func:`truth_from_row`."""
     return [*truth.position_enu_m, *truth.velocity_enu_mps, *truth.euler_rad, *truth.euler_rate_rads,
-            *truth.rate_flu_rads, *truth.specific_force_flu_mps2, *truth.motor_force_n, float(truth.landed)]
+            *truth.rate_flu_rads, *truth.specific_force_flu_mps2, *truth.motor_force_n, float(truth.landed),
+            *truth.imu_specific_force(), *truth.imu_rate()]

@@ -80,14 +80,13 @@ DEFAULT_ESTIMATOR = {"thesis": "kalman", "tuned": "kalman-imu"}
 
 def _fly(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, seed: int, filter_template,
          disturbances: Disturbances, model: str, plant_vehicle: VehicleParameters,
-         motor_time_constant_s: float) -> ClosedLoopLog:
+         sensor_biases: bool) -> ClosedLoopLog:
     """One flight; ``filter_template`` is the Kalman filter to start a copy of, None to fly on the truth."""
     x0 = np.zeros(12)
     x0[0], x0[2], x0[4] = spec.hover_m
-    plant = Plant(plant_vehicle, PlantConfig(model=model, disturbances=disturbances,
-                                             motor_time_constant_s=motor_time_constant_s), x0)
+    plant = Plant(plant_vehicle, PlantConfig(model=model, disturbances=disturbances), x0)
     plant.set_motor_commands([vehicle.thrust.command_fit(vehicle.hover_thrust_n / 4.0)] * 4)
-    simulation = Simulation(plant, SensorSuite(noise, seed=seed))
+    simulation = Simulation(plant, SensorSuite(noise, seed=seed, biases=sensor_biases))
     if filter_template is None:
         est = TruthEstimator(simulation)
     else:
@@ -135,8 +134,8 @@ def shortened(spec: ScenarioSpec, duration_s: float) -> ScenarioSpec:
 def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", noise: str = "ideal",
                  seed: int = 0, estimator: str | None = None, vehicle: VehicleParameters | None = None,
                  model: str = "newton-euler", plant_vehicle: VehicleParameters | None = None,
-                 motor_time_constant_s: float = 0.0, disturbances: Disturbances | None = None,
-                 duration_s: float | None = None) -> ScenarioResult:
+                 disturbances: Disturbances | None = None, duration_s: float | None = None,
+                 sensor_biases: bool = True) -> ScenarioResult:
     """Fly one of :data:`sitl.scenario_library.SCENARIO_SPECS` and measure it.
 
     Parameters
@@ -159,13 +158,14 @@ def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", nois
         The plant's non-linear model.
     plant_vehicle : VehicleParameters, optional
         The true vehicle the plant flies, when it differs from the controller's
-        (robustness campaigns).
-    motor_time_constant_s : float
-        The plant's first-order motor lag [s] (0: none, the thesis's assumption).
+        (robustness campaigns): its motors (thrust scales, lags) and IMU mount too.
     disturbances : Disturbances, optional
         Replace the scenario's own disturbances.
     duration_s : float, optional
         Fly only the scenario's first ``duration_s`` (:func:`shortened`).
+    sensor_biases : bool
+        Whether the sensors have the noise profile's turn-on biases, drawn from
+        ``seed`` (:class:`sitl.sensors.SensorSuite`); False leaves them out.
     """
     from fcd.control.designer import design_controller
     from sitl.noise import get_profile
@@ -191,9 +191,9 @@ def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", nois
         prediction = "imu" if estimator == "kalman-imu" else "thesis"
         template = KalmanFilter(vehicle, kalman_config_for(noise, prediction))
     log = _fly(spec, ctl_design, vehicle, noise, seed, template, disturbances, model, plant_vehicle,
-               motor_time_constant_s)
+               sensor_biases)
     calm = _fly(spec, ctl_design, vehicle, noise, seed, template, Disturbances(), model, plant_vehicle,
-                motor_time_constant_s)
+                sensor_biases)
     result = ScenarioResult(name, log.t_s, log.state, log.reference, log.motor_command, {}, log.saturation_s,
                             settings={"controller": controller, "design": design, "noise": noise, "seed": seed,
                                       "estimator": estimator, "model": model, "frame": vehicle.frame})

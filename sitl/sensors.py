@@ -7,8 +7,8 @@ Table 3.1), with the noise of a :mod:`sitl.noise` profile:
 ========== ======= ===================================================================
 sensor     rate    measures
 ========== ======= ===================================================================
-accel      400 Hz  ``truth.specific_force_flu_mps2`` + bias + white noise
-gyro       200 Hz  ``truth.rate_flu_rads`` + bias + white noise
+accel      400 Hz  ``truth.imu_specific_force()`` (at the IMU's mount) + bias + white noise
+gyro       200 Hz  ``truth.imu_rate()`` (in the IMU's axes) + bias + white noise
 mag        50 Hz   the Earth's field at home rotated into FLU by the true attitude
 baro       10 Hz   pressure [hPa] at home altitude + z + error, by the inverse of eq. 4.46
 GNSS       1 Hz    WGS84 fix of the true ENU position + error, through the projection
@@ -84,9 +84,9 @@ from fcd.models.rigid_body import rotation_body_to_world
 from sitl.noise import NoiseProfile, get_profile
 from sitl.plant import (
     TRUTH_EULER_RAD,
+    TRUTH_IMU_RATE_RADS,
+    TRUTH_IMU_SPECIFIC_FORCE_MPS2,
     TRUTH_POSITION_ENU_M,
-    TRUTH_RATE_FLU_RADS,
-    TRUTH_SPECIFIC_FORCE_FLU_MPS2,
     truth_row,
 )
 
@@ -319,6 +319,10 @@ class SensorSuite:
         ``projection_name``; saves building the PROJ transformers per suite.
     earth_field_enu_ut : tuple of 3 float, optional
         The field in ENU [uT]; default the documented value at Cali.
+    biases : bool
+        Whether accelerometer, gyroscope and magnetometer have the profile's
+        turn-on biases (drawn per seed from the ``bias`` stream, constant during
+        the run); False: none, every other error unchanged.
 
     Examples
     --------
@@ -337,7 +341,7 @@ class SensorSuite:
                  sea_level_pressure_hpa: float = STANDARD_SEA_LEVEL_PRESSURE_HPA,
                  start_s: float = 0.0, tolerance_s: float = 1e-9,
                  projection: Projection | None = None,
-                 earth_field_enu_ut: tuple[float, float, float] | None = None) -> None:
+                 earth_field_enu_ut: tuple[float, float, float] | None = None, biases: bool = True) -> None:
         if isinstance(profile, str):
             profile = get_profile(profile)
         if not isinstance(profile, NoiseProfile):
@@ -366,6 +370,9 @@ class SensorSuite:
         if len(field) != 3 or not all(isinstance(b, (int, float)) and math.isfinite(b) for b in field):
             raise ParameterError("earth_field_enu_ut", earth_field_enu_ut, "3 finite numbers in uT")
         self.earth_field_enu_ut = tuple(float(b) for b in field)
+        if not isinstance(biases, bool):
+            raise ParameterError("biases", biases, "True or False")
+        self.biases = biases
 
         self._rates_hz = self.rates.as_tuple()
         # The schedules, in arrays the compiled _take_due moves on (SENSOR_ORDER): slots taken,
@@ -386,6 +393,8 @@ class SensorSuite:
         rngs = dict(zip(STREAMS, (np.random.default_rng(s)
                                   for s in np.random.SeedSequence(self.seed).spawn(len(STREAMS)))))
         bias = rngs["bias"].standard_normal(9).tolist()  # accel xyz, gyro xyz, mag xyz
+        if not self.biases:
+            bias = [0.0] * 9  # drawn all the same, so that no other stream moves
         accel_hz, gyro_hz = self._rates_hz[0], self._rates_hz[1]
 
         self._accel_sigma = p.imu.accel_noise_density_mps2_per_rthz * math.sqrt(accel_hz)
@@ -512,7 +521,7 @@ class SensorSuite:
     # -- the sensors: each measures from a truth row (sitl.plant's TRUTH_* layout) ---------
 
     def _accel(self, row, t: float) -> AccelSample:
-        i = TRUTH_SPECIFIC_FORCE_FLU_MPS2
+        i = TRUTH_IMU_SPECIFIC_FORCE_MPS2
         if self._accel_noisy:
             z, s, b = self._accel_z, self._accel_sigma, self._accel_bias
             return AccelSample(t, (row[i] + b[0] + s * z(), row[i + 1] + b[1] + s * z(),
@@ -520,7 +529,7 @@ class SensorSuite:
         return AccelSample(t, (row[i], row[i + 1], row[i + 2]))
 
     def _gyro(self, row, t: float) -> GyroSample:
-        i = TRUTH_RATE_FLU_RADS
+        i = TRUTH_IMU_RATE_RADS
         if self._gyro_noisy:
             z, s, b = self._gyro_z, self._gyro_sigma, self._gyro_bias
             return GyroSample(t, (row[i] + b[0] + s * z(), row[i + 1] + b[1] + s * z(),

@@ -116,7 +116,7 @@ def test_a_sampled_plant_is_flown_with_the_nominal_controller():
     assert run_job(job, simulate=simulate)["status"] == "ok"
     assert seen["plant_vehicle"].mass_kg == 1.7
     assert seen["plant_vehicle"].thrust.b_n == pytest.approx(0.01586 * 0.95)
-    assert seen["motor_time_constant_s"] == 0.03 and seen["duration_s"] == 12.0
+    assert seen["plant_vehicle"].motor_time_constant_s == (0.03,) * 4 and seen["duration_s"] == 12.0
     assert "vehicle" not in seen   # the controller keeps the thesis's prototype
 
 

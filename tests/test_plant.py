@@ -138,8 +138,8 @@ def test_differential_thrust_turns_as_the_input_matrix_says(frame):
 
 
 def test_motor_lag_is_first_order():
-    vehicle = VehicleParameters()
-    plant = Plant(vehicle, PlantConfig(motor_time_constant_s=0.05), airborne())
+    vehicle = VehicleParameters(motor_time_constant_s=0.05)
+    plant = Plant(vehicle, PlantConfig(), airborne())
     plant.set_motor_commands([200.0] * 4)
     plant.advance(0.05)
     target = vehicle.thrust.force_n(200.0)
@@ -188,8 +188,7 @@ def test_the_two_models_agree_in_gentle_flight():
 
 def test_the_plant_runs_at_1khz_by_default_and_validates_its_config():
     assert Plant(VehicleParameters()).dt_s == pytest.approx(1e-3)
-    for kwargs, name in (({"model": "rk"}, "model"), ({"rate_hz": 100.0}, "rate_hz"),
-                         ({"motor_time_constant_s": -1.0}, "motor_time_constant_s")):
+    for kwargs, name in (({"model": "rk"}, "model"), ({"rate_hz": 100.0}, "rate_hz")):
         with pytest.raises(ParameterError) as err:
             PlantConfig(**kwargs)
         assert err.value.name == name

@@ -30,10 +30,11 @@ def reference_trajectory(model: str, frame: str, motor_time_constant_s: float, v
 
     Returns the eq. 2.30 state and the four motor forces every 50 ms, shape (40, 16).
     """
-    vehicle = vehicle or VehicleParameters(frame=frame)
+    vehicle = (vehicle or VehicleParameters(frame=frame)).with_overrides(
+        {"motor_time_constant_s": motor_time_constant_s})
     gusts = Gusts(peak_force_enu_n=(0.8, -0.4, 0.3), period_s=0.7, duration_s=0.3, start_s=0.1)
     push = Push(1.2, 0.2, force_enu_n=(0.0, 0.5, 0.0), torque_thesis_nm=(0.01, -0.02, 0.015))
-    config = PlantConfig(model=model, motor_time_constant_s=motor_time_constant_s,
+    config = PlantConfig(model=model,
                          disturbances=Disturbances(steady_wind_force_enu_n=(0.2, 0.1, 0.0), gusts=gusts,
                                                    pushes=(push,)))
     x0 = np.zeros(12)

@@ -295,3 +295,41 @@ def test_gnss_module_biases_and_baro_drift_across_seeds():
     assert np.std(gyro_bias) == pytest.approx(p.imu.gyro_bias_sigma_rads, rel=0.2)
     expected = math.hypot(p.baro.white_sigma_m, p.baro.drift_sigma_m)
     assert np.std(baro_error) == pytest.approx(expected, rel=0.2)
+
+
+@pytest.mark.parametrize("profile", [THESIS_PHONE, GNSS_MODULE])
+def test_each_seed_has_its_own_turn_on_biases_with_the_profiles_sigma(profile):
+    """Averaging 0.25 s at rest leaves each run's constant gyro and accelerometer bias."""
+    accel_bias, gyro_bias = [], []
+    for seed in range(150):
+        samples = run(SensorSuite(profile, seed=seed, projection=LOCAL), [k * 0.0025 for k in range(100)])
+        accel_bias.append(np.mean([s.accel_flu_mps2 for s in of(samples, AccelSample)], axis=0) - (0, 0, 9.807))
+        gyro_bias.append(np.mean([s.rate_flu_rads for s in of(samples, GyroSample)], axis=0))
+    assert np.std(accel_bias) == pytest.approx(profile.imu.accel_bias_sigma_mps2, rel=0.2)
+    assert np.std(gyro_bias) == pytest.approx(profile.imu.gyro_bias_sigma_rads, rel=0.2)
+    assert len({tuple(np.round(b, 9)) for b in gyro_bias}) == 150   # every seed its own
+    # The same seed, the same biases: a run is reproducible.
+    again = run(SensorSuite(profile, seed=0, projection=LOCAL), [k * 0.0025 for k in range(100)])
+    assert np.mean([s.rate_flu_rads for s in of(again, GyroSample)], axis=0) == pytest.approx(gyro_bias[0], abs=0)
+
+
+def test_without_biases_only_the_white_noise_is_left_and_the_other_streams_stay():
+    times = [k * 0.0025 for k in range(400)]
+    with_bias = run(SensorSuite("thesis-phone", seed=4, projection=LOCAL), times)
+    without = run(SensorSuite("thesis-phone", seed=4, projection=LOCAL, biases=False), times)
+    for kind, field in ((GyroSample, "rate_flu_rads"), (AccelSample, "accel_flu_mps2")):
+        difference = (np.array([getattr(s, field) for s in of(with_bias, kind)])
+                      - np.array([getattr(s, field) for s in of(without, kind)]))
+        # The same white noise in both: what differs is one constant per axis, the bias.
+        np.testing.assert_allclose(difference, np.broadcast_to(difference[0], difference.shape), rtol=0, atol=1e-12)
+        assert np.abs(difference[0]).max() > 1e-4
+    assert [s for s in with_bias if isinstance(s, GnssSample)] == [s for s in without if isinstance(s, GnssSample)]
+    with pytest.raises(ParameterError) as err:
+        SensorSuite("ideal", biases=1)
+    assert err.value.name == "biases"
+
+
+def test_the_ideal_profile_has_no_biases():
+    samples = run(SensorSuite("ideal", seed=9, projection=LOCAL), [k * 0.0025 for k in range(8)])
+    assert all(s.rate_flu_rads == (0.0, 0.0, 0.0) for s in of(samples, GyroSample))
+    assert all(s.accel_flu_mps2 == (0.0, 0.0, 9.807) for s in of(samples, AccelSample))

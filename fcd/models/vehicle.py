@@ -17,7 +17,7 @@ from typing import Any, Literal, Mapping
 from fcd.errors import ParameterError
 from fcd.models.thrust import ThrustCurve
 
-__all__ = ["Frame", "VehicleParameters", "load_vehicle"]
+__all__ = ["Frame", "VehicleParameters", "load_vehicle", "VECTOR_FIELDS"]
 
 Frame = Literal["+", "X"]
 
@@ -35,6 +35,17 @@ _LIMITS: dict[str, tuple[float, float, str]] = {
 #: The centre-of-gravity offset's components; each |offset| <= this fraction of the arm length L.
 CG_OFFSET_FIELDS = ("cg_offset_x_m", "cg_offset_y_m", "cg_offset_z_m")
 CG_OFFSET_MAX_ARM_FRACTION = 0.5
+#: The per-motor and IMU-mount fields, each a tuple: (name, length, low, high inclusive, unit).
+#: Motors are numbered as the mixer's columns (:func:`fcd.mixing.input_matrix`); the IMU
+#: offset's bound is the arm length L instead (the IMU sits on the frame).
+VECTOR_FIELDS: dict[str, tuple[int, float, float, str]] = {
+    "motor_thrust_scale": (4, 0.5, 1.5, ""),
+    "motor_time_constant_s": (4, 0.0, 0.2, "s"),
+    "imu_offset_m": (3, -math.inf, math.inf, "m"),
+    "imu_misalignment_deg": (3, -2.0, 2.0, "deg"),
+}
+#: Fields a scalar may stand for, broadcast to every motor.
+BROADCAST_FIELDS = ("motor_time_constant_s",)
 #: Marks fields the controller designs do not depend on (left out of the design cache's key).
 NOT_A_DESIGN_INPUT = {"design_input": False}
 
@@ -73,6 +84,27 @@ class VehicleParameters:
         it is accepted so that a vehicle can state it.  The controllers are
         designed, and the mixer mixes, for the geometric centre, as an autopilot
         that does not know its vehicle's CG would: the offset is a disturbance.
+    motor_thrust_scale : tuple of 4 float
+        Each motor's factor on the thrust curve (a worn propeller, a weaker
+        motor), 0.5..1.5 [1], in the mixer's motor order; default all 1.
+    motor_time_constant_s : float or tuple of 4 float
+        Each motor's first-order thrust lag, 0 (none, the thesis's assumption)
+        .. 0.2 s; about 0.03 s is typical of a 2216-size motor with a 10"
+        propeller.  A number is broadcast to the four motors; stored as a tuple.
+    imu_offset_m : tuple of 3 float
+        Where the IMU (the phone) sits relative to the centre of mass, body FLU
+        [m], each component within +-``arm_length_m``; default 0.  Its
+        accelerometer then also measures the arm's tangential and centripetal
+        acceleration, omega' x r + omega x (omega x r).
+    imu_misalignment_deg : tuple of 3 float
+        How the IMU's axes are turned from the body's, as right-handed roll,
+        pitch and yaw about FLU x, y, z (R = Rz(yaw) Ry(pitch) Rx(roll) takes IMU
+        axes to body axes) [deg], each within +-2; default 0.  Gyro and
+        accelerometer measure in the turned axes.
+
+    Only the plant and its sensors see the four fields above; the controllers
+    are designed for, and the mixer mixes, four equal motors without lag and an
+    IMU at the centre of mass, as an autopilot that does not know its vehicle would.
 
     Examples
     --------
@@ -96,6 +128,12 @@ class VehicleParameters:
     cg_offset_x_m: float = field(default=0.0, metadata=NOT_A_DESIGN_INPUT)
     cg_offset_y_m: float = field(default=0.0, metadata=NOT_A_DESIGN_INPUT)
     cg_offset_z_m: float = field(default=0.0, metadata=NOT_A_DESIGN_INPUT)
+    motor_thrust_scale: tuple[float, float, float, float] = field(default=(1.0, 1.0, 1.0, 1.0),
+                                                                  metadata=NOT_A_DESIGN_INPUT)
+    motor_time_constant_s: tuple[float, float, float, float] = field(default=(0.0, 0.0, 0.0, 0.0),
+                                                                     metadata=NOT_A_DESIGN_INPUT)
+    imu_offset_m: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata=NOT_A_DESIGN_INPUT)
+    imu_misalignment_deg: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata=NOT_A_DESIGN_INPUT)
 
     def __post_init__(self) -> None:
         for name, (low, high, unit) in _LIMITS.items():
@@ -110,6 +148,8 @@ class VehicleParameters:
                     or not abs(value) <= limit_m:
                 raise ParameterError(name, value, f"|{name}| <= {CG_OFFSET_MAX_ARM_FRACTION:g} arm_length_m"
                                                   f" = {limit_m:g} m")
+        for name, (length, low, high, unit) in VECTOR_FIELDS.items():
+            object.__setattr__(self, name, self._vector(name, length, low, high, unit))
         if self.frame not in ("+", "X"):
             raise ParameterError("frame", self.frame, "'+' or 'X'")
         if not isinstance(self.thrust, ThrustCurve):
@@ -118,6 +158,24 @@ class VehicleParameters:
             raise ParameterError(
                 "thrust", 4.0 * self.thrust.max_force_n,
                 f"four motors at command 255 lifting more than m g = {self.hover_thrust_n:.3f} N")
+
+    def _vector(self, name: str, length: int, low: float, high: float, unit: str) -> tuple[float, ...]:
+        """Field ``name`` validated (``length`` finite numbers in [low, high]) and made a tuple of floats."""
+        value = getattr(self, name)
+        if name == "imu_offset_m":
+            low, high = -self.arm_length_m, self.arm_length_m
+        allowed = f"{length} numbers, each {low:g} <= value <= {high:g}{' ' + unit if unit else ''}"
+        if name in BROADCAST_FIELDS:
+            allowed = f"a number or {allowed}"
+            if not isinstance(value, bool) and isinstance(value, (int, float)):
+                value = (value,) * length
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != length:
+            raise ParameterError(name, value, allowed)
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or not low <= v <= high:
+                raise ParameterError(name, value, allowed)
+        return tuple(float(v) for v in value)
 
     @property
     def hover_thrust_n(self) -> float:
@@ -172,6 +230,10 @@ def load_vehicle(path: str) -> VehicleParameters:
         mass_kg = 1.7
         frame = "+"
         cg_offset_x_m = 0.01    # centre of mass 1 cm ahead of the motors' centre
+        motor_thrust_scale = [1.0, 1.0, 0.85, 1.0]   # motor 3 gives 15 % less thrust
+        motor_time_constant_s = 0.03                 # every motor; or a list of four
+        imu_offset_m = [0.05, 0.0, 0.02]             # the phone 5 cm ahead, 2 cm above the CM
+        imu_misalignment_deg = [0.5, -1.0, 0.0]
 
         [vehicle.thrust]
         b_n = 0.0162
@@ -201,6 +263,8 @@ def load_vehicle(path: str) -> VehicleParameters:
             for sub, number in value.items():
                 if isinstance(number, bool) or not isinstance(number, (int, float)):
                     raise ParameterError(f"vehicle.thrust.{sub}", number, "a number")
+        elif key in VECTOR_FIELDS:
+            continue  # numbers or lists of them, checked by VehicleParameters with their ranges
         elif key != "frame" and (isinstance(value, bool) or not isinstance(value, (int, float))):
             raise ParameterError(f"vehicle.{key}", value, "a number")
     try:

@@ -36,7 +36,7 @@ def row_columns(input_names) -> list[str]:
 
 
 def _plant_of(inputs: dict, scenario: str):
-    """The sampled plant vehicle, motor lag and disturbances."""
+    """The sampled plant vehicle (with its motors and IMU mount) and disturbances."""
     from fcd.models.vehicle import VehicleParameters
     from sitl.disturbances import Push
     from sitl.scenario_library import SCENARIO_SPECS
@@ -49,6 +49,8 @@ def _plant_of(inputs: dict, scenario: str):
         k = float(inputs["thrust_scale"])
         t = nominal.thrust
         overrides["thrust"] = {"a_n": t.a_n * k, "b_n": t.b_n * k, "c_n": t.c_n * k}
+    if "motor_time_constant_s" in inputs:
+        overrides["motor_time_constant_s"] = float(inputs["motor_time_constant_s"])
     plant = nominal.with_overrides(overrides)
     disturbances = SCENARIO_SPECS[scenario].disturbances
     scale = float(inputs.get("gust_scale", 1.0))
@@ -61,7 +63,7 @@ def _plant_of(inputs: dict, scenario: str):
                         tuple(scale * m for m in p.torque_thesis_nm)) for p in disturbances.pushes)
     disturbances = replace(disturbances, gusts=gusts, pushes=pushes,
                            steady_wind_force_enu_n=tuple(scale * f for f in disturbances.steady_wind_force_enu_n))
-    return plant, float(inputs.get("motor_time_constant_s", 0.0)), disturbances
+    return plant, disturbances
 
 
 def _metrics(result) -> dict:
@@ -96,10 +98,10 @@ def run_job(job: Job, simulate=None) -> dict:
     row.update({k: None for k in METRIC_COLUMNS})
     start = time.perf_counter()
     try:
-        plant, tau_s, disturbances = _plant_of(inputs, job.scenario)
+        plant, disturbances = _plant_of(inputs, job.scenario)
         result = simulate(job.scenario, controller=job.controller, design=job.design, noise=inputs["noise"],
                           seed=job.noise_seed, estimator=job.estimator, plant_vehicle=plant,
-                          motor_time_constant_s=tau_s, disturbances=disturbances, duration_s=job.duration_s)
+                          disturbances=disturbances, duration_s=job.duration_s)
         row.update(_metrics(result))
         if not result.passed:
             row["status"], row["reason"] = "failed", result.failure or "failed its checks"
