@@ -85,7 +85,9 @@ def run_campaign(spec: CampaignSpec, out_dir: str, scheduler: str | None = None,
                               "designs": spec.designs, "samples": spec.samples, "seed": spec.seed,
                               "sampling": spec.sampling,
                               "uncertainty": {k: [iv.low, iv.high] for k, iv in spec.uncertainty},
-                              "noise_profiles": spec.noise_profiles, "duration_s": spec.duration_s})
+                              "noise_profiles": spec.noise_profiles, "duration_s": spec.duration_s,
+                              "per_part": {k: [v.low, v.high] if hasattr(v, "low") else v for k, v in spec.per_part},
+                              "sensor_biases": spec.sensor_biases})
     already = len(store.done & {j.run_id for j in all_jobs})
     todo = [j for j in all_jobs if j.run_id not in store.done]
     total = len(all_jobs)

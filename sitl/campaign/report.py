@@ -160,7 +160,10 @@ def write_report(out_dir: str) -> str:
              "The controller is designed for the thesis's nominal vehicle; the plant flies the sampled one.", "",
              "Uncertainty (uniform on each interval): "
              + ", ".join(f"{k} in [{v[0]:.4g}, {v[1]:.4g}]" for k, v in meta.get("uncertainty", {}).items())
-             + f"; noise profiles {', '.join(meta.get('noise_profiles', []))}.", "",
+             + "".join(f"; {k} {v[0]:.4g}..{v[1]:.4g} per motor" if isinstance(v, list) else f"; {k} {v:g}"
+                       for k, v in meta.get("per_part", {}).items())
+             + f"; noise profiles {', '.join(meta.get('noise_profiles', []))}"
+             + ("" if meta.get("sensor_biases", True) else ", without turn-on biases") + ".", "",
              "## Success rate and percentiles (successful runs; p5 / p50 / p95)", "",
              "Settled: the share of successful runs whose every step entered and stayed in its 2 % band "
              "(settling time is over those).", "",

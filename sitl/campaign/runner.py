@@ -12,7 +12,7 @@ import math
 import time
 from dataclasses import replace
 
-from sitl.campaign.sampling import Job
+from sitl.campaign.sampling import PER_PART_INPUTS, Job
 
 __all__ = ["METRIC_COLUMNS", "row_columns", "run_job"]
 
@@ -51,6 +51,9 @@ def _plant_of(inputs: dict, scenario: str):
         overrides["thrust"] = {"a_n": t.a_n * k, "b_n": t.b_n * k, "c_n": t.c_n * k}
     if "motor_time_constant_s" in inputs:
         overrides["motor_time_constant_s"] = float(inputs["motor_time_constant_s"])
+    for name, keys in PER_PART_INPUTS.items():
+        if all(k in inputs for k in keys):
+            overrides[name] = tuple(float(inputs[k]) for k in keys)
     plant = nominal.with_overrides(overrides)
     disturbances = SCENARIO_SPECS[scenario].disturbances
     scale = float(inputs.get("gust_scale", 1.0))
@@ -101,7 +104,8 @@ def run_job(job: Job, simulate=None) -> dict:
         plant, disturbances = _plant_of(inputs, job.scenario)
         result = simulate(job.scenario, controller=job.controller, design=job.design, noise=inputs["noise"],
                           seed=job.noise_seed, estimator=job.estimator, plant_vehicle=plant,
-                          disturbances=disturbances, duration_s=job.duration_s)
+                          disturbances=disturbances, duration_s=job.duration_s,
+                          sensor_biases=bool(inputs.get("sensor_biases", True)))
         row.update(_metrics(result))
         if not result.passed:
             row["status"], row["reason"] = "failed", result.failure or "failed its checks"

@@ -17,12 +17,23 @@ A spec is a TOML file (read with :mod:`tomllib`)::
     motor_time_constant_s = { low = 0.0, high = 0.05 }
     cg_offset_x_m = { low = -0.02, high = 0.02 }   # nominal 0: absolute bounds only
     noise = ["ideal", "thesis-phone"]         # one profile drawn per sample
+    motor_thrust_spread = 0.05                # each motor's own thrust scale on 1 +- 0.05
+    motor_time_constant_each_s = { low = 0.02, high = 0.04 }   # each motor's own lag
+    imu_offset_m = 0.03                       # each lever-arm component on +- 0.03 m
+    imu_misalignment_deg = 1.0                # each IMU axis angle on +- 1 deg
+    sensor_biases = true                      # the profile's turn-on biases (default)
 
 Every uncertain parameter is uniform on its interval; ``relative`` is a fraction
 of the thesis's nominal value (refused for the centre-of-gravity offsets, whose
 nominal is zero); a bare number fixes the parameter.  The controller
 is always designed for the nominal vehicle; the plant flies the sampled one.
-Every problem raises :class:`SpecError` naming the key.
+The keys of :data:`PER_PART_PARAMETERS` are drawn differently: independently
+for each motor or axis, uniformly, from a generator seeded by the sample's
+noise seed (:func:`sitl.campaign.sampling.draw_samples`), not from the design
+of the other parameters; ``motor_time_constant_each_s`` and the common
+``motor_time_constant_s`` exclude each other.  ``sensor_biases = false`` flies
+without the noise profile's turn-on biases (with them, each sample's seed draws
+its own).  Every problem raises :class:`SpecError` naming the key.
 """
 
 from __future__ import annotations
@@ -33,7 +44,8 @@ import math
 import tomllib
 from dataclasses import asdict, dataclass
 
-__all__ = ["SpecError", "Interval", "CampaignSpec", "UNCERTAIN_PARAMETERS", "NOMINAL", "load_spec", "parse_spec"]
+__all__ = ["SpecError", "Interval", "CampaignSpec", "UNCERTAIN_PARAMETERS", "PER_PART_PARAMETERS", "NOMINAL",
+           "load_spec", "parse_spec"]
 
 
 class SpecError(ValueError):
@@ -54,7 +66,7 @@ UNCERTAIN_PARAMETERS: dict[str, str] = {
     "arm_length_m": "the plant's arm length L [m]",
     "yaw_torque_constant_m": "the plant's K_m [m]",
     "thrust_scale": "factor on the plant's thrust curve (eq. 3.5) [1]",
-    "motor_time_constant_s": "the plant's first-order motor lag [s]",
+    "motor_time_constant_s": "every motor's first-order lag, 0..0.2 [s] (one value for all four)",
     "gust_scale": "factor on the scenario's gusts and pushes [1]",
     "gust_period_s": "period of the scenario's gusts [s] (scenarios with gusts)",
     "cg_offset_x_m": "the plant's centre of mass ahead of the motors' centre, body x [m]",
@@ -72,6 +84,13 @@ NOMINAL: dict[str, float] = {
     "cg_offset_x_m": 0.0, "cg_offset_y_m": 0.0, "cg_offset_z_m": 0.0,
 }
 SAMPLINGS = ("lhs", "random")
+#: Keys drawn per motor or per axis for each sample, with what they mean (ranges: _per_part).
+PER_PART_PARAMETERS: dict[str, str] = {
+    "motor_thrust_spread": "each motor's thrust scale uniform on 1 +- this fraction, 0..0.5 [1]",
+    "motor_time_constant_each_s": "each motor's own lag uniform on { low, high }, 0..0.2 [s]",
+    "imu_offset_m": "each component of the IMU's lever arm uniform on +- this, 0..the shortest arm [m]",
+    "imu_misalignment_deg": "each IMU axis angle (roll, pitch, yaw) uniform on +- this, 0..2 [deg]",
+}
 
 
 @dataclass(frozen=True)
@@ -97,11 +116,19 @@ class CampaignSpec:
     noise_profiles: tuple[str, ...] = ("ideal",)
     duration_s: float | None = None
     estimator: str | None = None
+    #: The :data:`PER_PART_PARAMETERS` given: a bound, or an :class:`Interval` for the lags.
+    per_part: tuple[tuple[str, object], ...] = ()
+    sensor_biases: bool = True
 
     @property
     def token(self) -> str:
         """A short hash of everything that decides the runs: a restart must present the same one."""
-        text = json.dumps(asdict(self), sort_keys=True, default=str)
+        fields = asdict(self)
+        # Left out at their defaults, so that specs written before them keep their tokens.
+        for name, default in (("per_part", ()), ("sensor_biases", True)):
+            if fields[name] == default:
+                del fields[name]
+        text = json.dumps(fields, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 
     @property
@@ -148,10 +175,44 @@ def _interval(name: str, value: object) -> Interval:
             raise SpecError(key, f"low <= high, both numbers, got {low!r} and {high!r}")
         if name in SIGNED_PARAMETERS:
             return Interval(float(low), float(high))
+        if name == "motor_time_constant_s":
+            from fcd.models.vehicle import VECTOR_FIELDS
+
+            high_s = VECTOR_FIELDS["motor_time_constant_s"][2]
+            if high > high_s:
+                raise SpecError(key, f"high <= {high_s:g} s, got {high!r}")
         if low < 0.0 or (low <= 0.0 and name != "motor_time_constant_s"):
             raise SpecError(key, f"must be positive, got low = {low!r}")
         return Interval(float(low), float(high))
     raise SpecError(key, f"keys must be 'relative' or 'low' and 'high', got {', '.join(sorted(value))}")
+
+
+def _per_part(name: str, value: object, intervals: dict[str, Interval]) -> object:
+    """A :data:`PER_PART_PARAMETERS` value validated: its bound [unit], or the lags' :class:`Interval`."""
+    from fcd.models.vehicle import VECTOR_FIELDS
+
+    key = f"uncertainty.{name}"
+    if name == "motor_time_constant_each_s":
+        if "motor_time_constant_s" in intervals:
+            raise SpecError(key, "give either motor_time_constant_s (one lag for all) or this (one per motor)")
+        high_s = VECTOR_FIELDS["motor_time_constant_s"][2]
+        if not (isinstance(value, dict) and set(value) == {"low", "high"}):
+            raise SpecError(key, f"{{ low = a, high = b }} in seconds, 0 <= a <= b <= {high_s:g}")
+        low, high = value["low"], value["high"]
+        if not (_number(low) and _number(high) and 0.0 <= low <= high <= high_s):
+            raise SpecError(key, f"0 <= low <= high <= {high_s:g} s, got {low!r} and {high!r}")
+        return Interval(float(low), float(high))
+    if name == "motor_thrust_spread":
+        scale_high = VECTOR_FIELDS["motor_thrust_scale"][2]
+        limit, unit = scale_high - 1.0, " (a fraction of the nominal thrust)"
+    elif name == "imu_misalignment_deg":
+        limit, unit = VECTOR_FIELDS["imu_misalignment_deg"][2], " deg"
+    else:
+        arm = intervals.get("arm_length_m", Interval(NOMINAL["arm_length_m"], NOMINAL["arm_length_m"]))
+        limit, unit = arm.low, " m (the shortest arm length)"
+    if not (_number(value) and 0.0 <= value <= limit):
+        raise SpecError(key, f"a number 0 <= value <= {limit:g}{unit}, got {value!r}")
+    return float(value)
 
 
 def _check_cg_offsets(intervals: dict[str, Interval]) -> None:
@@ -226,8 +287,18 @@ def parse_spec(document: dict) -> CampaignSpec:
     if not isinstance(table, dict):
         raise SpecError("uncertainty", "a table of parameters")
     intervals = []
+    per_part = []
+    sensor_biases = True
     noise: tuple[str, ...] = ("ideal",)
     for key, value in table.items():
+        if key == "sensor_biases":
+            if not isinstance(value, bool):
+                raise SpecError("uncertainty.sensor_biases", f"true or false, got {value!r}")
+            sensor_biases = value
+            continue
+        if key in PER_PART_PARAMETERS:
+            per_part.append((key, value))
+            continue
         if key == "noise":
             values = [value] if isinstance(value, str) else value
             if not isinstance(values, list) or not values or any(v not in PROFILE_NAMES for v in values):
@@ -237,13 +308,15 @@ def parse_spec(document: dict) -> CampaignSpec:
             continue
         if key not in UNCERTAIN_PARAMETERS:
             raise SpecError(f"uncertainty.{key}", "unknown parameter; known: "
-                            + ", ".join(list(UNCERTAIN_PARAMETERS) + ["noise"]))
+                            + ", ".join(list(UNCERTAIN_PARAMETERS) + list(PER_PART_PARAMETERS)
+                                        + ["noise", "sensor_biases"]))
         intervals.append((key, _interval(key, value)))
     _check_cg_offsets(dict(intervals))
+    per_part = [(key, _per_part(key, value, dict(intervals))) for key, value in per_part]
     return CampaignSpec(name=name, scenarios=scenarios, controllers=controllers, designs=designs,
                         samples=samples, seed=seed, sampling=sampling, uncertainty=tuple(intervals),
                         noise_profiles=noise, duration_s=None if duration is None else float(duration),
-                        estimator=estimator)
+                        estimator=estimator, per_part=tuple(per_part), sensor_biases=sensor_biases)
 
 
 def load_spec(path: str) -> CampaignSpec:
