@@ -35,9 +35,9 @@ _LIMITS: dict[str, tuple[float, float, str]] = {
 #: The centre-of-gravity offset's components; each |offset| <= this fraction of the arm length L.
 CG_OFFSET_FIELDS = ("cg_offset_x_m", "cg_offset_y_m", "cg_offset_z_m")
 CG_OFFSET_MAX_ARM_FRACTION = 0.5
-#: The per-motor and IMU-mount fields, each a tuple: (name, length, low, high inclusive, unit).
-#: Motors are numbered as the mixer's columns (:func:`fcd.mixing.input_matrix`); the IMU
-#: offset's bound is the arm length L instead (the IMU sits on the frame).
+#: The per-motor and IMU-mount fields, each a tuple of floats: name -> (length, low, high, unit),
+#: bounds inclusive.  Motors are numbered as the mixer's columns (:func:`fcd.mixing.input_matrix`);
+#: the IMU offset's bound is the vehicle's arm length L (the IMU sits on the frame), not these.
 VECTOR_FIELDS: dict[str, tuple[int, float, float, str]] = {
     "motor_thrust_scale": (4, 0.5, 1.5, ""),
     "motor_time_constant_s": (4, 0.0, 0.2, "s"),
