@@ -7,8 +7,8 @@ Table 3.1), with the noise of a :mod:`sitl.noise` profile:
 ========== ======= ===================================================================
 sensor     rate    measures
 ========== ======= ===================================================================
-accel      400 Hz  ``truth.specific_force_flu_mps2`` + bias + white noise
-gyro       200 Hz  ``truth.rate_flu_rads`` + bias + white noise
+accel      400 Hz  ``truth.imu_specific_force()`` (at the IMU's mount) + bias + white noise
+gyro       200 Hz  ``truth.imu_rate()`` (in the IMU's axes) + bias + white noise
 mag        50 Hz   the Earth's field at home rotated into FLU by the true attitude
 baro       10 Hz   pressure [hPa] at home altitude + z + error, by the inverse of eq. 4.46
 GNSS       1 Hz    WGS84 fix of the true ENU position + error, through the projection
@@ -55,8 +55,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from fcd.errors import ParameterError
 from fcd.frames import quaternion_from_thesis_euler
@@ -80,11 +82,20 @@ from fcd.messages import (
 )
 from fcd.models.rigid_body import rotation_body_to_world
 from sitl.noise import NoiseProfile, get_profile
+from sitl.plant import (
+    TRUTH_EULER_RAD,
+    TRUTH_IMU_RATE_RADS,
+    TRUTH_IMU_SPECIFIC_FORCE_MPS2,
+    TRUTH_POSITION_ENU_M,
+    truth_row,
+)
 
 __all__ = [
     "SensorRates",
     "SensorSuite",
     "STREAMS",
+    "SENSOR_ORDER",
+    "DUE_SENSORS",
     "EARTH_FIELD_TOTAL_UT",
     "EARTH_FIELD_INCLINATION_DEG",
     "EARTH_FIELD_DECLINATION_DEG",
@@ -103,6 +114,9 @@ EARTH_FIELD_TOTAL_UT = 30.38
 EARTH_FIELD_INCLINATION_DEG = 26.68
 #: Declination at home [deg], positive East of true North: here it points West of North.
 EARTH_FIELD_DECLINATION_DEG = -5.31
+
+#: The sensors in the order of their schedules and of the samples within one instant.
+SENSOR_ORDER = ("accel", "gyro", "mag", "baro", "gnss", "attitude")
 
 #: Names of the random streams, in SeedSequence.spawn order (append, never reorder).
 STREAMS = ("bias", "accel", "gyro", "mag", "baro", "baro-jumps", "gnss", "attitude")
@@ -155,6 +169,89 @@ class SensorRates:
     def as_tuple(self) -> tuple[float, ...]:
         """(accel, gyro, mag, baro, gnss, attitude) [Hz], the order of the suite's schedules."""
         return (self.accel_hz, self.gyro_hz, self.mag_hz, self.baro_hz, self.gnss_hz, self.attitude_hz)
+
+
+#: The sensors (indices into SENSOR_ORDER) of each due bitmask (bit i: SENSOR_ORDER[i]).
+DUE_SENSORS = tuple(tuple(i for i in range(6) if mask >> i & 1) for mask in range(64))
+
+
+@njit(cache=True)
+def _take_due(t_s, start_s, tolerance_s, rates_hz, count, due, next_due, missed):
+    """The bitmask of the sensors due at ``t_s``; each moved to its next slot on its own grid.
+
+    Sensor i's slots are ``start_s + n / rates_hz[i]``; ``count[i]`` is the n of its
+    next one, ``due[i]`` its time, ``next_due[0]`` the earliest.  A call later than a
+    whole period drops the slots it skipped (added to ``missed[0]``), so the schedule
+    stays on its grid.
+    """
+    t_limit = t_s + tolerance_s
+    mask = 0
+    if t_limit < next_due[0]:
+        return mask
+    for i in range(6):
+        if due[i] <= t_limit:
+            mask |= 1 << i
+            rate = rates_hz[i]
+            n = count[i] + 1
+            slot = start_s + n / rate
+            if slot <= t_limit:
+                k = int(math.floor((t_limit - start_s) * rate)) + 1
+                while start_s + k / rate <= t_limit:
+                    k += 1
+                missed[0] += k - n
+                n = k
+                slot = start_s + n / rate
+            count[i] = n
+            due[i] = slot
+    next_due[0] = due.min()
+    return mask
+
+
+@njit(cache=True)
+def _take_due_on_grid(step, dt, n_steps, start_s, tolerance_s, rates_hz, count, due, next_due, missed):
+    """The plan of :meth:`SensorSuite.sample_on_grid`: (chunks, each due instant's chunk, time, bitmask)."""
+    chunks = np.empty(max(n_steps, 1), dtype=np.int64)
+    at_chunk = np.empty(n_steps + 1, dtype=np.int64)
+    at_t = np.empty(n_steps + 1)
+    masks = np.empty(n_steps + 1, dtype=np.int64)
+    n_chunks = n_instants = 0
+    remaining = n_steps
+    while True:
+        t = step * dt
+        if next_due[0] <= t + 1e-9:
+            mask = _take_due(t, start_s, tolerance_s, rates_hz, count, due, next_due, missed)
+            if mask:
+                at_chunk[n_instants], at_t[n_instants], masks[n_instants] = n_chunks, t, mask
+                n_instants += 1
+        if remaining <= 0:
+            break
+        # To the first step at or past the next due time; the 1e-9 (of a step) absorbs rounding.
+        n = min(remaining, max(1, math.ceil((next_due[0] - t) / dt - 1e-9)))
+        chunks[n_chunks] = n
+        n_chunks += 1
+        step += n
+        remaining -= n
+        if remaining == 0:
+            break
+    return chunks[:n_chunks], at_chunk[:n_instants], at_t[:n_instants], masks[:n_instants]
+
+
+_kernels_compiled = False
+
+
+def _compile_kernels() -> None:
+    """Run the schedule's kernels once on scratch arrays, so that the first suite built compiles them.
+
+    As :func:`sitl.plant._compile_kernels`: where numba's cache is empty, compiling in a
+    daemon's first periods would make its commands time out.
+    """
+    global _kernels_compiled
+    if _kernels_compiled:
+        return
+    _kernels_compiled = True
+    scratch = (np.ones(6), np.zeros(6, dtype=np.int64), np.zeros(6), np.zeros(1), np.zeros(1, dtype=np.int64))
+    _take_due(0.0, 0.0, 1e-9, *scratch)
+    _take_due_on_grid(0, 1e-3, 1, 0.0, 1e-9, *scratch)
 
 
 def _normals(rng: np.random.Generator):
@@ -222,6 +319,10 @@ class SensorSuite:
         ``projection_name``; saves building the PROJ transformers per suite.
     earth_field_enu_ut : tuple of 3 float, optional
         The field in ENU [uT]; default the documented value at Cali.
+    biases : bool
+        Whether accelerometer, gyroscope and magnetometer have the profile's
+        turn-on biases (drawn per seed from the ``bias`` stream, constant during
+        the run); False: none, every other error unchanged.
 
     Examples
     --------
@@ -240,7 +341,7 @@ class SensorSuite:
                  sea_level_pressure_hpa: float = STANDARD_SEA_LEVEL_PRESSURE_HPA,
                  start_s: float = 0.0, tolerance_s: float = 1e-9,
                  projection: Projection | None = None,
-                 earth_field_enu_ut: tuple[float, float, float] | None = None) -> None:
+                 earth_field_enu_ut: tuple[float, float, float] | None = None, biases: bool = True) -> None:
         if isinstance(profile, str):
             profile = get_profile(profile)
         if not isinstance(profile, NoiseProfile):
@@ -269,14 +370,22 @@ class SensorSuite:
         if len(field) != 3 or not all(isinstance(b, (int, float)) and math.isfinite(b) for b in field):
             raise ParameterError("earth_field_enu_ut", earth_field_enu_ut, "3 finite numbers in uT")
         self.earth_field_enu_ut = tuple(float(b) for b in field)
-        #: Due slots skipped because a call came later than a whole period, per sensor.
-        self.missed_samples = 0
+        if not isinstance(biases, bool):
+            raise ParameterError("biases", biases, "True or False")
+        self.biases = biases
 
         self._rates_hz = self.rates.as_tuple()
-        self._count = [0] * 6
-        self._due = [self.start_s] * 6
-        self._next_due = self.start_s
+        # The schedules, in arrays the compiled _take_due moves on (SENSOR_ORDER): slots taken,
+        # next due time [s], their minimum [s], and the slots skipped by late calls.
+        self._rates = np.array(self._rates_hz)
+        self._count = np.zeros(6, dtype=np.int64)
+        self._due = np.full(6, self.start_s)
+        self._next_due = np.array([self.start_s])
+        self._missed = np.zeros(1, dtype=np.int64)
         self._init_noise(profile)
+        # In SENSOR_ORDER, the order of the schedules.
+        self._measurers = (self._accel, self._gyro, self._mag, self._baro, self._gnss, self._attitude)
+        _compile_kernels()
 
     # -- noise state -------------------------------------------------------------------
 
@@ -284,6 +393,8 @@ class SensorSuite:
         rngs = dict(zip(STREAMS, (np.random.default_rng(s)
                                   for s in np.random.SeedSequence(self.seed).spawn(len(STREAMS)))))
         bias = rngs["bias"].standard_normal(9).tolist()  # accel xyz, gyro xyz, mag xyz
+        if not self.biases:
+            bias = [0.0] * 9  # drawn all the same, so that no other stream moves
         accel_hz, gyro_hz = self._rates_hz[0], self._rates_hz[1]
 
         self._accel_sigma = p.imu.accel_noise_density_mps2_per_rthz * math.sqrt(accel_hz)
@@ -330,22 +441,73 @@ class SensorSuite:
     @property
     def next_due_s(self) -> float:
         """The earliest time any sensor is due [s]."""
-        return self._next_due
+        return float(self._next_due[0])
 
-    def _advance(self, i: int, t_limit: float) -> None:
-        """Move sensor ``i`` to its next slot on its own grid, dropping slots a late call skipped."""
-        rate = self._rates_hz[i]
-        n = self._count[i] + 1
-        due = self.start_s + n / rate
-        if due <= t_limit:
-            k = int(math.floor((t_limit - self.start_s) * rate)) + 1
-            while self.start_s + k / rate <= t_limit:
-                k += 1
-            self.missed_samples += k - n
-            n = k
-            due = self.start_s + n / rate
-        self._count[i] = n
-        self._due[i] = due
+    @property
+    def missed_samples(self) -> int:
+        """Due slots skipped because a call came later than a whole period, all sensors together."""
+        return int(self._missed[0])
+
+    def take_due(self, t_s: float) -> tuple[int, ...]:
+        """The sensors due at ``t_s`` (indices into :data:`SENSOR_ORDER`), their schedules moved on.
+
+        What :meth:`sample` does before it measures: a caller that knows the times
+        ahead takes the due sensors first and measures them with :meth:`measure`
+        once it has the truth.
+        """
+        if t_s + self.tolerance_s < self._next_due[0]:
+            return ()
+        return DUE_SENSORS[_take_due(t_s, self.start_s, self.tolerance_s, self._rates, self._count, self._due,
+                                     self._next_due, self._missed)]
+
+    def sample_on_grid(self, step: int, dt_s: float, n_steps: int,
+                       fly: Callable[[np.ndarray], list]) -> list[SensorSample]:
+        """Every sample due while ``fly`` advances ``n_steps`` steps of ``dt_s`` from ``step * dt_s``.
+
+        The schedules depend on time only, so the instants where sensors are due
+        are planned first (compiled, as this runs every control period): a sample
+        due now is taken before stepping, one due at the end is left for the next
+        call, a sensor is due at step k when its slot is at most 1e-9 s after
+        ``k * dt_s`` (and within :attr:`tolerance_s`).  ``fly(chunks)`` then steps
+        the chunks between those instants and returns the truth row (``TRUTH_*``)
+        before each chunk and after the last (:meth:`sitl.plant.Plant.step_recording`),
+        and every due sensor is measured from its instant's row, in time order and
+        in :data:`SENSOR_ORDER` within an instant: what stepping to each instant and
+        calling :meth:`sample` there gives, bit for bit.
+
+        Parameters
+        ----------
+        step : int
+            The caller's step count now; its time is ``step * dt_s`` [s].
+        dt_s : float
+            The step [s].
+        n_steps : int
+            Steps to advance (>= 0).
+        fly : callable
+            ``fly(chunks)`` with ``chunks`` an int64 array of step counts (> 0)
+            adding up to ``n_steps``; returns ``len(chunks) + 1`` truth rows.
+        """
+        chunks, at_chunk, at_t, masks = _take_due_on_grid(
+            step, dt_s, n_steps, self.start_s, self.tolerance_s, self._rates, self._count, self._due,
+            self._next_due, self._missed)
+        rows = fly(chunks)
+        measurers = self._measurers
+        samples: list[SensorSample] = []
+        for j, t_s, mask in zip(at_chunk.tolist(), at_t.tolist(), masks.tolist()):
+            row = rows[j]
+            for i in DUE_SENSORS[mask]:
+                samples.append(measurers[i](row, t_s))
+        return samples
+
+    def measure(self, t_s: float, due: tuple[int, ...], row) -> list[SensorSample]:
+        """The samples of the ``due`` sensors (from :meth:`take_due`), stamped ``t_s``, from a truth row.
+
+        ``row`` is the truth at ``t_s`` as a sequence of floats in the layout of
+        :mod:`sitl.plant` (``TRUTH_*``).  Each sensor's random stream moves on only
+        when it is measured.
+        """
+        measurers = self._measurers
+        return [measurers[i](row, t_s) for i in due]
 
     def sample(self, truth: PlantTruth) -> list[SensorSample]:
         """Every sample due at ``truth.t_s``, stamped ``truth.t_s``.
@@ -353,51 +515,29 @@ class SensorSuite:
         Order within one call: accel, gyro, mag, baro, GNSS, attitude.  Call it at
         every plant step; a call with nothing due costs about 0.3 microseconds.
         """
-        t = truth.t_s
-        t_limit = t + self.tolerance_s
-        if t_limit < self._next_due:
-            return []
-        due = self._due
-        out: list[SensorSample] = []
-        if due[0] <= t_limit:
-            out.append(self._accel(truth, t))
-            self._advance(0, t_limit)
-        if due[1] <= t_limit:
-            out.append(self._gyro(truth, t))
-            self._advance(1, t_limit)
-        if due[2] <= t_limit:
-            out.append(self._mag(truth, t))
-            self._advance(2, t_limit)
-        if due[3] <= t_limit:
-            out.append(self._baro(truth, t))
-            self._advance(3, t_limit)
-        if due[4] <= t_limit:
-            out.append(self._gnss(truth, t))
-            self._advance(4, t_limit)
-        if due[5] <= t_limit:
-            out.append(self._attitude(truth, t))
-            self._advance(5, t_limit)
-        self._next_due = min(due)
-        return out
+        due = self.take_due(truth.t_s)
+        return self.measure(truth.t_s, due, truth_row(truth)) if due else []
 
-    # -- the sensors -------------------------------------------------------------------
+    # -- the sensors: each measures from a truth row (sitl.plant's TRUTH_* layout) ---------
 
-    def _accel(self, truth: PlantTruth, t: float) -> AccelSample:
-        f = truth.specific_force_flu_mps2
+    def _accel(self, row, t: float) -> AccelSample:
+        i = TRUTH_IMU_SPECIFIC_FORCE_MPS2
         if self._accel_noisy:
             z, s, b = self._accel_z, self._accel_sigma, self._accel_bias
-            f = (f[0] + b[0] + s * z(), f[1] + b[1] + s * z(), f[2] + b[2] + s * z())
-        return AccelSample(t, f)
+            return AccelSample(t, (row[i] + b[0] + s * z(), row[i + 1] + b[1] + s * z(),
+                                   row[i + 2] + b[2] + s * z()))
+        return AccelSample(t, (row[i], row[i + 1], row[i + 2]))
 
-    def _gyro(self, truth: PlantTruth, t: float) -> GyroSample:
-        w = truth.rate_flu_rads
+    def _gyro(self, row, t: float) -> GyroSample:
+        i = TRUTH_IMU_RATE_RADS
         if self._gyro_noisy:
             z, s, b = self._gyro_z, self._gyro_sigma, self._gyro_bias
-            w = (w[0] + b[0] + s * z(), w[1] + b[1] + s * z(), w[2] + b[2] + s * z())
-        return GyroSample(t, w)
+            return GyroSample(t, (row[i] + b[0] + s * z(), row[i + 1] + b[1] + s * z(),
+                                  row[i + 2] + b[2] + s * z()))
+        return GyroSample(t, (row[i], row[i + 1], row[i + 2]))
 
-    def _mag(self, truth: PlantTruth, t: float) -> MagSample:
-        psi, theta, phi = truth.euler_rad
+    def _mag(self, row, t: float) -> MagSample:
+        psi, theta, phi = row[TRUTH_EULER_RAD:TRUTH_EULER_RAD + 3]
         # R_b^w = Rz(psi) Ry(theta) Rx(-phi) (fcd.frames); the body sees R^T B_world.
         r = rotation_body_to_world(-phi, theta, psi)
         ex, ey, ez = self.earth_field_enu_ut
@@ -409,8 +549,8 @@ class SensorSuite:
             bx, by, bz = bx + b[0] + s * z(), by + b[1] + s * z(), bz + b[2] + s * z()
         return MagSample(t, (bx, by, bz))
 
-    def _baro(self, truth: PlantTruth, t: float) -> BaroSample:
-        alt_m = self.home.alt_amsl_m + truth.position_enu_m[2]
+    def _baro(self, row, t: float) -> BaroSample:
+        alt_m = self.home.alt_amsl_m + row[TRUTH_POSITION_ENU_M + 2]
         if self._baro_noisy:
             b = self.profile.baro
             z = self._baro_z
@@ -425,8 +565,8 @@ class SensorSuite:
             alt_m += -limit if error_m < -limit else (limit if error_m > limit else error_m)
         return BaroSample(t, pressure_from_altitude_hpa(alt_m, self.sea_level_pressure_hpa))
 
-    def _gnss(self, truth: PlantTruth, t: float) -> GnssSample:
-        x, y, z_up = truth.position_enu_m
+    def _gnss(self, row, t: float) -> GnssSample:
+        x, y, z_up = row[TRUTH_POSITION_ENU_M:TRUTH_POSITION_ENU_M + 3]
         g = self.profile.gnss
         if self._gnss_noisy:
             z = self._gnss_z
@@ -442,8 +582,8 @@ class SensorSuite:
         return GnssSample(t_s=t, lat_deg=lat, lon_deg=lon, alt_amsl_m=alt, h_acc_m=h_acc,
                           v_acc_m=h_acc * g.v_acc_per_h_acc, fix_type=3, satellites=g.satellites)
 
-    def _attitude(self, truth: PlantTruth, t: float) -> AttitudeSample:
-        psi, theta, phi = truth.euler_rad
+    def _attitude(self, row, t: float) -> AttitudeSample:
+        psi, theta, phi = row[TRUTH_EULER_RAD:TRUTH_EULER_RAD + 3]
         if self._att_noisy:
             z, s, d = self._att_z, self._att_sigma, self._att_drift
             approach = -math.expm1(-max(0.0, t - self.start_s) / self._att_tau_s)

@@ -2,13 +2,13 @@
 
 :meth:`Simulation.advance` integrates the plant and collects every sensor sample
 due on the way, sampling the truth at the integration step where each is due.
-The plant runs in chunks up to the next due sample, so the compiled kernel is
-called a few hundred times per simulated second rather than once per step.
+The plant runs in chunks up to each due instant, all chunks of one call in one
+compiled call (:meth:`sitl.plant.Plant.step_recording`), planned by the sensors'
+schedules (:meth:`sitl.sensors.SensorSuite.sample_on_grid`): per control period
+two compiled calls, and Python only to make the samples.
 """
 
 from __future__ import annotations
-
-import math
 
 from fcd.messages import SensorSample
 from sitl.plant import Plant
@@ -53,15 +53,8 @@ class Simulation:
         plant, sensors = self.plant, self.sensors
         dt = plant.dt_s
         remaining = int(round(duration_s / dt))
-        samples: list[SensorSample] = []
-        while True:
-            if sensors.next_due_s <= plant.time_s + 1e-9:
-                samples.extend(sensors.sample(plant.truth()))
-            if remaining <= 0:
-                return samples
-            steps_to_due = max(1, math.ceil((sensors.next_due_s - plant.time_s) / dt - 1e-9))
-            n = min(remaining, steps_to_due)
-            plant.step(n)
-            remaining -= n
-            if remaining == 0:
-                return samples
+        # The sensors plan the due instants (their schedules depend on time only), the plant
+        # flies the chunks between them in one compiled call that records the truth at each
+        # chunk's start, and the sensors measure from those rows: what stepping to each
+        # instant, taking plant.truth() and calling sensors.sample() there did, bit for bit.
+        return sensors.sample_on_grid(plant.step_count, dt, remaining, plant.step_recording)
