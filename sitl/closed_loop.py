@@ -18,6 +18,7 @@ import numpy as np
 
 from fcd.control.runtime import POSITION_LEASH_M, LinearController, leash_reference
 from fcd.messages import SensorSample
+from fcd.daemon.hover_thrust import HoverThrustLearner
 from fcd.mixing.mixer import Mixer, compensate_thrust
 from fcd.models.linearization import STATE_NAMES, hover_input
 from fcd.models.vehicle import VehicleParameters
@@ -114,7 +115,7 @@ class ClosedLoopLog:
 def run_closed_loop(simulation: Simulation, controller: LinearController, estimator: Estimator,
                     vehicle: VehicleParameters, reference: Callable[[float], np.ndarray],
                     duration_s: float, mixer: Mixer | None = None,
-                    position_leash_m: float = POSITION_LEASH_M) -> ClosedLoopLog:
+                    position_leash_m: float = POSITION_LEASH_M, learn_hover: bool = False) -> ClosedLoopLog:
     """Fly ``duration_s`` of simulated time.
 
     Parameters
@@ -135,10 +136,16 @@ def run_closed_loop(simulation: Simulation, controller: LinearController, estima
         The controller sees at most this position error per axis
         (:func:`fcd.control.runtime.leash_reference`); the log keeps the
         scenario's own reference.
+    learn_hover : bool
+        Learn the hover thrust in flight and fly about it, as the daemon does
+        (:mod:`fcd.daemon.hover_thrust`), where the controller sets the thrust (not
+        Stabilize's); off, u_bar is the believed vehicle's m g throughout.
     """
     period = controller.design.sample_time_s
     mixer = mixer or Mixer(vehicle)
     u_bar = hover_input(vehicle)
+    hover = HoverThrustLearner(vehicle.hover_thrust_n, 4.0 * vehicle.thrust.max_force_n, vehicle.gravity_mps2)
+    hover.start(stored_fraction=0.0, learn=1 if learn_hover and "z" in controller.design.state_names else 0)
     index = np.array([STATE_NAMES.index(name) for name in controller.design.state_names])
     n = int(round(duration_s / period))
     log = ClosedLoopLog(np.empty(n), np.empty((n, 12)), np.empty((n, 12)), np.empty((n, 12)),
@@ -159,9 +166,11 @@ def run_closed_loop(simulation: Simulation, controller: LinearController, estima
             controller.transfer(du_applied, x_mode, x_mode)
         du = controller.step(seen, x_mode, saturated)
         u = u_bar + du
+        u[0] += hover.thrust_n - u_bar[0]
         u[0] = compensate_thrust(u[0], x_hat[8], x_hat[10])
         mix = mixer.mix(u)
         saturated = mix.saturated
+        hover.update(period, mix.achieved_u[0], x_hat[8], x_hat[10], x_hat[5], r[5], learning=True)
         # The estimator predicts with what the motors will deliver, not with what was asked:
         # the mixer's achieved inputs, the thrust taken back to its vertical part (eq. 2.48).
         du_applied = mix.achieved_u - u_bar

@@ -83,7 +83,7 @@ DEFAULT_ESTIMATOR = {"thesis": "kalman", "tuned": "kalman-ins"}
 
 def _fly(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, seed: int, filter_template,
          disturbances: Disturbances, model: str, plant_vehicle: VehicleParameters,
-         sensor_biases: bool) -> ClosedLoopLog:
+         sensor_biases: bool, learn_hover: bool) -> ClosedLoopLog:
     """One flight; ``filter_template`` is the Kalman filter to start a copy of, None to fly on the truth."""
     x0 = np.zeros(12)
     x0[0], x0[2], x0[4] = spec.hover_m
@@ -94,7 +94,8 @@ def _fly(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, see
         est = TruthEstimator(simulation)
     else:
         est = KalmanEstimator(vehicle, simulation, template=filter_template)
-    return run_closed_loop(simulation, LinearController(design), est, vehicle, spec.reference, spec.duration_s)
+    return run_closed_loop(simulation, LinearController(design), est, vehicle, spec.reference, spec.duration_s,
+                           learn_hover=learn_hover)
 
 
 def _recovery_s(spec: ScenarioSpec, disturbed: ClosedLoopLog, calm: ClosedLoopLog) -> float | None:
@@ -193,10 +194,11 @@ def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", nois
         from fcd.estimation.kalman import KalmanFilter
 
         template = KalmanFilter(vehicle, kalman_config_for(noise, _PREDICTION[estimator]))
+    learn_hover = design == "tuned"  # as the daemon does; the thesis flew the configured m g
     log = _fly(spec, ctl_design, vehicle, noise, seed, template, disturbances, model, plant_vehicle,
-               sensor_biases)
+               sensor_biases, learn_hover)
     calm = _fly(spec, ctl_design, vehicle, noise, seed, template, Disturbances(), model, plant_vehicle,
-                sensor_biases)
+                sensor_biases, learn_hover)
     result = ScenarioResult(name, log.t_s, log.state, log.reference, log.motor_command, {}, log.saturation_s,
                             settings={"controller": controller, "design": design, "noise": noise, "seed": seed,
                                       "estimator": estimator, "model": model, "frame": vehicle.frame})

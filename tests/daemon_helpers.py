@@ -12,10 +12,13 @@ __all__ = ["ready_vehicle", "airborne", "truth_position", "fly"]
 
 
 def ready_vehicle(noise: str = "ideal", params: ParameterSet | None = None, seed: int = 0, settle_s: float = 3.0,
-                  failed_sensors=(), **sitl):
-    """A core and its SITL hardware after ``settle_s`` on the ground (filter aligned)."""
+                  failed_sensors=(), plant_vehicle=None, **sitl):
+    """A core and its SITL hardware after ``settle_s`` on the ground (filter aligned).
+
+    ``plant_vehicle``: the vehicle the plant flies, when it is not the one the core is configured for.
+    """
     core = FlightCore(params or ParameterSet())
-    hardware = make_sitl_vehicle(core.vehicle, core.period_s, noise=noise, seed=seed, **sitl)
+    hardware = make_sitl_vehicle(plant_vehicle or core.vehicle, core.period_s, noise=noise, seed=seed, **sitl)
     hardware.failed_sensors.update(failed_sensors)
     fly(core, hardware, settle_s)
     return core, hardware

@@ -220,7 +220,7 @@ async def _fly(config: dict, args, core, hardware, store, mission_store, hub=Non
     endpoint = VehicleEndpoint(daemon, config["links"]["mavlink"], config["links"]["sysid"], mission_store,
                                Path(config["signing"]["key_path"]), config["signing"]["require"],
                                sensor_injection=injection_source(hub.sources) if hub is not None else None)
-    core.sensors.on_stored = daemon.parameters.store_soon
+    core.sensors.on_stored = core.on_params_changed = daemon.parameters.store_soon
     log.info("fcd running: %s, %s, links %s", "SITL" if args.sitl else "hardware",
              "lockstep" if args.lockstep else f"{args.speedup:g}x real time",
              ", ".join(config["links"]["mavlink"]) or "none")

@@ -28,6 +28,7 @@ import copy
 import logging
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,6 +41,7 @@ from fcd.daemon.design_params import (CONTROLLER_KINDS, controller_kind, design_
                                       vehicle_from_params, weights_from_params)
 from fcd.daemon.failsafe import FailsafeMonitor
 from fcd.daemon.health import Health
+from fcd.daemon.hover_thrust import HoverThrustLearner
 from fcd.daemon.land_detector import LandDetector
 from fcd.daemon.sensors import SensorFrontEnd
 from fcd.estimation.kalman import EstimateFlag, KalmanConfig, KalmanFilter
@@ -186,8 +188,13 @@ class FlightCore:
         self.projection = self.kalman.projection
         self.bank = bank if bank is not None else design_bank(params)
         self.mixer = Mixer(self.vehicle)
-        self.u_bar = hover_input(self.vehicle)
-        self.modes = ModeManager([Stabilize(self.vehicle.hover_thrust_n), AltHold(), Loiter(), Auto(), Guided(),
+        self.u_bar = hover_input(self.vehicle)  # the designs' and the filter's equilibrium (eq. 2.43)
+        self.hover = HoverThrustLearner(self.vehicle.hover_thrust_n, 4.0 * self.vehicle.thrust.max_force_n,
+                                        self.vehicle.gravity_mps2)
+        self.hover.start_from(params)
+        #: Called (on the control thread) when the core changed a parameter that is to be stored.
+        self.on_params_changed: Callable[[], None] | None = None
+        self.modes = ModeManager([Stabilize(), AltHold(), Loiter(), Auto(), Guided(),
                                   ReturnToLaunch(), Land(), Brake()])
         self.failsafes = FailsafeMonitor()
         self.land_detector = LandDetector()
@@ -242,8 +249,8 @@ class FlightCore:
     def _inputs(self) -> ModeInputs:
         t = self._t_s if self._t_s is not None else 0.0
         return ModeInputs(t, self.period_s, self._estimate.copy(), self._pilot_for(self.modes.current),
-                          self.params, self.land_detector.landed, self.position_ok, self.home_enu_m.copy(),
-                          self._to_local)
+                          self.params, self.land_detector.landed, self.position_ok, self.hover.thrust_n,
+                          self.home_enu_m.copy(), self._to_local)
 
     def _to_local(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
         east, north, _ = self.projection.to_local(lat_deg, lon_deg, 0.0)
@@ -300,6 +307,7 @@ class FlightCore:
                 return Outcome.denied(reasons[0])
         self.armed = True
         self.armed_since_s = self._t_s
+        self.hover.start_from(self.params)
         self.land_detector = LandDetector() if self.land_detector.landed else self.land_detector
         if not self.home_set:
             self.home_enu_m = self._estimate[[X, Y, Z]].copy()
@@ -321,6 +329,10 @@ class FlightCore:
         self._reset_controller()
         self.failsafes.reset()
         self.event(Severity.INFO, f"disarmed: {reason}")
+        if self.hover.save(self.params):
+            self.event(Severity.INFO, f"hover thrust learned: MOT_THST_HOVER {self.params['MOT_THST_HOVER']:.3f}")
+            if self.on_params_changed is not None:
+                self.on_params_changed()
         return Outcome.accepted()
 
     def set_mode(self, name: str, reason: str = "commanded") -> Outcome:
@@ -558,8 +570,10 @@ class FlightCore:
                     self.land_detector.take_off(ground_z_m=self._estimate[Z])
                     self._reset_controller()
                 commands, u = self._control(setpoint)
+                self.hover.update(inputs.dt_s, self._achieved_thrust_n, self._estimate[THETA], self._estimate[PHI],
+                                  self._estimate[DZ], reference[DZ], learning=setpoint.thrust_n is None)
                 landed = self.land_detector.update(t_s, reference[Z], self._estimate[Z], self._estimate[DZ],
-                                                   u[0] / self.u_bar[0], self.params,
+                                                   u[0] / self.hover.thrust_n, self.params,
                                                    velocity_trusted=not self._accel_lost)
                 if landed:
                     self.event(Severity.INFO, "landed")
@@ -632,11 +646,13 @@ class FlightCore:
         du = controller.step(seen[index], estimate[index], self._saturated)
         self._du = du
         u = self.u_bar + du
+        u[0] += self.hover.thrust_n - self.u_bar[0]  # about the learned hover, not the configured m g
         if setpoint.thrust_n is not None:
             u[0] = setpoint.thrust_n
         u[0] = compensate_thrust(u[0], self._estimate[THETA], self._estimate[PHI])
         mix = self.mixer.mix(u)
         self._saturated = mix.saturated
+        self._achieved_thrust_n = float(mix.achieved_u[0])
         self._du_applied = mix.achieved_u - self.u_bar
         self._du_applied[0] = mix.achieved_u[0] * math.cos(self._estimate[THETA]) * math.cos(self._estimate[PHI]) \
             - self.u_bar[0]

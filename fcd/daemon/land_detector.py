@@ -8,6 +8,17 @@ the thrust, and the vehicle does not move, which only the ground explains (as
 ArduCopter's detector, which waits for the throttle at its lower limit).  Landed -> airborne is
 decided by the flight core when a mode asks to take off.
 
+Hover is the thrust the core has learned the vehicle hovers at
+(:mod:`fcd.daemon.hover_thrust`), so the fraction means the same on a vehicle
+heavier or lighter than configured.  ``LAND_DETECT_THR`` = 0.95: a vehicle in
+the air with 5 % less than its hover thrust accelerates downwards at 0.05 g =
+0.49 m/s^2, and cannot stay within +-``LAND_DETECT_VZ`` for ``LAND_DETECT_S``
+(which a change of 0.3 m/s in 1 s would break), so only the ground holds it
+there.  The GNSS modes' altitude loop, whose integrator runs within 0.2 m of
+its reference only, cuts no more than that on the ground with the Land
+descent's 1 m lead: measured 0.936 of hover after Stabilize, 0.863 after
+Guided, which the former 0.9 missed (the vehicle stood armed on the ground).
+
 Without an accelerometer the filter's vertical speed is the model's alone: on
 the ground the model, which knows nothing of the ground's reaction, keeps
 predicting the descent the thrust would give, the estimate never comes back under
@@ -34,7 +45,8 @@ __all__ = ["LandDetector"]
 
 declare("LAND_DETECT_S", float, 1.0, "s", 0.2, 10.0, "How long the landed condition must hold.")
 declare("LAND_DETECT_VZ", float, 0.15, "m/s", 0.02, 1.0, "Largest vertical speed that counts as standing still.")
-declare("LAND_DETECT_THR", float, 0.9, "", 0.3, 1.0, "Commanded thrust below this fraction of hover counts as cut.")
+declare("LAND_DETECT_THR", float, 0.95, "", 0.3, 1.0,
+        "Commanded thrust below this fraction of the learned hover thrust counts as cut.")
 declare("LAND_DETECT_LAG", float, 0.5, "m", 0.1, 2.0, "How far the altitude reference must run below the estimate.")
 
 

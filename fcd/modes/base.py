@@ -68,6 +68,9 @@ class ModeInputs:
         The land detector's verdict.
     position_ok : bool
         Whether the horizontal position is trustworthy (GNSS fix, filter aligned).
+    hover_thrust_n : float
+        The thrust the vehicle hovers at [N], learned in flight (:mod:`fcd.daemon.hover_thrust`):
+        Stabilize's throttle centre.
     home_enu_m : ndarray, shape (3,)
         Home in the estimate's frame [m] (set at arming).
     to_local : callable
@@ -81,6 +84,7 @@ class ModeInputs:
     params: ParameterSet
     landed: bool
     position_ok: bool
+    hover_thrust_n: float
     home_enu_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     to_local: Callable[[float, float], tuple[float, float]] | None = None
 

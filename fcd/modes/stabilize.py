@@ -36,13 +36,15 @@ def pilot_thrust_n(pilot: PilotInput, hover_thrust_n: float) -> float:
 
 
 class Stabilize(FlightMode):
-    """Attitude references from the pilot (level by default), thrust straight from the throttle."""
+    """Attitude references from the pilot (level by default), thrust straight from the throttle.
+
+    The throttle's centre is the hover thrust the core has learned (:mod:`fcd.daemon.hover_thrust`).
+    """
 
     name, number, manual_throttle = "stabilize", 0, True
 
-    def __init__(self, hover_thrust_n: float) -> None:
+    def __init__(self) -> None:
         super().__init__()
-        self.hover_thrust_n = hover_thrust_n
         self.heading = HeadingHold()
 
     def enter(self, inputs: ModeInputs) -> str | None:
@@ -52,5 +54,5 @@ class Stabilize(FlightMode):
     def update(self, inputs: ModeInputs) -> Setpoint:
         pilot = inputs.pilot
         r = pilot_attitude_reference(pilot, self.heading, inputs.params, inputs.dt_s)
-        thrust = pilot_thrust_n(pilot, self.hover_thrust_n)
+        thrust = pilot_thrust_n(pilot, inputs.hover_thrust_n)
         return Setpoint("stabilize", r, thrust_n=thrust, wants_airborne=pilot.throttle > 0.05)
