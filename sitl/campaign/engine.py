@@ -1,27 +1,60 @@
 """The campaign's Dask shell: submit the runs not yet in the table, write each as it arrives.
 
 By default a :class:`distributed.LocalCluster` of processes is started (one worker
-per core, one thread each: the simulation is single-threaded and holds the GIL);
-with ``scheduler="tcp://HOST:PORT"`` the same code runs on an existing cluster.
-Each task's key is the campaign token plus the run id, so the scheduler never
-runs two copies of one run; a task whose worker dies is re-run by the scheduler,
-and the table de-duplicates by run id whatever arrives.
+per core, one thread each: the simulation is single-threaded and holds the GIL),
+configured by :data:`CLUSTER_CONFIG`; with ``scheduler="tcp://HOST:PORT"`` the same
+code runs on an existing cluster.  Each task's key is the campaign token plus the
+run id, so the scheduler never runs two copies of one run; a task whose worker
+dies is re-run by the scheduler, and the table de-duplicates by run id whatever
+arrives.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import time
 from dataclasses import dataclass
-from typing import Callable, TextIO
+from typing import Callable, Iterator, TextIO
+
+import dask
 
 from sitl.campaign.runner import row_columns, run_job
 from sitl.campaign.sampling import jobs
 from sitl.campaign.spec import CampaignSpec
 from sitl.campaign.store import ResultStore
 
-__all__ = ["CampaignOutcome", "run_campaign", "format_progress"]
+__all__ = ["CLUSTER_CONFIG", "CampaignOutcome", "format_progress", "local_cluster", "run_campaign"]
+
+#: Dask settings of the local cluster (its scheduler, nannies and workers).  A worker's event
+#: loop wakes for each of these periodic callbacks and takes the GIL from the run.  With Dask's
+#: defaults (statistical profiler every 10 ms, tick every 20 ms, memory monitor every 100 ms,
+#: system monitor every 500 ms) the worker process used 21 to 23 ms of CPU outside the run's
+#: thread per 0.5 s run (4 %); without the profiler 11 to 15 ms; with these settings 2 to 5 ms
+#: (docs/robustness.md, Benchmark).  The profiler only feeds the dashboard, which a campaign
+#: does not start; the tick and the monitors keep their purpose at these intervals (the tick
+#: still warns of a loop blocked for 3 s, the memory limits are still checked every second).
+#: ``--scheduler`` users start their workers with the same settings as environment variables
+#: (docs/robustness.md).
+CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
+@contextlib.contextmanager
+def local_cluster(workers: int | None = None) -> Iterator:
+    """A :class:`distributed.LocalCluster` of ``workers`` processes (default one per core), one thread each,
+    no dashboard, with :data:`CLUSTER_CONFIG`."""
+    from distributed import LocalCluster
+
+    with dask.config.set(CLUSTER_CONFIG), \
+            LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                         dashboard_address=None) as cluster:
+        yield cluster
 
 
 @dataclass(frozen=True)
@@ -76,7 +109,7 @@ def run_campaign(spec: CampaignSpec, out_dir: str, scheduler: str | None = None,
     progress_interval_s : float
         At most one progress line per this interval [s] (and a last one).
     """
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     all_jobs = jobs(spec)
     input_names = [name for name, _ in all_jobs[0].inputs]
@@ -91,17 +124,13 @@ def run_campaign(spec: CampaignSpec, out_dir: str, scheduler: str | None = None,
     total = len(all_jobs)
     start = time.perf_counter()
     ran = 0
-    cluster = None
-    client = None
-    try:
+    with contextlib.ExitStack() as stack:
+        stack.callback(store.close)
         if todo:
             if scheduler:
-                client = Client(scheduler)
+                client = stack.enter_context(Client(scheduler))
             else:
-                n = workers or os.cpu_count() or 1
-                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
-                client = Client(cluster)
+                client = stack.enter_context(Client(stack.enter_context(local_cluster(workers))))
             futures = [client.submit(task, job, key=f"campaign-{spec.token}-{job.run_id}", pure=False)
                        for job in todo]
             by_key = {f.key: job for f, job in zip(futures, todo)}
@@ -129,10 +158,4 @@ def run_campaign(spec: CampaignSpec, out_dir: str, scheduler: str | None = None,
         elif progress is not None:
             print(format_progress(total, total, store.failed, 0.0, 0) + " (nothing to do)", file=progress,
                   flush=True)
-    finally:
-        store.close()
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
     return CampaignOutcome(store.path, total, already, ran, store.failed, time.perf_counter() - start)
