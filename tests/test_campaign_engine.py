@@ -12,8 +12,10 @@ from pathlib import Path
 import pytest
 
 from sitl.campaign.engine import run_campaign
+from sitl.campaign.runner import row_columns, run_job
 from sitl.campaign.sampling import jobs
 from sitl.campaign.spec import load_spec
+from sitl.campaign.store import ResultStore
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
@@ -72,6 +74,23 @@ def test_a_local_cluster_runs_the_campaign_and_a_restart_resumes_without_loss(tm
     for r in table:
         assert {k: v for k, v in r.items() if k != "wall_s"} == \
                {k: v for k, v in first_rows[r["run_id"]].items() if k != "wall_s"}
+
+
+def test_a_run_through_the_engine_gives_the_row_of_the_same_run_called_directly(tmp_path):
+    spec = load_spec(str(write_spec(tmp_path, 1)))
+    engine = run_campaign(spec, str(tmp_path / "engine"), workers=1, progress=None)
+    all_jobs = jobs(spec)
+    with ResultStore(str(tmp_path / "direct"), spec.name, row_columns([n for n, _ in all_jobs[0].inputs]),
+                     spec.token) as store:
+        for job in all_jobs:
+            store.write(run_job(job))
+        direct_path = store.path
+
+    def without_wall_time(path):
+        return {r["run_id"]: {k: v for k, v in r.items() if k != "wall_s"} for r in rows(path)}
+
+    assert without_wall_time(engine.table_path) == without_wall_time(direct_path)
+    assert len(without_wall_time(direct_path)) == 2
 
 
 def test_a_restart_with_another_spec_is_refused(tmp_path, capsys):
