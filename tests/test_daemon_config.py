@@ -45,6 +45,8 @@ def test_a_file_overrides_the_defaults(tmp_path):
     ("[vehicle]\nframe = \"H\"\n", "vehicle.frame"),
     ("[sitl]\nnoise = \"loud\"\n", "sitl.noise: 'loud': one of"),
     ("[sitl]\ngateway = \"arduino\"\n", "sitl.gateway: 'arduino': one of emulated, simavr"),
+    ("[sitl]\nvehicle = 3\n", "sitl.vehicle: 3 must be of type str"),
+    ("[sitl]\nvehicle = \"no-such-vehicle.toml\"\n", "sitl.vehicle: vehicle file"),
     ("[logs]\nmax_files = true\n", "logs.max_files"),
     ("[loop]\nrt_priority = 100\n", "loop.rt_priority: 100 must be an integer in 0..99"),
     ("not toml at all", "file: "),
@@ -81,3 +83,13 @@ def test_a_real_time_gateway_refuses_lockstep_and_speedup(tmp_path):
         result = _fcd("run", "--sitl", *pacing, "--config", str(path))
         assert result.returncode == 2 and "runs in real time" in result.stderr, result.stderr
     assert load_config(None, sitl=True)["sitl"]["gateway"] == "emulated"
+
+
+def test_a_bad_sitl_vehicle_file_is_refused_naming_its_key(tmp_path):
+    vehicle = tmp_path / "quad.toml"
+    vehicle.write_text("[vehicle]\nmass_kg = -1.0\n")
+    path = tmp_path / "fcd.toml"
+    path.write_text(f'[sitl]\nvehicle = "{vehicle}"\n')
+    with pytest.raises(ConfigError) as refused:
+        load_config(path)
+    assert str(refused.value).startswith("config: sitl.vehicle: vehicle.mass_kg = -1.0 is invalid")

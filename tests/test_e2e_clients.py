@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import glob
+import json
 import math
 import subprocess
 import sys
@@ -233,3 +234,109 @@ def test_mavproxy_scripted_session_with_signing(tmp_path):
             proxy.close()
     assert (tmp_path / "signing.key").stat().st_mode & 0o777 == 0o600
     assert "dropped unsigned" in vehicle.log_tail()
+
+
+#: The build of issue 15's end-to-end flight: 20 % heavier than the configured thesis vehicle, its
+#: centre of mass 2 cm off the motors' centre (diagonally), motors that differ by +-5 % in thrust and
+#: 20..40 ms in lag. The daemon's controllers are designed for the configured vehicle.
+AS_BUILT_VEHICLE = """[vehicle]
+mass_kg = 1.8816
+cg_offset_x_m = 0.0141
+cg_offset_y_m = -0.0141
+motor_thrust_scale = [1.05, 0.96, 0.95, 1.03]
+motor_time_constant_s = [0.02, 0.04, 0.03, 0.025]
+"""
+
+
+def _metres(lat0, lon0, lat, lon):
+    """(north, east) of (lat, lon) from (lat0, lon0) [m], flat earth (fine over metres)."""
+    north = math.radians(lat - lat0) * 6_378_137.0
+    east = math.radians(lon - lon0) * 6_378_137.0 * math.cos(math.radians(lat0))
+    return north, east
+
+
+def _loiter_track(vehicle: VehicleProcess, seconds: float) -> list[tuple[float, float, float, float]]:
+    """(simulated time [s], north [m], east [m], altitude [m]) from GLOBAL_POSITION_INT over ``seconds``,
+    north and east from the first position."""
+    messages = []
+    while not messages or (messages[-1].time_boot_ms - messages[0].time_boot_ms) / 1000.0 < seconds:
+        m = vehicle.recv("GLOBAL_POSITION_INT", timeout=ANSWER_S)
+        assert m is not None
+        messages.append(m)
+    lat0, lon0 = messages[0].lat * 1e-7, messages[0].lon * 1e-7
+    return [(m.time_boot_ms / 1000.0, *_metres(lat0, lon0, m.lat * 1e-7, m.lon * 1e-7), m.relative_alt / 1000.0)
+            for m in messages]
+
+
+async def _as_built_flight(port: int, vehicle: VehicleProcess) -> dict:
+    config = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
+    report = {}
+    async with mavsdk.Mavsdk(config) as sdk:
+        patient_mavsdk(sdk)
+        await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
+        system = await sdk.first_autopilot(timeout_s=20.0)
+        assert system is not None
+        telemetry, action = TelemetryAsync(system), ActionAsync(system)
+        mission, param = MissionRawAsync(system), ParamAsync(system)
+        await _until(telemetry.subscribe_health(),
+                     lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable, 60)
+        home = await telemetry.home()
+        report["hover_before"] = await param.get_param_float("MOT_THST_HOVER")
+        await action.arm()
+        await action.set_takeoff_altitude(5.0)
+        await action.takeoff()  # Guided (ArduCopter's take-off mode)
+        await _until(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 4.7, 60)
+        assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 5) == 0  # Loiter, from a second ground station
+        assert vehicle.recv("HEARTBEAT", lambda m: m.custom_mode == 5, ANSWER_S) is not None
+        report["held"] = await asyncio.to_thread(_loiter_track, vehicle, 30.0)
+
+        h = (int(round(home.latitude_deg * 1e7)), int(round(home.longitude_deg * 1e7)))
+        items = [_item(0, 0, 16, *h)]
+        for i, (dn, de) in enumerate([(100, 100), (100, -100), (-100, -100), (-100, 100)]):  # a 22 m square
+            items.append(_item(1 + i, 6, 16, h[0] + dn, h[1] + de, 5.0))
+        items.append(_item(5, 2, 20))  # RTL: home, land, disarm
+        await mission.upload_mission(items)
+        assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 3) == 0  # Auto
+        await mission.start_mission()
+        progress = []
+        async for step in mission.subscribe_mission_progress():
+            progress.append(step.current)
+            if step.current == step.total:
+                break
+        await _until(telemetry.subscribe_armed(), lambda armed: not armed, 240)
+        end = await telemetry.position()
+        report["landed_from_home_m"] = math.hypot(*_metres(home.latitude_deg, home.longitude_deg,
+                                                             end.latitude_deg, end.longitude_deg))
+        report["progress"] = progress
+        report["hover_after"] = await param.get_param_float("MOT_THST_HOVER")
+    return report
+
+
+def test_mavsdk_flies_a_vehicle_as_built_heavier_off_centre_and_uneven(tmp_path):
+    """Issue 15: 20 % extra mass, 2 cm CG offset, mismatched motors, flown by the designs of the configured vehicle.
+
+    MAVSDK takes off in Guided; Loiter holds 30 s of simulated time within 1.5 m; a four-waypoint mission
+    ends in RTL, which lands within 1 m of home and disarms; the hover thrust learned in flight is in the
+    parameter store after the daemon has stopped.
+    """
+    vehicle_file = tmp_path / "as-built.toml"
+    vehicle_file.write_text(AS_BUILT_VEHICLE)
+    port = free_udp_port()
+    with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"],
+                        extra_config=f'[sitl]\nvehicle = "{vehicle_file}"\n',
+                        params={"FS_GCS_ENABLE": 0, "DISARM_DELAY": DISARM_DELAY_S}) as vehicle:
+        report = asyncio.run(asyncio.wait_for(_as_built_flight(port, vehicle), 600))
+    held = report["held"]
+    assert held[-1][0] - held[0][0] >= 30.0
+    assert max(math.hypot(north, east) for _, north, east, _ in held) <= 1.5, held
+    assert max(abs(alt - held[0][3]) for *_, alt in held) <= 1.5
+    assert report["progress"][-1] == 6
+    assert report["landed_from_home_m"] <= 1.0
+    assert report["hover_before"] == 0.0 and report["hover_after"] > 0.0
+    stored = json.loads((tmp_path / "params.json").read_text())["values"]
+    assert stored["MOT_THST_HOVER"] == pytest.approx(report["hover_after"], rel=1e-6)
+    # 20 % heavier: the learned hover is about 1.2 times the configured m g (the thrust fit's error aside)
+    from fcd.models.vehicle import VehicleParameters
+    nominal = VehicleParameters()
+    configured_fraction = nominal.hover_thrust_n / (4.0 * nominal.thrust.max_force_n)
+    assert report["hover_after"] == pytest.approx(1.2 * configured_fraction, rel=0.05)

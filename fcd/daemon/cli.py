@@ -94,6 +94,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.mission.store import load_mission
     from fcd.params.registry import ParameterSet
     from fcd.params.store import load_parameters
+    from fcd.models.vehicle import load_vehicle
     from sitl.vehicle import PROCESS_GATEWAYS, make_sitl_gateway_vehicle
 
     params = ParameterSet()
@@ -122,7 +123,8 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         Path(config["logs"]["directory"]).mkdir(parents=True, exist_ok=True)
         record = Path(config["logs"]["directory"]) / "sitl-gateway.log"
     try:
-        hardware = make_sitl_gateway_vehicle(core.vehicle, core.period_s, gateway, lockstep=args.lockstep,
+        plant_vehicle = load_vehicle(config["sitl"]["vehicle"]) if config["sitl"]["vehicle"] else core.vehicle
+        hardware = make_sitl_gateway_vehicle(plant_vehicle, core.period_s, gateway, lockstep=args.lockstep,
                                              record_path=record, noise=config["sitl"]["noise"],
                                              seed=config["sitl"]["seed"], home=home,
                                              device=config["gateway"]["port"], baudrate=config["gateway"]["baud"],

@@ -33,7 +33,9 @@ gateway the motors go through (:data:`sitl.vehicle.GATEWAYS`: ``emulated``, the 
 Python emulator on a pty in simulated time; ``simavr`` the real sketch on a simulated MCU and
 ``emulator-process`` the emulator in its own process, both in real time; ``serial`` the real
 gateway at ``[gateway] port`` on the bench, in real time; ``in-process`` no serial link at
-all).  Only ``serial`` uses ``[gateway] port``: the simulated gateways make their own pty.
+all); ``vehicle``: a ``[vehicle]`` file (:func:`fcd.models.vehicle.load_vehicle`) the plant flies
+in place of the configured vehicle, which the controllers are still designed for (a build the
+user has not measured: its mass, CG offset, motors); empty: the configured vehicle.  Only ``serial`` uses ``[gateway] port``: the simulated gateways make their own pty.
 ``[logs]`` ``directory``, ``level``, ``max_files`` (flight logs kept), ``max_bytes`` (per log).
 ``[params]`` ``path``: the parameter store.
 ``[mission]`` ``path``: the mission store (the last accepted upload, kept across restarts).
@@ -87,7 +89,7 @@ DEFAULTS: dict[str, dict] = {
                          "baud": 9600},
                 "ahrs": {"accel_gain": 0.05, "mag_gain": 0.5, "bias_gain": 0.005, "declination_deg": 0.0,
                          "gyro_cal_at_start": True}},
-    "sitl": {"noise": "ideal", "seed": 0, "sensor_path": "models", "gateway": "emulated"},
+    "sitl": {"noise": "ideal", "seed": 0, "sensor_path": "models", "gateway": "emulated", "vehicle": ""},
     "logs": {"directory": os.path.join(_state_dir(), "logs"), "level": "info", "max_files": 20,
              "max_bytes": 64_000_000},
     "params": {"path": os.path.join(_state_dir(), "params.json")},
@@ -147,6 +149,14 @@ def _validate(config: dict) -> None:
     number("loop.rt_priority", config["loop"]["rt_priority"], 0, 99, integer=True)
     if config["sitl"]["gateway"] not in GATEWAYS:
         raise ConfigError("sitl.gateway", f"{config['sitl']['gateway']!r}: one of {', '.join(GATEWAYS)}")
+    if config["sitl"]["vehicle"]:
+        from fcd.errors import ParameterError
+        from fcd.models.vehicle import load_vehicle
+
+        try:
+            load_vehicle(config["sitl"]["vehicle"])
+        except ParameterError as error:
+            raise ConfigError("sitl.vehicle", str(error)) from None
     if config["logs"]["level"] not in LOG_LEVELS:
         raise ConfigError("logs.level", f"{config['logs']['level']!r}: one of {', '.join(LOG_LEVELS)}")
     number("logs.max_files", config["logs"]["max_files"], 1, 10000, integer=True)
