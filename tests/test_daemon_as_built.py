@@ -30,10 +30,11 @@ def _centred(core, hw, seconds):
 
 
 GROUND_WINDUP = pytest.mark.xfail(strict=True, reason=(
-    "measured: in control in Alt Hold and down on the ground, but never disarms: standing, the H-infinity "
-    "loop's attitude states wind up on the estimate's noise (motors 30, 32, 255, 252) and its thrust stays at "
-    "1.07 of hover, so the land detector never sees the thrust cut; relaxing the loop's states while the "
-    "detector's other conditions hold (as ArduCopter relaxes its I-terms when maybe landed) is not done yet"))
+    "measured: never leaves the ground: standing, the H-infinity GNSS loop's states wind up within a second on "
+    "the estimate's errors (motors 28, 36, 255, 250: the torque takes what the thrust needed), thrust 1.07 of "
+    "hover; holding its states on the ground stops the windup but then its thrust stays at 1.00 of hover, since "
+    "its answer to the altitude error is in those states. A take-off that spools up the thrust open-loop with "
+    "the states held (as ArduCopter's) is not done yet"))
 
 
 @pytest.mark.parametrize("controller, noise", [("lqi", "ideal"), ("hinf", "ideal"), ("lqi", "gnss-module"),
@@ -43,8 +44,9 @@ def test_a_vehicle_with_one_motor_at_85_percent_holds_alt_hold_and_lands(control
     core, hw = ready_vehicle(noise=noise, plant_vehicle=WEAK_MOTOR, params=params)
     assert core.set_mode("guided").ok and core.arm().ok and core.takeoff(5.0).ok
     fly(core, hw, 15.0)
-    assert core.set_mode("althold").ok
     start = truth_position(hw)
+    assert start[2] == pytest.approx(5.0, abs=0.5)
+    assert core.set_mode("althold").ok
     _, tilt = _centred(core, hw, 20.0)
     assert tilt < 0.2  # in control: the other motors trim the weak one's torque
     assert abs(truth_position(hw)[2] - start[2]) < 0.5
