@@ -276,3 +276,26 @@ def test_designed_without_the_motor_lag_a_loop_is_lost_within_the_campaigns_lags
     model = reduced_model(mode)
     unaware = hinf_from_model(model, dataclasses.replace(TUNED_HINF[mode], motor_time_constant_s=0.0))
     assert max(lagged_loop_radius(unaware, model, tau) for tau in MOTOR_TIME_CONSTANTS_S) > 1.0
+
+
+def test_saturated_an_hinf_controller_goes_on_following_the_estimate_without_the_errors(designs):
+    """Anti-windup (fcd.control.runtime): while saturated, the errors do not enter the state, the estimate does."""
+    design = designs["althold"]
+    n = len(design.state_names)
+    reference = np.zeros(n)
+    reference[design.state_names.index("z")] = 1.0  # a 1 m altitude error
+    still = np.zeros(n)
+    turning = np.zeros(n)
+    turning[design.state_names.index("dtheta")] = 0.2
+    runs = {}
+    for name, estimate in (("still", still), ("turning", turning)):
+        ctl = LinearController(design)
+        ctl.state[:] = 0.01
+        for _ in range(20):
+            ctl.step(reference, estimate, saturated=True)
+        runs[name] = ctl.state.copy()
+    free = np.full(design.order, 0.01)
+    for _ in range(20):
+        free = design.a_c @ free
+    np.testing.assert_allclose(runs["still"], free, rtol=1e-9, atol=1e-12)  # the altitude error is not integrated
+    assert np.abs(runs["turning"] - free).max() > 1e-3  # the estimate's pitch rate still drives it

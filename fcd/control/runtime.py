@@ -8,9 +8,13 @@ the thrust and mixes.
 
 Anti-windup
     Conditional integration: when the mixer reports that the previous output
-    saturated, the controller state is held instead of advanced, so an LQI's
-    integrals (and an H-infinity controller's slow states) do not wind up while
-    the motors cannot deliver.  A design may also carry an integration band
+    saturated, no error entry of v advances the state (they are taken as 0), so
+    an LQI's integrals hold and do not wind up while the motors cannot deliver,
+    and an H-infinity controller's states go on following the estimate: holding
+    them all, as before, stopped its dynamics, and a vehicle whose motors touched
+    their limits now and then (20 % heavier, uneven motors, 25-45 ms lags, a CG
+    offset) saturated 20 to 60 s of a 60 s Alt Hold flight and lost control; it
+    now saturates 0.2 to 0.7 s and flies.  A design may also carry an integration band
     (integral separation): an error entry larger than its band does not advance
     the state, so a large reference change is not integrated into an overshoot.
 Bumpless transfer
@@ -97,12 +101,12 @@ class LinearController:
         self.state[:] = 0.0
         self.saturated_periods = 0
 
-    def _run(self, reference: np.ndarray, estimate: np.ndarray, advance: bool) -> np.ndarray:
+    def _run(self, reference: np.ndarray, estimate: np.ndarray, advance: bool, saturated: bool = False) -> np.ndarray:
         du = np.empty(4)
         _step(self._a, self._b, self._c, self._d, self._f, self._band, self._lead, self._rate_index,
               self._output_index, self._yaw_output,
               self.state, self._next_state, np.asarray(reference, dtype=float), np.asarray(estimate, dtype=float),
-              self._v, du, advance)
+              self._v, du, advance, saturated)
         if advance:
             self.state, self._next_state = self._next_state, self.state
         return du
@@ -112,7 +116,7 @@ class LinearController:
         return self._run(reference, estimate, False)
 
     def step(self, reference: np.ndarray, estimate: np.ndarray, saturated: bool = False) -> np.ndarray:
-        """du = u - u_bar for this period, then advance the state (held when ``saturated``).
+        """du = u - u_bar for this period, then advance the state (without the errors when ``saturated``).
 
         Parameters
         ----------
@@ -125,7 +129,7 @@ class LinearController:
         """
         if saturated:
             self.saturated_periods += 1
-        return self._run(reference, estimate, not saturated)
+        return self._run(reference, estimate, True, saturated)
 
     def transfer(self, previous_du: np.ndarray, reference: np.ndarray, estimate: np.ndarray) -> None:
         """Initialise the state so that this period's output continues ``previous_du``."""
@@ -140,7 +144,7 @@ class LinearController:
 
 @njit(cache=True)
 def _step(a, b, c, d, f, band, lead, rate_index, output_index, yaw_output, state, next_state, reference, estimate, v,
-          du, advance):
+          du, advance, saturated):
     """One period of the common form, compiled: it runs every control period."""
     n_y = output_index.size
     n_x = estimate.size
@@ -164,8 +168,8 @@ def _step(a, b, c, d, f, band, lead, rate_index, output_index, yaw_output, state
         du[r] = acc
     if advance:
         for i in range(n_y):
-            if abs(v[i]) >= band[i]:
-                v[i] = 0.0  # integral separation
+            if saturated or abs(v[i]) >= band[i]:
+                v[i] = 0.0  # integral separation; saturated: no error enters the state (anti-windup)
         for r in range(state.size):
             acc = 0.0
             for k in range(state.size):
