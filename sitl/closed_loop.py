@@ -6,7 +6,9 @@ collected (and the inputs the mixer achieved) to the estimator, the mode's
 controller (entered bumplessly from the hover input, as a mode switch would) turns
 reference and estimate into du, u = u_bar + du is
 thrust-compensated (eq. 2.49) and mixed, and the commands go back to the plant.  The one-period delay between sampling and
-actuation is the one a real digital loop has.
+actuation is the one a real digital loop has.  In Stabilize a simulated pilot
+(:class:`sitl.pilot.ThrottlePilot`) may hold the throttle stick, which sets the
+thrust as the daemon's Stabilize does (:func:`fcd.modes.stabilize.pilot_thrust_n`).
 """
 
 from __future__ import annotations
@@ -19,8 +21,11 @@ import numpy as np
 from fcd.control.runtime import POSITION_LEASH_M, LinearController, leash_reference
 from fcd.messages import SensorSample
 from fcd.mixing.mixer import Mixer, compensate_thrust
+from fcd.modes.base import PilotInput
+from fcd.modes.stabilize import pilot_thrust_n
 from fcd.models.linearization import STATE_NAMES, hover_input
 from fcd.models.vehicle import VehicleParameters
+from sitl.pilot import ThrottlePilot
 from sitl.simulation import Simulation
 
 __all__ = ["Estimator", "TruthEstimator", "KalmanEstimator", "kalman_config_for", "ClosedLoopLog",
@@ -114,7 +119,8 @@ class ClosedLoopLog:
 def run_closed_loop(simulation: Simulation, controller: LinearController, estimator: Estimator,
                     vehicle: VehicleParameters, reference: Callable[[float], np.ndarray],
                     duration_s: float, mixer: Mixer | None = None,
-                    position_leash_m: float = POSITION_LEASH_M) -> ClosedLoopLog:
+                    position_leash_m: float = POSITION_LEASH_M,
+                    pilot: ThrottlePilot | None = None) -> ClosedLoopLog:
     """Fly ``duration_s`` of simulated time.
 
     Parameters
@@ -135,6 +141,10 @@ def run_closed_loop(simulation: Simulation, controller: LinearController, estima
         The controller sees at most this position error per axis
         (:func:`fcd.control.runtime.leash_reference`); the log keeps the
         scenario's own reference.
+    pilot : ThrottlePilot, optional
+        Holds the throttle stick, watching the true altitude and climb rate; the
+        stick's thrust replaces the controller's (Stabilize, whose controller has
+        no thrust channel).  None: the controller's thrust.
     """
     period = controller.design.sample_time_s
     mixer = mixer or Mixer(vehicle)
@@ -159,6 +169,10 @@ def run_closed_loop(simulation: Simulation, controller: LinearController, estima
             controller.transfer(du_applied, x_mode, x_mode)
         du = controller.step(seen, x_mode, saturated)
         u = u_bar + du
+        if pilot is not None:
+            truth = plant.thesis_state()
+            stick = pilot.update(t, alt_m=float(truth[4]), climb_mps=float(truth[5]))
+            u[0] = pilot_thrust_n(PilotInput(t, throttle=stick), vehicle.hover_thrust_n)
         u[0] = compensate_thrust(u[0], x_hat[8], x_hat[10])
         mix = mixer.mix(u)
         saturated = mix.saturated

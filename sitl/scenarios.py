@@ -20,6 +20,7 @@ from fcd.models.vehicle import VehicleParameters
 from sitl.closed_loop import ClosedLoopLog, KalmanEstimator, TruthEstimator, kalman_config_for, run_closed_loop
 from sitl.disturbances import Disturbances
 from sitl.metrics import StepMetrics, step_metrics
+from sitl.pilot import ThrottlePilot
 from sitl.plant import Plant, PlantConfig
 from sitl.scenario_library import SCENARIO_SPECS, ScenarioSpec
 from sitl.sensors import SensorSuite
@@ -94,7 +95,10 @@ def _fly(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, see
         est = TruthEstimator(simulation)
     else:
         est = KalmanEstimator(vehicle, simulation, template=filter_template)
-    return run_closed_loop(simulation, LinearController(design), est, vehicle, spec.reference, spec.duration_s)
+    # Stabilize leaves the thrust to the pilot: a simulated one holds the scenario's height.
+    pilot = ThrottlePilot(target_alt_m=spec.hover_m[2]) if spec.mode == "stabilize" else None
+    return run_closed_loop(simulation, LinearController(design), est, vehicle, spec.reference, spec.duration_s,
+                           pilot=pilot)
 
 
 def _recovery_s(spec: ScenarioSpec, disturbed: ClosedLoopLog, calm: ClosedLoopLog) -> float | None:

@@ -5,11 +5,13 @@ thesis's printed weights do not give its number, the test is a strict expected
 failure whose reason gives the figure we measure; the threshold is never moved.
 """
 
+import dataclasses
 import functools
 
 import numpy as np
 import pytest
 
+from fcd.models.vehicle import VehicleParameters
 from sitl.scenarios import run_scenario
 
 
@@ -102,6 +104,26 @@ def test_tuned_hinf_stabilize_beats_the_thesis_simulation():
     result = flown("stabilize-steps", "hinf", "tuned")
     for variable in ("psi", "theta", "phi"):
         assert settle(result, variable) <= 1.1 and overshoot(result, variable) <= 3.0
+
+
+#: The simulated pilot's PD habit leaves a vehicle whose hover stick is off-centre off its height: 30 % of
+#: mass moves the hover stick by 0.15, 1.9 m at 0.08 travel per metre (sitl.pilot); 2.5 m leaves room
+#: for the first correction's overshoot.
+PILOT_ALTITUDE_BAND_M = 2.5
+
+
+@pytest.mark.parametrize("controller", ["lqi", "hinf"])
+@pytest.mark.parametrize("mass_scale", [0.7, 1.3])
+def test_the_stabilize_pilot_holds_a_lighter_or_heavier_vehicle_near_its_height(controller, mass_scale):
+    # With the nominal hover stick held, the lighter vehicle climbs past 1 km ("diverged") and the
+    # heavier one sinks to the ground, where no attitude step settles: the scenario, not the loop.
+    nominal = VehicleParameters()
+    plant = dataclasses.replace(nominal, mass_kg=nominal.mass_kg * mass_scale)
+    result = run_scenario("stabilize-steps", controller, "tuned", plant_vehicle=plant)
+    assert result.passed, result.failure
+    assert np.abs(result.state[:, 4] - 10.0).max() <= PILOT_ALTITUDE_BAND_M
+    for variable in ("psi", "theta", "phi"):
+        assert settle(result, variable) <= 1.0 and overshoot(result, variable) <= 3.0
 
 
 PHONE_SCENARIOS = ["stabilize-steps", "althold-step", "gnss-square"]
