@@ -80,6 +80,9 @@ class ThrottlePilot:
     within a few seconds that overshoots a little, as a person's does.
     """
 
+    #: The position axes the pilot holds (eq. 2.30 names): the height only.
+    HOLDS = ("z",)
+
     def __init__(self, target_alt_m: float, reaction_delay_s: float = 0.25, stick_rate_per_s: float = 1.0,
                  alt_gain_per_m: float = 0.08, climb_gain_per_mps: float = 0.10,
                  stick: float = HOVER_STICK) -> None:

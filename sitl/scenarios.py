@@ -26,7 +26,7 @@ from sitl.scenario_library import SCENARIO_SPECS, ScenarioSpec
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
 
-__all__ = ["ScenarioResult", "SCENARIOS", "run_scenario", "shortened", "format_table", "plot_result"]
+__all__ = ["ScenarioResult", "SCENARIOS", "run_scenario", "judge", "shortened", "format_table", "plot_result"]
 
 
 @dataclass
@@ -49,6 +49,7 @@ class ScenarioResult:
     position_error_max_m: float | None = None
     estimate_error_mean_m: float | None = None     # reference against the estimate (what a flight log shows)
     estimation_error_mean_m: float | None = None   # estimate against the truth
+    horizontal_drift_m: float | None = None  # furthest from the start, where the mode holds no horizontal position
 
     def summary(self) -> dict:
         """The figures as one JSON-ready dict (None where a figure does not apply)."""
@@ -61,6 +62,7 @@ class ScenarioResult:
             "position_error_max_m": self.position_error_max_m,
             "estimate_error_mean_m": self.estimate_error_mean_m,
             "estimation_error_mean_m": self.estimation_error_mean_m,
+            "horizontal_drift_m": self.horizontal_drift_m,
             "recovery_s": self.recovery_s,
             "saturation_s": self.saturation_s,
             "passed": self.passed,
@@ -78,6 +80,11 @@ ESTIMATORS = ("kalman", "kalman-imu", "kalman-ins", "truth")
 _PREDICTION = {"kalman": "thesis", "kalman-imu": "imu", "kalman-ins": "ins"}
 #: A scenario whose vehicle tilts further than this has lost control [rad] (57 degrees).
 MAX_STABLE_TILT_RAD = 1.0
+#: A held position axis further than this from home has diverged [m] (:func:`judge`).
+MAX_POSITION_M = 1e3
+#: The modes whose scenarios fly with a simulated pilot on the throttle (:mod:`sitl.pilot`):
+#: Stabilize leaves the thrust to the pilot.
+PILOTED_MODES = ("stabilize",)
 #: The estimator a design flies with unless told otherwise.
 DEFAULT_ESTIMATOR = {"thesis": "kalman", "tuned": "kalman-ins"}
 
@@ -95,8 +102,7 @@ def _fly(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, see
         est = TruthEstimator(simulation)
     else:
         est = KalmanEstimator(vehicle, simulation, template=filter_template)
-    # Stabilize leaves the thrust to the pilot: a simulated one holds the scenario's height.
-    pilot = ThrottlePilot(target_alt_m=spec.hover_m[2]) if spec.mode == "stabilize" else None
+    pilot = ThrottlePilot(target_alt_m=spec.hover_m[2]) if spec.mode in PILOTED_MODES else None
     return run_closed_loop(simulation, LinearController(design), est, vehicle, spec.reference, spec.duration_s,
                            pilot=pilot)
 
@@ -220,11 +226,54 @@ def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", nois
         result.position_error_max_m = float(err_truth.max())
         result.estimate_error_mean_m = float(err_est.mean())
         result.estimation_error_mean_m = float(err_filter.mean())
-    if not np.all(np.isfinite(log.state)) or np.abs(log.state[:, [0, 2, 4]]).max() > 1e3:
-        result.passed, result.failure = False, "diverged"
-    elif np.abs(log.state[:, [8, 10]]).max() > MAX_STABLE_TILT_RAD:
-        result.passed, result.failure = False, f"tilted beyond {MAX_STABLE_TILT_RAD} rad (lost control)"
+    held = _held_position_axes(spec, ctl_design.state_names)
+    if not {"x", "y"} & set(held):
+        result.horizontal_drift_m = float(np.hypot(log.state[:, 0] - spec.hover_m[0],
+                                                   log.state[:, 2] - spec.hover_m[1]).max())
+    result.passed, result.failure = judge(log.state, held)
     return result
+
+
+def _held_position_axes(spec: ScenarioSpec, controlled_states) -> tuple[str, ...]:
+    """The position axes the scenario's flight holds: its controller's, and the pilot's where one flies."""
+    pilot = ThrottlePilot.HOLDS if spec.mode in PILOTED_MODES else ()
+    return tuple(a for a in ("x", "y", "z") if a in controlled_states or a in pilot)
+
+
+def judge(state: np.ndarray, held_axes=("x", "y", "z")) -> tuple[bool, str | None]:
+    """Whether a flight kept control, and if not why: on what its mode holds, not on what it leaves free.
+
+    A flight fails if its state leaves the finite numbers or a position axis it
+    holds goes further than :data:`MAX_POSITION_M` from home ("diverged"), or if it
+    tilts beyond :data:`MAX_STABLE_TILT_RAD` ("lost control").  An axis the mode does
+    not hold is not judged: Stabilize and Alt Hold have no horizontal position
+    control and the plant no drag, so the speed a tilt transient leaves (a centre of
+    gravity off the middle, a weak motor, the attitude steps themselves) carries the
+    vehicle away at that speed for ever, as it would a real vehicle whose pilot did
+    not correct it; that is the mode doing what it says, and the scenarios report it
+    as ``horizontal_drift_m`` instead.
+
+    Parameters
+    ----------
+    state : ndarray, shape (n, 12)
+        The flight's true eq. 2.30 states.
+    held_axes : iterable of {'x', 'y', 'z'}
+        The position axes the mode (or its pilot) holds.
+
+    Examples
+    --------
+    >>> drifting = np.zeros((3, 12)); drifting[:, 0] = [0.0, 600.0, 1200.0]  # x, at constant speed
+    >>> judge(drifting, held_axes=("z",))
+    (True, None)
+    >>> judge(drifting)
+    (False, 'diverged')
+    """
+    axes = [STATE_NAMES.index(a) for a in held_axes]
+    if not np.all(np.isfinite(state)) or (axes and np.abs(state[:, axes]).max() > MAX_POSITION_M):
+        return False, "diverged"
+    if np.abs(state[:, [8, 10]]).max() > MAX_STABLE_TILT_RAD:
+        return False, f"tilted beyond {MAX_STABLE_TILT_RAD} rad (lost control)"
+    return True, None
 
 
 SCENARIOS: dict[str, Callable[..., ScenarioResult]] = {
@@ -243,7 +292,7 @@ def format_table(result: ScenarioResult) -> str:
         lines.append(f"{name:<9}{f'{m.initial:g} -> {m.final:g}':>12}{settle:>12}"
                      f"{m.overshoot_pct:>13.2f}{m.final_error:>13.4f}")
     for key in ("position_error_mean_m", "position_error_max_m", "estimate_error_mean_m",
-                "estimation_error_mean_m", "recovery_s"):
+                "estimation_error_mean_m", "horizontal_drift_m", "recovery_s"):
         value = getattr(result, key)
         if value is not None:
             lines.append(f"{key:<24}{value:>10.3f}")

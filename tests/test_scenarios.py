@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 
 from fcd.models.vehicle import VehicleParameters
+from sitl.disturbances import Push
+from sitl.scenario_library import SCENARIO_SPECS
 from sitl.scenarios import run_scenario
 
 
@@ -124,6 +126,26 @@ def test_the_stabilize_pilot_holds_a_lighter_or_heavier_vehicle_near_its_height(
     assert np.abs(result.state[:, 4] - 10.0).max() <= PILOT_ALTITUDE_BAND_M
     for variable in ("psi", "theta", "phi"):
         assert settle(result, variable) <= 1.0 and overshoot(result, variable) <= 3.0
+
+
+@pytest.mark.parametrize("controller", ["lqi", "hinf"])
+def test_althold_is_judged_on_altitude_and_attitude_not_on_horizontal_drift(controller):
+    # A sideways shove at 1 s leaves the vehicle coasting (Alt Hold holds no position, the plant has
+    # no drag) past 1 km from home by the end; the height and the attitude are held throughout.
+    shove = Push(1.0, 1.0, force_enu_n=(30.0, 0.0, 0.0))
+    spec = SCENARIO_SPECS["althold-step"]
+    disturbances = dataclasses.replace(spec.disturbances, pushes=(shove, *spec.disturbances.pushes))
+    result = run_scenario("althold-step", controller, "tuned", disturbances=disturbances)
+    assert np.abs(result.state[:, 0]).max() > 1e3
+    assert result.passed, result.failure
+    assert result.horizontal_drift_m > 1e3
+    assert settle(result, "z") <= 4.0
+    assert np.abs(result.state[:, [8, 10]]).max() < 0.05
+
+
+def test_horizontal_drift_is_reported_where_the_mode_holds_no_position():
+    assert flown("gnss-square", "lqi", "tuned").horizontal_drift_m is None
+    assert flown("stabilize-steps", "lqi", "tuned").horizontal_drift_m > 0.0
 
 
 PHONE_SCENARIOS = ["stabilize-steps", "althold-step", "gnss-square"]
