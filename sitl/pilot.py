@@ -41,11 +41,12 @@ import math
 from collections import deque
 
 from fcd.errors import ParameterError
+from fcd.modes.base import NEUTRAL
 
 __all__ = ["ThrottlePilot", "HOVER_STICK"]
 
-#: The throttle stick's centre, hover of the nominal vehicle in Stabilize (0..1 travel).
-HOVER_STICK = 0.5
+#: The throttle stick's centre, the nominal vehicle's hover in Stabilize (0..1 travel).
+HOVER_STICK = NEUTRAL.throttle
 
 
 def _check(name: str, value: float, low: float, high: float, unit: str) -> float:

@@ -3,9 +3,10 @@
 =============== ========= ====================================================================
 scenario        mode      what happens (times in s)
 =============== ========= ====================================================================
-stabilize-steps stabilize hover at 10 m; steps of 0.3 rad on psi (5-15), 0.15 rad on theta
-                          (15-20) and phi (25-30), each returned to 0; torque pushes of
-                          0.05 N m for 0.2 s on psi (35), theta (40) and phi (45)
+stabilize-steps stabilize hover at 10 m, held by a simulated pilot on the throttle; steps of
+                          0.3 rad on psi (5-15), 0.15 rad on theta (15-20) and phi (25-30),
+                          each returned to 0; torque pushes of 0.05 N m for 0.2 s on psi
+                          (35), theta (40) and phi (45)
                           (Fig. 4.4 / 4.7)
 althold-step    althold   hover at 2 m; 1 m step at 10 s; a 5 N downward pull for 1 s at 40 s
                           (Fig. 4.8 / 4.11, 5.8)
@@ -20,6 +21,25 @@ Figures: the 2 % settling time and overshoot of each step (:mod:`sitl.metrics`);
 for a disturbance, the recovery time: from its start until the deviation from an
 identical run without that disturbance last exceeds the recovery band (0.01 rad
 for attitude, 0.05 m for position), the worst over the scenario's disturbances.
+
+Stabilize scenarios fly with a simulated pilot, not with the throttle fixed.
+Stabilize has no altitude feedback: the pilot's throttle sets the thrust.  Held at
+the nominal vehicle's hover, it measures the plant's weight instead of the attitude
+loop (a vehicle 30 % lighter climbs past 1 km in 50 s, one 30 % heavier sinks to the
+ground, where it rests level and no attitude step can be flown).  Judging attitude
+alone would pass the first, a flight nobody flies, and could not measure the second;
+and the thrust sets the motors' headroom, which the attitude loop needs.  So a pilot
+holds the scenario's height with the throttle stick as a person would: with a reaction
+delay, a bounded stick rate and a proportional-derivative habit
+(:class:`sitl.pilot.ThrottlePilot` gives the values and why).  The pilot touches
+only the throttle; the attitude references are the scenario's.
+
+A flight is judged on what its mode holds (:func:`sitl.scenarios.judge`): it fails
+if it tilts too far (lost control) or a position axis that its mode, or its pilot,
+holds goes too far from home ("diverged"): the height in stabilize-steps and
+althold-step, all three axes in gnss-square.  Stabilize and Alt Hold have no
+horizontal control and the plant no drag, so a tilt transient leaves the vehicle
+coasting for ever; that is reported as ``horizontal_drift_m``, not as a failure.
 """
 
 from __future__ import annotations
