@@ -61,7 +61,7 @@ THESIS_HINF_MISSES = ("the thesis's S/KS problem (eq. 4.26-4.28, w = r only) inv
                       "reject constant input disturbances such as the eq. 3.6 thrust error")
 
 
-@pytest.mark.xfail(strict=True, reason="measured psi 2.08 s / 3.9 %, theta never settles (6.2 %), phi never "
+@pytest.mark.xfail(strict=True, reason="measured psi 2.08 s / 3.9 %, theta never settles (6.3 %), phi never "
                                        "settles: " + THESIS_HINF_MISSES)
 def test_thesis_hinf_stabilize_settles_within_1_1_s_with_under_3_percent():
     result = flown("stabilize-steps", "hinf", "thesis")
