@@ -6,7 +6,9 @@ collected (and the inputs the mixer achieved) to the estimator, the mode's
 controller (entered bumplessly from the hover input, as a mode switch would) turns
 reference and estimate into du, u = u_bar + du is
 thrust-compensated (eq. 2.49) and mixed, and the commands go back to the plant.  The one-period delay between sampling and
-actuation is the one a real digital loop has.
+actuation is the one a real digital loop has.  In Stabilize a simulated pilot
+(:class:`sitl.pilot.ThrottlePilot`) may hold the throttle stick, which sets the
+thrust as the daemon's Stabilize does (:func:`fcd.modes.stabilize.pilot_thrust_n`).
 """
 
 from __future__ import annotations
@@ -17,11 +19,14 @@ from typing import Callable, Protocol
 import numpy as np
 
 from fcd.control.runtime import POSITION_LEASH_M, LinearController, leash_reference
-from fcd.messages import SensorSample
 from fcd.daemon.hover_thrust import HoverThrustLearner
+from fcd.messages import SensorSample
 from fcd.mixing.mixer import Mixer, compensate_thrust
+from fcd.modes.base import PilotInput
+from fcd.modes.stabilize import pilot_thrust_n
 from fcd.models.linearization import STATE_NAMES, hover_input
 from fcd.models.vehicle import VehicleParameters
+from sitl.pilot import ThrottlePilot
 from sitl.simulation import Simulation
 
 __all__ = ["Estimator", "TruthEstimator", "KalmanEstimator", "kalman_config_for", "ClosedLoopLog",
@@ -115,7 +120,8 @@ class ClosedLoopLog:
 def run_closed_loop(simulation: Simulation, controller: LinearController, estimator: Estimator,
                     vehicle: VehicleParameters, reference: Callable[[float], np.ndarray],
                     duration_s: float, mixer: Mixer | None = None,
-                    position_leash_m: float = POSITION_LEASH_M, learn_hover: bool = False) -> ClosedLoopLog:
+                    position_leash_m: float = POSITION_LEASH_M, learn_hover: bool = False,
+                    pilot: ThrottlePilot | None = None) -> ClosedLoopLog:
     """Fly ``duration_s`` of simulated time.
 
     Parameters
@@ -140,6 +146,10 @@ def run_closed_loop(simulation: Simulation, controller: LinearController, estima
         Learn the hover thrust in flight and fly about it, as the daemon does
         (:mod:`fcd.daemon.hover_thrust`), where the controller sets the thrust (not
         Stabilize's); off, u_bar is the believed vehicle's m g throughout.
+    pilot : ThrottlePilot, optional
+        Holds the throttle stick, watching the true altitude and climb rate; the
+        stick's thrust replaces the controller's (Stabilize, whose controller has
+        no thrust channel), its centre the hover thrust.  None: the controller's thrust.
     """
     period = controller.design.sample_time_s
     mixer = mixer or Mixer(vehicle)
@@ -167,6 +177,10 @@ def run_closed_loop(simulation: Simulation, controller: LinearController, estima
         du = controller.step(seen, x_mode, saturated)
         u = u_bar + du
         u[0] += hover.thrust_n - u_bar[0]
+        if pilot is not None:
+            truth = plant.thesis_state()
+            stick = pilot.update(t, alt_m=float(truth[4]), climb_mps=float(truth[5]))
+            u[0] = pilot_thrust_n(PilotInput(t, throttle=stick), hover.thrust_n)
         u[0] = compensate_thrust(u[0], x_hat[8], x_hat[10])
         mix = mixer.mix(u)
         saturated = mix.saturated

@@ -5,11 +5,15 @@ thesis's printed weights do not give its number, the test is a strict expected
 failure whose reason gives the figure we measure; the threshold is never moved.
 """
 
+import dataclasses
 import functools
 
 import numpy as np
 import pytest
 
+from fcd.models.vehicle import VehicleParameters
+from sitl.disturbances import Push
+from sitl.scenario_library import SCENARIO_SPECS
 from sitl.scenarios import run_scenario
 
 
@@ -57,7 +61,7 @@ THESIS_HINF_MISSES = ("the thesis's S/KS problem (eq. 4.26-4.28, w = r only) inv
                       "reject constant input disturbances such as the eq. 3.6 thrust error")
 
 
-@pytest.mark.xfail(strict=True, reason="measured psi 2.08 s / 3.9 %, theta never settles (6.2 %), phi never "
+@pytest.mark.xfail(strict=True, reason="measured psi 2.08 s / 3.9 %, theta never settles (6.3 %), phi never "
                                        "settles: " + THESIS_HINF_MISSES)
 def test_thesis_hinf_stabilize_settles_within_1_1_s_with_under_3_percent():
     result = flown("stabilize-steps", "hinf", "thesis")
@@ -102,6 +106,46 @@ def test_tuned_hinf_stabilize_beats_the_thesis_simulation():
     result = flown("stabilize-steps", "hinf", "tuned")
     for variable in ("psi", "theta", "phi"):
         assert settle(result, variable) <= 1.1 and overshoot(result, variable) <= 3.0
+
+
+#: The simulated pilot's PD habit leaves a vehicle whose hover stick is off-centre off its height: 30 % of
+#: mass moves the hover stick by 0.15, 1.9 m at 0.08 travel per metre (sitl.pilot); 2.5 m leaves room
+#: for the first correction's overshoot.
+PILOT_ALTITUDE_BAND_M = 2.5
+
+
+@pytest.mark.parametrize("controller", ["lqi", "hinf"])
+@pytest.mark.parametrize("mass_scale", [0.7, 1.3])
+def test_the_stabilize_pilot_holds_a_lighter_or_heavier_vehicle_near_its_height(controller, mass_scale):
+    # With the nominal hover stick held, the lighter vehicle climbs past 1 km ("diverged") and the
+    # heavier one sinks to the ground, where no attitude step settles: the scenario, not the loop.
+    nominal = VehicleParameters()
+    plant = dataclasses.replace(nominal, mass_kg=nominal.mass_kg * mass_scale)
+    result = run_scenario("stabilize-steps", controller, "tuned", plant_vehicle=plant)
+    assert result.passed, result.failure
+    assert np.abs(result.state[:, 4] - 10.0).max() <= PILOT_ALTITUDE_BAND_M
+    for variable in ("psi", "theta", "phi"):
+        assert settle(result, variable) <= 1.0 and overshoot(result, variable) <= 3.0
+
+
+@pytest.mark.parametrize("controller", ["lqi", "hinf"])
+def test_althold_is_judged_on_altitude_and_attitude_not_on_horizontal_drift(controller):
+    # A sideways shove at 1 s leaves the vehicle coasting (Alt Hold holds no position, the plant has
+    # no drag) past 1 km from home by the end; the height and the attitude are held throughout.
+    shove = Push(1.0, 1.0, force_enu_n=(30.0, 0.0, 0.0))
+    spec = SCENARIO_SPECS["althold-step"]
+    disturbances = dataclasses.replace(spec.disturbances, pushes=(shove, *spec.disturbances.pushes))
+    result = run_scenario("althold-step", controller, "tuned", disturbances=disturbances)
+    assert np.abs(result.state[:, 0]).max() > 1e3
+    assert result.passed, result.failure
+    assert result.horizontal_drift_m > 1e3
+    assert settle(result, "z") <= 4.0
+    assert np.abs(result.state[:, [8, 10]]).max() < 0.05
+
+
+def test_horizontal_drift_is_reported_where_the_mode_holds_no_position():
+    assert flown("gnss-square", "lqi", "tuned").horizontal_drift_m is None
+    assert flown("stabilize-steps", "lqi", "tuned").horizontal_drift_m > 0.0
 
 
 PHONE_SCENARIOS = ["stabilize-steps", "althold-step", "gnss-square"]
