@@ -78,7 +78,7 @@ def test_thesis_hinf_althold_settles_within_10_7_s_with_at_most_4_5_percent():
     assert overshoot(result, "z") <= 4.5
 
 
-@pytest.mark.xfail(strict=True, reason="measured: the vehicle loses control (tilt 12.6 rad, mean error 73 m), "
+@pytest.mark.xfail(strict=True, reason="measured: the vehicle loses control (tilt 8.0 rad, mean error 89 m), "
                                        "no recovery: " + THESIS_HINF_MISSES)
 def test_thesis_hinf_gnss_square_recovers_within_2_8_s():
     recovery = flown("gnss-square", "hinf", "thesis").recovery_s
