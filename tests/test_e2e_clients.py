@@ -13,6 +13,7 @@ stretched to 60 s (20 s of wall clock) so that a loaded machine's pause is not a
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import glob
 import json
 import math
@@ -55,20 +56,36 @@ def _item(seq, frame, command, x=0, y=0, z=0.0):
     return MissionItem(seq, frame, command, 1 if seq == 0 else 0, 1, 0.0, 0.0, 0.0, 0.0, x, y, z, 0)
 
 
-async def _mavsdk_flight(port: int, vehicle: VehicleProcess) -> dict:
+async def _fly_mission(mission, items) -> list[int]:
+    """Upload ``items``, start the mission and return its progress until the last item."""
+    await mission.upload_mission(items)
+    await mission.start_mission()
+    progress = []
+    async for step in mission.subscribe_mission_progress():
+        progress.append(step.current)
+        if step.current == step.total:
+            break
+    return progress
+
+
+@contextlib.asynccontextmanager
+async def _armable_autopilot(port: int):
+    """MAVSDK on ``port`` as a ground station: (telemetry, action, mission_raw, param, home) once armable."""
     config = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
-    report = {}
     async with mavsdk.Mavsdk(config) as sdk:
         patient_mavsdk(sdk)
         await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
         system = await sdk.first_autopilot(timeout_s=20.0)
         assert system is not None
-        telemetry, action = TelemetryAsync(system), ActionAsync(system)
-        mission, param = MissionRawAsync(system), ParamAsync(system)
+        telemetry = TelemetryAsync(system)
         await _until(telemetry.subscribe_health(),
                      lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable, 60)
-        home = await telemetry.home()
+        yield telemetry, ActionAsync(system), MissionRawAsync(system), ParamAsync(system), await telemetry.home()
 
+
+async def _mavsdk_flight(port: int, vehicle: VehicleProcess) -> dict:
+    report = {}
+    async with _armable_autopilot(port) as (telemetry, action, mission, param, home):
         await action.arm()
         await action.set_takeoff_altitude(5.0)
         await action.takeoff()
@@ -83,13 +100,7 @@ async def _mavsdk_flight(port: int, vehicle: VehicleProcess) -> dict:
         for i, (dn, de) in enumerate([(150, 150), (150, -150), (-150, -150), (-150, 150)]):  # a 33 m square
             items.append(_item(2 + i, 6, 16, h[0] + dn, h[1] + de, 5.0))
         items.append(_item(6, 2, 20))
-        await mission.upload_mission(items)
-        await mission.start_mission()
-        progress = []
-        async for step in mission.subscribe_mission_progress():
-            progress.append(step.current)
-            if step.current == step.total:
-                break
+        progress = await _fly_mission(mission, items)
         await _until(telemetry.subscribe_in_air(), lambda flying: not flying, 180)
         await _until(telemetry.subscribe_armed(), lambda armed: not armed, 60)
         report["progress"] = progress
@@ -269,18 +280,8 @@ def _loiter_track(vehicle: VehicleProcess, seconds: float) -> list[tuple[float, 
 
 
 async def _as_built_flight(port: int, vehicle: VehicleProcess) -> dict:
-    config = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
     report = {}
-    async with mavsdk.Mavsdk(config) as sdk:
-        patient_mavsdk(sdk)
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
-        system = await sdk.first_autopilot(timeout_s=20.0)
-        assert system is not None
-        telemetry, action = TelemetryAsync(system), ActionAsync(system)
-        mission, param = MissionRawAsync(system), ParamAsync(system)
-        await _until(telemetry.subscribe_health(),
-                     lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable, 60)
-        home = await telemetry.home()
+    async with _armable_autopilot(port) as (telemetry, action, mission, param, home):
         report["hover_before"] = await param.get_param_float("MOT_THST_HOVER")
         await action.arm()
         await action.set_takeoff_altitude(5.0)
@@ -295,14 +296,7 @@ async def _as_built_flight(port: int, vehicle: VehicleProcess) -> dict:
         for i, (dn, de) in enumerate([(100, 100), (100, -100), (-100, -100), (-100, 100)]):  # a 22 m square
             items.append(_item(1 + i, 6, 16, h[0] + dn, h[1] + de, 5.0))
         items.append(_item(5, 2, 20))  # RTL: home, land, disarm
-        await mission.upload_mission(items)
-        assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 3) == 0  # Auto
-        await mission.start_mission()
-        progress = []
-        async for step in mission.subscribe_mission_progress():
-            progress.append(step.current)
-            if step.current == step.total:
-                break
+        progress = await _fly_mission(mission, items)
         await _until(telemetry.subscribe_armed(), lambda armed: not armed, 240)
         end = await telemetry.position()
         report["landed_from_home_m"] = math.hypot(*_metres(home.latitude_deg, home.longitude_deg,

@@ -118,7 +118,6 @@ def _import_declaring_modules() -> None:
     # The modules that declare parameters: importing them fills the table.
     import fcd.daemon.arming  # noqa: F401
     import fcd.daemon.core  # noqa: F401
-    import fcd.daemon.hover_thrust  # noqa: F401
     import fcd.daemon.land_detector  # noqa: F401
     import fcd.daemon.failsafe  # noqa: F401
     import fcd.daemon.sensors  # noqa: F401
