@@ -177,7 +177,7 @@ def test_gpsd_through_gpsfake_positions_loss_and_recovery(flight_log):
             matched += 1
         # gpsd identifies the device on its first sentences: a few epochs may go before it reports.
         assert matched >= len(log.samples) - 6
-        assert status.errors == 0
+        assert status.errors == 0, source.decoder.last_refused  # what gpsd sent that was refused
 
         # gpsd goes away: absent; a new gpsd on the same port: back by itself.
         stop_process(fakes.pop(), 5.0)

@@ -129,10 +129,10 @@ class GpsdDecoder(LineDecoder):
         try:
             report = json.loads(line)
         except (ValueError, UnicodeDecodeError):
-            self.errors += 1
+            self._refuse(line)
             return None
         if not isinstance(report, dict):
-            self.errors += 1
+            self._refuse(line)
             return None
         self.reports += 1
         kind = report.get("class")
@@ -162,14 +162,14 @@ class GpsdDecoder(LineDecoder):
     def _tpv(self, report: dict, t_s: float) -> GnssSample | None:
         mode = report.get("mode")
         if isinstance(mode, bool) or mode not in (0, 1, 2, 3):
-            self.errors += 1
+            self._refuse(json.dumps(report).encode())
             return None
         utc_s = _utc_s(report.get("time"))
         if mode < 2:
             return GnssSample(t_s, _NAN, _NAN, _NAN, _NAN, _NAN, 1, self._satellites, utc_s)
         lat, lon = _number(report, "lat"), _number(report, "lon")
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):  # NaN fails too
-            self.errors += 1
+            self._refuse(json.dumps(report).encode())
             return None
         alt = _number(report, "altMSL")
         if math.isnan(alt):

@@ -114,14 +114,20 @@ class LineDecoder:
     >>> d = Echo(16)
     >>> d.feed(b"$A*00\\r\\n$B", 1.0), d.feed(b"*01\\n\\n", 2.0)
     ([(1.0, b'$A*00')], [(2.0, b'$B*01')])
-    >>> d.feed(b"x" * 17, 3.0), d.errors
-    ([], 1)
+    >>> d.feed(b"x" * 17, 3.0), d.errors, d.last_refused
+    ([], 1, b'xxxxxxxxxxxxxxxxx')
     """
 
     def __init__(self, max_line_bytes: int) -> None:
         self.max_line_bytes = max_line_bytes
         self.errors = 0
+        self.last_refused = b""  # the last line refused (at most 200 bytes), to say what it was
         self._rest = b""
+
+    def _refuse(self, line: bytes) -> None:
+        """Count ``line`` in :attr:`errors` and keep it (shortened) as :attr:`last_refused`."""
+        self.errors += 1
+        self.last_refused = line[:200]
 
     def reset(self) -> None:
         """Forget a partial line (a new connection)."""
@@ -131,7 +137,7 @@ class LineDecoder:
         """The samples of the lines completed by ``data``, stamped ``t_s``, oldest first."""
         *lines, rest = (self._rest + data).split(b"\n")
         if len(rest) > self.max_line_bytes:
-            self.errors += 1
+            self._refuse(rest)
             rest = b""
         self._rest = rest
         out = []
