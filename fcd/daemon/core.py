@@ -170,7 +170,8 @@ class FlightCore:
     bank : ControllerBank, optional
         Default: designed (or taken from the cache) from ``params``.
     kalman_config : KalmanConfig, optional
-        Default: the IMU-aided filter at the loop period.
+        Default: the 'ins' filter (gyro and accelerometer in the prediction, their biases
+        estimated) at the loop period.
     sensors : callable, optional
         ``(params, event) -> SensorFrontEnd``: the plausibility checks, calibration
         and attitude source (:mod:`fcd.daemon.sensors`); default the hardware's
