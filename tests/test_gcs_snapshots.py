@@ -250,3 +250,4 @@ async def test_parameters_screen_shows_the_picked_vehicles_own():
         await pilot.press("f2")
         await _until(pilot, lambda: table(0) and _text(app, "#params-selected").startswith("0 parameters"),
                      "system 2's table: not downloaded yet")
+        assert table(0), "system 2's own table, not system 1's 5 rows"

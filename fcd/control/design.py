@@ -103,16 +103,23 @@ class ControllerDesign:
                 "integration_band": self.integration_band, "reference_lead_s": self.reference_lead_s}
 
 
+def feedback_matrix(design: ControllerDesign, a: np.ndarray, b: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """State matrix of a discrete plant x+ = a x + b u in feedback with the controller (r = 0).
+
+    The controller sees v = ``seen`` x; the loop's state is [x; x_c].
+    """
+    top = np.hstack([a + b @ design.d_c @ seen, b @ design.c_c])
+    bottom = np.hstack([design.b_c @ seen, design.a_c])
+    return np.vstack([top, bottom])
+
+
 def closed_loop_matrix(design: ControllerDesign, model: ModeModel) -> np.ndarray:
     """State matrix of the mode's discrete model in feedback with the controller (r = 0).
 
-    With r = 0 the controller sees v = V x, V = [-C; I]; the loop's state is [x; x_c].
+    With r = 0 the controller sees v = V x, V = [-C; I] (:func:`feedback_matrix`).
     """
     a, b, c = (np.asarray(m) for m in (model.discrete.A, model.discrete.B, model.discrete.C))
-    v = np.vstack([-c, np.eye(a.shape[0])])
-    top = np.hstack([a + b @ design.d_c @ v, b @ design.c_c])
-    bottom = np.hstack([design.b_c @ v, design.a_c])
-    return np.vstack([top, bottom])
+    return feedback_matrix(design, a, b, np.vstack([-c, np.eye(a.shape[0])]))
 
 
 def closed_loop_poles(design: ControllerDesign, model: ModeModel) -> np.ndarray:

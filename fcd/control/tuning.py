@@ -61,7 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from fcd.control.design import ControllerDesign, DesignError, closed_loop_matrix
+from fcd.control.design import ControllerDesign, DesignError, closed_loop_matrix, feedback_matrix
 from fcd.control.lqi import lqi_from_model
 from fcd.control.runtime import LinearController
 from fcd.control.weights import HinfWeights, LqiWeights, TwoDofHinfWeights
@@ -285,8 +285,7 @@ def lagged_loop_radius(design: ControllerDesign, model: ModeModel, motor_time_co
     a, b = zoh[:n, :n], zoh[:n, n:]
     seen = np.zeros((c.shape[0] + n_x, n))  # v = [e; x_hat] at r = 0: the controller sees the mode's states
     seen[:, :n_x] = np.vstack([-c, np.eye(n_x)])
-    loop = np.block([[a + b @ design.d_c @ seen, b @ design.c_c], [design.b_c @ seen, design.a_c]])
-    return float(np.abs(np.linalg.eigvals(loop)).max())
+    return float(np.abs(np.linalg.eigvals(feedback_matrix(design, a, b, seen))).max())
 
 
 def vehicle_box_radius(design: ControllerDesign, model: ModeModel) -> float:

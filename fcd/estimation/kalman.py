@@ -1515,17 +1515,22 @@ class KalmanFilter:
             p[row, row] = var
             self._last_meas[row] = value
 
+    def _rows_of(self, group: int) -> list[int]:
+        """This period's measurement rows of ``group`` (the kernel marks unused rows -1)."""
+        grp = self._grp
+        return [r for r in range(grp.shape[0]) if grp[r] == group]
+
     def _inflate(self, group: int) -> None:
         """Double the covariance of the states a persistently rejected sensor measures."""
-        states = sorted({int(self._idx[r]) for r in range(self._grp.shape[0]) if self._grp[r] == group})
+        states = sorted({int(self._idx[r]) for r in self._rows_of(group)})
         p = self._p
         p[states, :] *= _SQRT2
         p[:, states] *= _SQRT2
 
     def _realign(self, group: int) -> None:
         """Believe a persistently rejected sensor: set its states to this period's measurement."""
-        idx, zm, rv, grp = self._idx, self._zm, self._rv, self._grp
-        rows = [r for r in range(grp.shape[0]) if grp[r] == group]
+        idx, zm, rv = self._idx, self._zm, self._rv
+        rows = self._rows_of(group)
         self._align([int(idx[r]) for r in rows], [float(zm[r]) for r in rows], [float(rv[r]) for r in rows])
         k = self._counters[group]
         k.realignments += 1
