@@ -53,14 +53,18 @@ def _ours(result) -> str:
 
 def write_comparison(out_path: str = "docs/thesis-comparison.md", image_dir: str = "docs/img") -> str:
     """Fly every run, write the page and its plots; return the page's path."""
+    from fcd.models.vehicle import VehicleParameters
     from sitl.scenarios import plot_result, run_scenario
 
+    # The thesis's prototype as the thesis numbers its motors: the same physics as ArduCopter's numbering,
+    # whose mirrored spins only reorder the mixer's sums, and these pages stay what they were to the bit.
+    prototype = VehicleParameters(motor_order="thesis")
     os.makedirs(image_dir, exist_ok=True)
     rows = []
     for name in SCENARIO_NAMES:
         for controller in ("lqi", "hinf"):
             for design, noise in (("thesis", "ideal"), ("tuned", "ideal"), ("tuned", "thesis-phone")):
-                result = run_scenario(name, controller, design, noise=noise)
+                result = run_scenario(name, controller, design, noise=noise, vehicle=prototype)
                 image = os.path.join(image_dir, f"{name}-{controller}-{design}-{noise}.png")
                 plot_result(result, image)
                 rows.append((name, controller, design, noise, result, image))
@@ -69,7 +73,8 @@ def write_comparison(out_path: str = "docs/thesis-comparison.md", image_dir: str
         "# The thesis's results next to ours",
         "",
         "Regenerate with `fcd compare` (about a minute). Non-linear plant (Newton-Euler), the Kalman filter",
-        "in the loop (the thesis's filter for `thesis` designs, the IMU-aided one for `tuned`), X frame, seed 0.",
+        "in the loop (the thesis's filter for `thesis` designs, the IMU-aided one for `tuned`), X frame with the",
+        "thesis's motor numbering (`motor_order = \"thesis\"`, docs/frames.md), seed 0.",
         "Settling is the 2 % settling time; recovery is the time from a disturbance's start until the",
         "deviation from an identical run without it stays inside 5 cm (position) or 0.01 rad (attitude).",
         "Scenario definitions: `sitl/scenario_library.py`; in stabilize-steps a simulated pilot holds the",

@@ -18,7 +18,9 @@ Motors
     Thrust per motor from eq. 3.5 with the command saturated to 0..255 (a command
     of 0 stops the propeller, zero thrust), times that motor's
     ``vehicle.motor_thrust_scale``; yaw torque K_m F (eq. 2.3) through the input
-    matrix (eq. 2.7 / 2.12).  Each motor's first-order lag
+    matrix (eq. 2.7 / 2.12).  Command i drives motor M(i+1), placed and turned as
+    ``vehicle.motor_order``'s table says (:mod:`fcd.models.motors`), the same
+    table the daemon's mixer uses.  Each motor's first-order lag
     ``vehicle.motor_time_constant_s`` (0 = none, the thesis's assumption) is
     discretised exactly at each step.  Commands are held constant over a step
     (zero-order hold).  With unit scales and no lag this is exactly the plant
@@ -341,7 +343,7 @@ class Plant:
         self._imu = imu_mount(vehicle.imu_offset_m, vehicle.imu_misalignment_deg)
         # The true lever arms, about the centre of mass: a CG offset costs the kernel nothing.
         self._mix = input_matrix(vehicle.frame, vehicle.arm_length_m, vehicle.yaw_torque_constant_m,
-                                 vehicle.cg_offset_flu_m)
+                                 vehicle.cg_offset_flu_m, vehicle.motor_order)
         self._params = rb.pack_params(vehicle.mass_kg, vehicle.gravity_mps2, *vehicle.inertia_diag_kgm2)
         tc = vehicle.thrust
         self._curve = np.array([tc.a_n, tc.b_n, tc.c_n])

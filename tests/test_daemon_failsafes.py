@@ -91,15 +91,15 @@ def test_motors_stay_stopped_while_disarmed_whatever_the_pilot_does():
 def test_disarm_in_the_air_needs_force_and_motor_tests_need_the_ground():
     core, hw = airborne(5.0)
     assert core.disarm().result == CommandResult.DENIED
-    assert core.motor_test(1, 50.0, 1.0).result == CommandResult.DENIED
+    assert core.motor_test(1, 50.0, 1.0).result == CommandResult.FAILED
     assert core.armed
 
 
 def test_motor_test_spins_one_motor_for_a_bounded_time_while_disarmed():
     core, hw = ready_vehicle()
-    assert core.motor_test(2, 60.0, 1.0).ok
+    assert core.motor_test(2, 60.0, 1.0).ok  # B: ArduCopter's Quad X M4, rear-right
     fly(core, hw, 0.5)
-    assert list(hw.commands) == [0.0, 60.0, 0.0, 0.0]
+    assert list(hw.commands) == [0.0, 0.0, 0.0, 60.0]
     fly(core, hw, 0.6)
     assert not np.any(hw.commands)
     assert core.motor_test(5, 60.0, 1.0).result == CommandResult.DENIED

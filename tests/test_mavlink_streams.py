@@ -137,7 +137,7 @@ def test_commands_fly_the_vehicle_and_bad_input_is_refused(tmp_path):
 
         assert _ack(vehicle, M.MAV_CMD_DO_SET_MODE, 1, 4) == M.MAV_RESULT_ACCEPTED  # Guided
         vehicle.arm_when_ready()
-        assert _ack(vehicle, M.MAV_CMD_DO_MOTOR_TEST, 1, 0, 20, 2) == M.MAV_RESULT_DENIED  # armed
+        assert _ack(vehicle, M.MAV_CMD_DO_MOTOR_TEST, 1, 0, 20, 2) == M.MAV_RESULT_FAILED  # armed, as ArduCopter
         assert _ack(vehicle, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0) == M.MAV_RESULT_ACCEPTED  # TKOFF_ALT
         up = vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 2000, 60.0)
         assert up is not None
@@ -170,8 +170,8 @@ def test_commands_fly_the_vehicle_and_bad_input_is_refused(tmp_path):
         assert vehicle.recv("HEARTBEAT", lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, 120.0)
         # lockstep runs the test's 30 simulated seconds faster than real time: watch the outputs at the loop's rate
         assert _ack(vehicle, M.MAV_CMD_SET_MESSAGE_INTERVAL, 36, 20_000) == M.MAV_RESULT_ACCEPTED
-        assert _ack(vehicle, M.MAV_CMD_DO_MOTOR_TEST, 2, 0, 20, 30) == M.MAV_RESULT_ACCEPTED
-        assert vehicle.recv("SERVO_OUTPUT_RAW", lambda m: m.servo2_raw > 1050 and m.servo1_raw == 1000, ANSWER_S)
+        assert _ack(vehicle, M.MAV_CMD_DO_MOTOR_TEST, 2, 0, 20, 30) == M.MAV_RESULT_ACCEPTED  # B: M4, rear-right
+        assert vehicle.recv("SERVO_OUTPUT_RAW", lambda m: m.servo4_raw > 1050 and m.servo1_raw == 1000, ANSWER_S)
 
 
 def test_garbage_and_broken_frames_are_dropped_and_the_vehicle_still_answers(tmp_path):

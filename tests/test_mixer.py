@@ -8,35 +8,94 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fcd.mixing import Mixer, compensate_thrust, input_matrix
+from fcd.models.motors import motor_for_test, motor_table
 from fcd.models.vehicle import VehicleParameters
 
 FRAMES = ("+", "X")
+ORDERS = ("ardupilot", "thesis")
 force = st.floats(min_value=0.05, max_value=7.5)
 
+#: ArduCopter's AP_MotorsMatrix::setup_quad_matrix, motor number -> (add_motor angle clockwise from
+#: the nose [deg], yaw factor: +1 CCW / -1 CW, testing order), and its connect-ESCs page.
+ARDUCOPTER = {
+    "X": {1: (45, 1, 1), 2: (-135, 1, 3), 3: (-45, -1, 4), 4: (135, -1, 2)},
+    "+": {1: (90, 1, 2), 2: (-90, 1, 4), 3: (0, -1, 1), 4: (180, -1, 3)},
+}
+ARDUCOPTER_POSITIONS = {"X": ["front-right", "rear-left", "front-left", "rear-right"],
+                        "+": ["right", "left", "front", "rear"]}
 
-def test_input_matrices_are_the_thesis_ones():
+
+def test_thesis_numbering_gives_the_thesis_matrices_exactly():
     km, arm = 0.021, 0.244
     lx = arm * math.cos(math.pi / 4)
-    np.testing.assert_allclose(input_matrix("+", arm, km), [
+    np.testing.assert_array_equal(input_matrix("+", arm, km, motor_order="thesis"), [
         [1, 1, 1, 1], [-km, km, -km, km], [0, -arm, 0, arm], [-arm, 0, arm, 0]])
-    np.testing.assert_allclose(input_matrix("X", arm, km), [
+    np.testing.assert_array_equal(input_matrix("X", arm, km, motor_order="thesis"), [
         [1, 1, 1, 1], [-km, km, -km, km], [-lx, -lx, lx, lx], [-lx, lx, lx, -lx]])
+    for frame in FRAMES:
+        for order in ORDERS:
+            matrix = input_matrix(frame, arm, km, motor_order=order)
+            assert not np.signbit(matrix[matrix == 0.0]).any()  # no -0.0: a CG offset of 0 changes no bit
     with pytest.raises(ValueError):
         input_matrix("H", arm, km)
+    with pytest.raises(ValueError):
+        input_matrix("X", arm, km, motor_order="betaflight")
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+def test_default_numbering_is_arducopters(frame):
+    """Each column is ArduCopter's motor: roll factor cos(angle + 90), pitch factor cos(angle), yaw factor."""
+    km, arm = 0.021, 0.244
+    matrix = input_matrix(frame, arm, km)
+    table = motor_table(frame)
+    assert [m.position for m in table] == ARDUCOPTER_POSITIONS[frame]
+    for motor in table:
+        angle, yaw_factor, test_order = ARDUCOPTER[frame][motor.number]
+        column = matrix[:, motor.number - 1]
+        assert motor.bearing_deg == pytest.approx(angle)
+        assert motor.test_sequence == test_order
+        assert motor.spin == ("CCW" if yaw_factor > 0 else "CW")
+        # tau_phi is positive towards +y (a left roll, thesis 2.1.1), tau_theta nose down, tau_psi
+        # counter-clockwise from above: each the negative of ArduCopter's positive command.
+        assert column[3] == pytest.approx(-math.cos(math.radians(angle + 90)) * arm, abs=1e-15)
+        assert column[2] == pytest.approx(-math.cos(math.radians(angle)) * arm, abs=1e-15)
+        assert column[1] == -yaw_factor * km
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+def test_test_letters_go_clockwise_from_the_front_in_either_numbering(frame):
+    for order in ORDERS:
+        by_letter = sorted(motor_table(frame, order), key=lambda m: m.test_letter)
+        bearings = [m.bearing_deg % 360 for m in by_letter]
+        assert bearings == sorted(bearings) and bearings[0] == (0 if frame == "+" else 45)
+    assert [motor_for_test("X", "ardupilot", s).number for s in (1, 2, 3, 4)] == [1, 4, 2, 3]
+    with pytest.raises(ValueError):
+        motor_for_test("X", "ardupilot", 5)
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+@given(u=st.tuples(st.floats(10, 20), st.floats(-0.1, 0.1), st.floats(-0.5, 0.5), st.floats(-0.5, 0.5)))
+def test_the_numbering_moves_columns_not_the_inputs(frame, u):
+    """Either numbering achieves the same u; only which output drives which motor differs."""
+    by_order = {order: Mixer(VehicleParameters(frame=frame, motor_order=order)).mix(np.array(u))
+                for order in ORDERS}
+    np.testing.assert_allclose(by_order["ardupilot"].achieved_u, by_order["thesis"].achieved_u, atol=1e-12)
+    assert by_order["ardupilot"].saturated == by_order["thesis"].saturated
 
 
 def test_x_frame_has_41_percent_more_tilt_torque():
     """Eq. 2.14: the largest roll torque of 'X' is 2 cos(pi/4) times that of '+'."""
     f_max = 6.6
-    plus = input_matrix("+", 0.244, 0.021) @ np.array([0, 0, 0, f_max])
-    x = input_matrix("X", 0.244, 0.021) @ np.array([0, 0, f_max, f_max])
+    plus = input_matrix("+", 0.244, 0.021, motor_order="thesis") @ np.array([0, 0, 0, f_max])
+    x = input_matrix("X", 0.244, 0.021, motor_order="thesis") @ np.array([0, 0, f_max, f_max])
     assert x[2] / plus[2] == pytest.approx(2 * math.cos(math.pi / 4))
 
 
+@pytest.mark.parametrize("order", ORDERS)
 @pytest.mark.parametrize("frame", FRAMES)
 @given(f=st.tuples(force, force, force, force))
-def test_round_trip_forces_to_inputs_and_back(frame, f):
-    mixer = Mixer(VehicleParameters(frame=frame))
+def test_round_trip_forces_to_inputs_and_back(frame, order, f):
+    mixer = Mixer(VehicleParameters(frame=frame, motor_order=order))
     forces = np.array(f)
     u = mixer.matrix @ forces
     out, saturated = mixer.forces(u)

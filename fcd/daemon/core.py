@@ -50,6 +50,7 @@ from fcd.messages import BatterySample, GnssSample, SensorSample
 from fcd.mission.items import MissionError, MissionItem, validate_mission
 from fcd.mixing.mixer import Mixer, compensate_thrust
 from fcd.models.linearization import STATE_NAMES, hover_input
+from fcd.models.motors import motor_for_test
 from fcd.models.reduced import MODES
 from fcd.modes import AltHold, Auto, Brake, Guided, Land, Loiter, ReturnToLaunch, Stabilize
 from fcd.modes.base import DX, DY, DZ, PHI, PSI, THETA, X, Y, Z, ModeInputs, PilotInput
@@ -142,9 +143,18 @@ def design_bank(params: ParameterSet, use_cache: bool = True) -> ControllerBank:
 
 @dataclass
 class _MotorTest:
-    motor: int
+    motors: tuple[int, ...]  # motor numbers, in test order
     command: float
-    until_s: float
+    start_s: float
+    duration_s: float
+
+    def motor_at(self, t_s: float) -> int | None:
+        """The motor spinning at ``t_s``: its number, 0 in the pause between two, None once the test is over."""
+        # ArduCopter's rhythm: each motor for the duration, then half of it with all stopped; none after the last.
+        index, into_s = divmod(t_s - self.start_s, 1.5 * self.duration_s)
+        if index >= len(self.motors) or (index == len(self.motors) - 1 and into_s >= self.duration_s):
+            return None
+        return self.motors[int(index)] if into_s < self.duration_s else 0
 
 
 @dataclass
@@ -474,17 +484,38 @@ class FlightCore:
         """Start sensor calibration ``name`` ('gyro', 'accel', 'mag', 'baro'); disarmed only."""
         return self.sensors.start_calibration(name, self._t_s or 0.0, self.armed)
 
-    def motor_test(self, motor: int, command: float, duration_s: float) -> Outcome:
-        """Spin one motor (1..4) at ``command`` (0..255) for ``duration_s``; disarmed and landed only."""
-        if self.armed or not self.land_detector.landed:
-            return Outcome.denied("motor test only disarmed on the ground")
-        if motor not in (1, 2, 3, 4):
-            return Outcome.denied(f"motor {motor} is not 1..4")
+    def motor_test(self, sequence: int, command: float, duration_s: float, count: int = 1) -> Outcome:
+        """Spin motors one at a time, as ArduCopter's MAV_CMD_DO_MOTOR_TEST does; disarmed and landed only.
+
+        Parameters
+        ----------
+        sequence : int
+            The first motor's place in the test sequence, 1..4 for A..D (clockwise from the
+            front, :func:`fcd.models.motors.motor_for_test`), whatever the numbering.
+        command : float
+            Motor command, 0..255.
+        duration_s : float
+            How long each motor spins [s], up to ``MOT_TEST_MAX_S``.
+        count : int
+            Motors to test, from ``sequence`` on (0 counts as 1); between two, half a
+            ``duration_s`` with every motor stopped.
+        """
+        if self.armed:
+            return Outcome.failed("Motor Test: disarm first")
+        if not self.land_detector.landed:
+            return Outcome.failed("Motor Test: vehicle not landed")
+        count = max(count, 1)
+        if not (1 <= sequence and sequence + count - 1 <= 4):
+            return Outcome.denied(f"Motor Test: motors {sequence}..{sequence + count - 1} are not within 1..4 (A..D)")
         if not (math.isfinite(command) and 0.0 <= command <= 255.0):
-            return Outcome.denied("command outside 0..255")
+            return Outcome.denied("Motor Test: command outside 0..255")
         if not (math.isfinite(duration_s) and 0.0 < duration_s <= self.params["MOT_TEST_MAX_S"]):
-            return Outcome.denied(f"duration outside 0..MOT_TEST_MAX_S {self.params['MOT_TEST_MAX_S']:g} s")
-        self._motor_test = _MotorTest(motor, command, (self._t_s or 0.0) + duration_s)
+            return Outcome.denied(f"Motor Test: duration outside 0..MOT_TEST_MAX_S {self.params['MOT_TEST_MAX_S']:g} s")
+        motors = tuple(motor_for_test(self.vehicle.frame, self.vehicle.motor_order, s)
+                       for s in range(sequence, sequence + count))
+        self._motor_test = _MotorTest(tuple(m.number for m in motors), command, self._t_s or 0.0, duration_s)
+        self.event(Severity.INFO, "Motor Test: " + ", ".join(f"{m.test_letter} = M{m.number} {m.position} {m.spin}"
+                                                            for m in motors))
         return Outcome.accepted()
 
     # -- the period ----------------------------------------------------------------------
@@ -617,10 +648,11 @@ class FlightCore:
         commands = np.zeros(4)
         test = self._motor_test
         if test is not None:
-            if t_s >= test.until_s:
+            motor = test.motor_at(t_s)
+            if motor is None:
                 self._motor_test = None
-            else:
-                commands[test.motor - 1] = test.command
+            elif motor > 0:
+                commands[motor - 1] = test.command
         return commands
 
     @property

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from fcd.control.weights import TUNED_HINF, TUNED_LQI
+from fcd.models.motors import MOTOR_ORDERS
 from fcd.models.thrust import ThrustCurve
 from fcd.models.vehicle import VehicleParameters
 from fcd.params.registry import ParameterSet, declare
@@ -30,6 +31,10 @@ MODEL_PREFIX = {"stabilize": "S", "althold": "A", "gnss": "G"}
 declare("LOOP_RATE_HZ", int, 100, "Hz", 50, 400, "Control loop rate; the designs are discretized for it.",
         group="restart")
 declare("FRAME", int, 0, "", 0, 1, "Motor geometry: 0 'X' (eq. 2.12), 1 '+' (eq. 2.7).", group="design")
+declare("MOT_ORDER", int, 0, "", 0, len(MOTOR_ORDERS) - 1,
+        "Motor numbering and spins: 0 ArduCopter's (X: M1 front-right, M2 rear-left, M3 front-left, "
+        "M4 rear-right), 1 the thesis's (X: M1 front-left, M2 front-right, M3 rear-right, M4 rear-left); "
+        "docs/frames.md.", group="restart")
 declare("CTL_TYPE", int, 0, "", 0, 1, "Controller: 0 LQI, 1 H-infinity (bumpless switch in flight).")
 declare("CTL_DESIGN", int, 1, "", 0, 1, "Weights: 0 the thesis's unchanged, 1 ours (the WLQ_/WHI_ parameters).",
         group="design")
@@ -76,7 +81,8 @@ for _model, _w in TUNED_HINF.items():
 def vehicle_from_params(params: ParameterSet) -> VehicleParameters:
     """The physical vehicle the parameters describe (raises ParameterError if impossible)."""
     curve = replace(ThrustCurve(), **{field: params[name] for name, field, *_ in _CURVE})
-    return replace(_DEFAULT, frame="+" if params["FRAME"] == 1 else "X", thrust=curve,
+    return replace(_DEFAULT, frame="+" if params["FRAME"] == 1 else "X", motor_order=MOTOR_ORDERS[params["MOT_ORDER"]],
+                   thrust=curve,
                    **{field: params[name] for name, field, *_ in _PHYSICAL})
 
 

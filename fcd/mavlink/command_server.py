@@ -8,7 +8,9 @@ flight core is reached only through :meth:`Daemon.call`.  Conventions, as
 ArduCopter's: NAV_LOITER_UNLIM switches to Loiter and MISSION_START to Auto
 (pymavlink's set_mode_loiter / set_mode_auto send them); DO_REPOSITION and the
 SET_POSITION_TARGET messages fly to a position in Guided only; DO_MOTOR_TEST
-spins one motor, disarmed on the ground, for at most ``MOT_TEST_MAX_S``;
+spins motors by ArduCopter's test sequence (param1 = 1 for A, param5 motors in
+turn, param6 not read), disarmed on the ground, each for at most ``MOT_TEST_MAX_S``,
+and is FAILED with "Motor Test: ..." while armed or in the air;
 RC_CHANNELS_OVERRIDE reads channels 1..4 as roll, pitch, throttle, yaw
 (1000..2000 us, 0 or 65535: no value), pitch stick forward (low) is forward.
 PREFLIGHT_CALIBRATION starts one calibration, with ArduPilot's encoding: param1
@@ -196,7 +198,7 @@ class CommandServer:
         if command == _C.MAV_CMD_CONDITION_YAW:
             return await self._await(call(core.set_heading, float(p1), p4 == 1.0, p3 != -1.0))
         if command == _C.MAV_CMD_DO_MOTOR_TEST:
-            return await self._motor_test(p1, p2, p3, p4)
+            return await self._motor_test(p1, p2, p3, p4, m.x if is_int else p5)
         if command == _C.MAV_CMD_PREFLIGHT_CALIBRATION:
             # COMMAND_INT carries param5 and param6 as the integers x and y (ArduPilot dispatches on them)
             return await self._calibration(p1, p2, p3, p4, m.x if is_int else p5, m.y if is_int else p6)
@@ -275,8 +277,10 @@ class CommandServer:
             return Outcome.denied("no calibration requested (param1 gyro, 2 compass, 3 pressure, 5 accelerometer)")
         return await self._await(self.daemon.call(self.daemon.core.calibrate, name))
 
-    async def _motor_test(self, motor, throttle_type, value, duration_s) -> Outcome:
-        if not all(math.isfinite(v) for v in (motor, throttle_type, value, duration_s)):
+    async def _motor_test(self, sequence, throttle_type, value, duration_s, count) -> Outcome:
+        # param1 is the test sequence (1 = A) whatever param6 says, as in ArduCopter, which never reads
+        # param6: QGroundControl sends MOTOR_TEST_ORDER_BOARD with sliders labelled A, B, C, D.
+        if not all(math.isfinite(v) for v in (sequence, throttle_type, value, duration_s, count)):
             return Outcome.denied("motor test parameters must be finite")
         if throttle_type == _C.MOTOR_TEST_THROTTLE_PERCENT:
             command = value / 100.0 * 255.0
@@ -284,8 +288,8 @@ class CommandServer:
             command = (value - 1000.0) / 1000.0 * 255.0
         else:
             return Outcome.denied("motor test throttle must be a percentage (0) or a pulse width (1)")
-        return await self._await(self.daemon.call(self.daemon.core.motor_test, int(motor), float(command),
-                                                  float(duration_s)))
+        return await self._await(self.daemon.call(self.daemon.core.motor_test, int(sequence), float(command),
+                                                  float(duration_s), int(count)))
 
     # -- position targets --------------------------------------------------------------------
 

@@ -1,13 +1,9 @@
 """The motor mixer: the inverse of the thesis's input matrices, with saturation.
 
-Motor numbering follows the thesis (Fig. 2.1 / 2.2).  In this project's frames
-(:mod:`fcd.frames`: body x forward, y left) the matrices place the motors at
-
-- '+' (eq. 2.7): M1 left, M2 front, M3 right, M4 rear;
-- 'X' (eq. 2.12, the '+' layout turned clockwise by pi/4): M1 front-left,
-  M2 front-right, M3 rear-right, M4 rear-left.
-
-M2 and M4 turn so that their reaction torque is +tau_psi (eq. 2.4).
+The matrices are the thesis's eq. 2.7 ('+') and eq. 2.12 ('X'), with their
+columns in the vehicle's motor numbering and each column's yaw entry signed by
+that motor's spin: :mod:`fcd.models.motors` states where each motor sits and
+which way it turns (ArduCopter's numbering by default, the thesis's as an option).
 """
 
 from __future__ import annotations
@@ -18,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from fcd.models.motors import arm_projection_m, motor_table
 from fcd.models.thrust import ThrustCurve, command_from_fit, command_from_root
 from fcd.models.vehicle import VehicleParameters
 
@@ -29,8 +26,14 @@ MAX_COMPENSATED_TILT_RAD = math.radians(60.0)
 
 
 def input_matrix(frame: str, arm_length_m: float, yaw_torque_constant_m: float,
-                 cg_offset_flu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+                 cg_offset_flu_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 motor_order: str = "ardupilot") -> np.ndarray:
     """The 4x4 matrix M with u = M F (eq. 2.7 for '+', eq. 2.12 for 'X').
+
+    Column n - 1 is motor Mn of :func:`fcd.models.motors.motor_table`: at body
+    (x, y) it adds -x F to tau_theta and -y F to tau_phi, and +-K_m F to tau_psi
+    as it turns clockwise or counter-clockwise.  With ``motor_order = 'thesis'``
+    these are the thesis's matrices entry for entry.
 
     Parameters
     ----------
@@ -47,6 +50,8 @@ def input_matrix(frame: str, arm_length_m: float, yaw_torque_constant_m: float,
         is parallel to the thrust and changes nothing; the reaction torques are
         couples, independent of where they act.  The plant uses the true offset;
         the mixer the default zero, not knowing its vehicle's CG.
+    motor_order : {'ardupilot', 'thesis'}
+        The numbering (:data:`fcd.models.motors.MOTOR_ORDERS`).
 
     Returns
     -------
@@ -55,30 +60,23 @@ def input_matrix(frame: str, arm_length_m: float, yaw_torque_constant_m: float,
 
     Examples
     --------
-    >>> input_matrix("+", 0.244, 0.021)[2]
+    >>> input_matrix("+", 0.244, 0.021, motor_order="thesis")[2]
     array([ 0.   , -0.244,  0.   ,  0.244])
-    >>> input_matrix("+", 0.244, 0.021, cg_offset_flu_m=(0.01, 0.0, 0.0))[2]
+    >>> input_matrix("+", 0.244, 0.021, cg_offset_flu_m=(0.01, 0.0, 0.0), motor_order="thesis")[2]
     array([ 0.01 , -0.234,  0.01 ,  0.254])
+    >>> input_matrix("X", 0.244, 0.021)[1]  # ArduCopter's Quad X: M1 and M2 turn counter-clockwise
+    array([-0.021, -0.021,  0.021,  0.021])
     """
+    motors = motor_table(frame, motor_order)
+    arm = arm_projection_m(frame, arm_length_m)
     km = yaw_torque_constant_m
-    if frame == "+":
-        arm = arm_length_m
-        matrix = np.array([
-            [1.0, 1.0, 1.0, 1.0],
-            [-km, km, -km, km],
-            [0.0, -arm, 0.0, arm],
-            [-arm, 0.0, arm, 0.0],
-        ])
-    elif frame == "X":
-        lx = arm_length_m * math.cos(math.pi / 4.0)
-        matrix = np.array([
-            [1.0, 1.0, 1.0, 1.0],
-            [-km, km, -km, km],
-            [-lx, -lx, lx, lx],
-            [-lx, lx, lx, -lx],
-        ])
-    else:
-        raise ValueError(f"frame must be '+' or 'X', not {frame!r}")
+    # An entry of a motor on an axis is 0.0, never -0.0, so the thesis's matrices come out exactly.
+    matrix = np.array([
+        [1.0] * 4,
+        [m.yaw_sign * km for m in motors],
+        [-m.forward * arm if m.forward else 0.0 for m in motors],
+        [-m.left * arm if m.left else 0.0 for m in motors],
+    ])
     # Adding a zero offset leaves every entry exactly as it was (no entry is -0.0).
     matrix[2] += cg_offset_flu_m[0]
     matrix[3] += cg_offset_flu_m[1]
@@ -133,7 +131,8 @@ class Mixer:
         if inverse not in ("fit", "exact"):
             raise ValueError(f"inverse must be 'fit' or 'exact', not {inverse!r}")
         self.vehicle = vehicle
-        self.matrix = input_matrix(vehicle.frame, vehicle.arm_length_m, vehicle.yaw_torque_constant_m)
+        self.matrix = input_matrix(vehicle.frame, vehicle.arm_length_m, vehicle.yaw_torque_constant_m,
+                                   motor_order=vehicle.motor_order)
         self.inverse_matrix = np.linalg.inv(self.matrix)
         self.thrust: ThrustCurve = vehicle.thrust
         self.force_min_n = 0.0

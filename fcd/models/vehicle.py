@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, Literal, Mapping
 
 from fcd.errors import ParameterError
+from fcd.models.motors import MOTOR_ORDERS, MotorOrder
 from fcd.models.thrust import ThrustCurve
 
 __all__ = ["Frame", "VehicleParameters", "load_vehicle", "VECTOR_FIELDS"]
@@ -36,7 +37,7 @@ _LIMITS: dict[str, tuple[float, float, str]] = {
 CG_OFFSET_FIELDS = ("cg_offset_x_m", "cg_offset_y_m", "cg_offset_z_m")
 CG_OFFSET_MAX_ARM_FRACTION = 0.5
 #: The per-motor and IMU-mount fields, each a tuple of floats: name -> (length, low, high, unit),
-#: bounds inclusive.  Motors are numbered as the mixer's columns (:func:`fcd.mixing.input_matrix`);
+#: bounds inclusive.  Motors are numbered by ``motor_order`` (:mod:`fcd.models.motors`);
 #: the IMU offset's bound is the vehicle's arm length L (the IMU sits on the frame), not these.
 VECTOR_FIELDS: dict[str, tuple[int, float, float, str]] = {
     "motor_thrust_scale": (4, 0.5, 1.5, ""),
@@ -70,6 +71,10 @@ class VehicleParameters:
         K_m in tau_Mi = K_m F_Mi (eq. 2.3) [m]; thesis eq. 3.8: 0.021.
     frame : {'+', 'X'}
         Motor geometry: '+' uses eq. 2.7, 'X' eq. 2.12 with L_X = L cos(pi/4).
+    motor_order : {'ardupilot', 'thesis'}
+        Which motor is M1..M4 and which way each turns: ArduCopter's Quad X / +
+        (the default) or the thesis's Fig. 2.1 / 2.2 (:mod:`fcd.models.motors`).
+        The mixer and the plant both follow it; the designs do not depend on it.
     thrust : ThrustCurve
         Per-motor thrust curve (eq. 3.5 / 3.6).
     cg_offset_x_m, cg_offset_y_m, cg_offset_z_m : float
@@ -86,7 +91,7 @@ class VehicleParameters:
         that does not know its vehicle's CG would: the offset is a disturbance.
     motor_thrust_scale : tuple of 4 float
         Each motor's factor on the thrust curve (a worn propeller, a weaker
-        motor), 0.5..1.5 [1], in the mixer's motor order; default all 1.
+        motor), 0.5..1.5 [1], M1 first in ``motor_order``'s numbering; default all 1.
     motor_time_constant_s : float or tuple of 4 float
         Each motor's first-order thrust lag, 0 (none, the thesis's assumption)
         .. 0.2 s; about 0.03 s is typical of a 2216-size motor with a 10"
@@ -124,6 +129,7 @@ class VehicleParameters:
     arm_length_m: float = 0.244
     yaw_torque_constant_m: float = 0.021
     frame: Frame = "X"
+    motor_order: MotorOrder = field(default="ardupilot", metadata=NOT_A_DESIGN_INPUT)
     thrust: ThrustCurve = field(default_factory=ThrustCurve)
     cg_offset_x_m: float = field(default=0.0, metadata=NOT_A_DESIGN_INPUT)
     cg_offset_y_m: float = field(default=0.0, metadata=NOT_A_DESIGN_INPUT)
@@ -152,6 +158,8 @@ class VehicleParameters:
             object.__setattr__(self, name, self._vector(name, length, low, high, unit))
         if self.frame not in ("+", "X"):
             raise ParameterError("frame", self.frame, "'+' or 'X'")
+        if self.motor_order not in MOTOR_ORDERS:
+            raise ParameterError("motor_order", self.motor_order, " or ".join(f"'{o}'" for o in MOTOR_ORDERS))
         if not isinstance(self.thrust, ThrustCurve):
             raise ParameterError("thrust", self.thrust, "a ThrustCurve")
         if 4.0 * self.thrust.max_force_n <= self.hover_thrust_n:
@@ -229,6 +237,7 @@ def load_vehicle(path: str) -> VehicleParameters:
         [vehicle]
         mass_kg = 1.7
         frame = "+"
+        motor_order = "thesis"  # M1 left, M2 front (the thesis's Fig. 2.1); default ArduCopter's
         cg_offset_x_m = 0.01    # centre of mass 1 cm ahead of the motors' centre
         motor_thrust_scale = [1.0, 1.0, 0.85, 1.0]   # motor 3 gives 15 % less thrust
         motor_time_constant_s = 0.03                 # every motor; or a list of four
