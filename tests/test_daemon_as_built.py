@@ -13,8 +13,10 @@ from fcd.models.vehicle import VehicleParameters
 from fcd.modes.base import PilotInput
 from fcd.params.registry import ParameterSet
 
-#: One motor (the third) gives 85 % of the thrust its curve says; every motor lags by 30 ms.
-WEAK_MOTOR = dataclasses.replace(VehicleParameters(), motor_thrust_scale=(1.0, 1.0, 0.85, 1.0),
+#: One motor (the third) gives 85 % of the thrust its curve says; every motor lags by 30 ms.  Numbered as
+#: the thesis numbers them (the third is the rear-right, counter-clockwise), as the figures here were measured:
+#: with ArduCopter's numbering the third is the front-left, clockwise, and the H-infinity on gnss-module flies it.
+WEAK_MOTOR = dataclasses.replace(VehicleParameters(), motor_order="thesis", motor_thrust_scale=(1.0, 1.0, 0.85, 1.0),
                                  motor_time_constant_s=0.03)
 
 
@@ -40,7 +42,7 @@ GROUND_WINDUP = pytest.mark.xfail(strict=True, reason=(
 @pytest.mark.parametrize("controller, noise", [("lqi", "ideal"), ("hinf", "ideal"), ("lqi", "gnss-module"),
                                                pytest.param("hinf", "gnss-module", marks=GROUND_WINDUP)])
 def test_a_vehicle_with_one_motor_at_85_percent_holds_alt_hold_and_lands(controller, noise):
-    params = ParameterSet({"CTL_TYPE": CONTROLLER_KINDS.index(controller)})
+    params = ParameterSet({"CTL_TYPE": CONTROLLER_KINDS.index(controller), "MOT_ORDER": 1})
     core, hw = ready_vehicle(noise=noise, plant_vehicle=WEAK_MOTOR, params=params)
     assert core.set_mode("guided").ok and core.arm().ok and core.takeoff(5.0).ok
     fly(core, hw, 15.0)

@@ -12,6 +12,7 @@ import pytest
 
 from daemon_helpers import airborne, fly, ready_vehicle
 from fcd.daemon.commands import CommandResult
+from fcd.mixing import input_matrix
 from fcd.models.vehicle import VehicleParameters
 from fcd.params.registry import ParameterSet
 from sitl.plant import Plant, PlantConfig
@@ -66,9 +67,9 @@ def test_the_thesis_numbering_is_a_parameter_away(frame):
     params.set("MOT_ORDER", 1)
     params.set("FRAME", 0 if frame == "X" else 1)
     core, _ = ready_vehicle(params=params, settle_s=0.5)
-    assert core.vehicle.motor_order == "thesis" and core.mixer.matrix.tolist() == \
-        __import__("fcd.mixing", fromlist=["input_matrix"]).input_matrix(
-            frame, vehicle.arm_length_m, vehicle.yaw_torque_constant_m, motor_order="thesis").tolist()
+    assert core.vehicle.motor_order == "thesis"
+    np.testing.assert_array_equal(core.mixer.matrix, input_matrix(frame, vehicle.arm_length_m,
+                                                                  vehicle.yaw_torque_constant_m, motor_order="thesis"))
 
 
 def spinning(core, hw) -> tuple[int, ...]:
