@@ -28,9 +28,11 @@ def _hover_command(vehicle: VehicleParameters) -> float:
 def reference_trajectory(model: str, frame: str, motor_time_constant_s: float, vehicle=None) -> np.ndarray:
     """Two seconds of open-loop flight that exercises every input, gusts and a push.
 
-    Returns the eq. 2.30 state and the four motor forces every 50 ms, shape (40, 16).
+    Returns the eq. 2.30 state and the four motor forces every 50 ms, shape (40, 16).  The commands go
+    to the outputs the thesis numbers, as the stored reference was flown (``motor_order = "thesis"``).
     """
     vehicle = (vehicle or VehicleParameters(frame=frame)).with_overrides(
+        {"motor_order": "thesis"}).with_overrides(
         {"motor_time_constant_s": motor_time_constant_s})
     gusts = Gusts(peak_force_enu_n=(0.8, -0.4, 0.3), period_s=0.7, duration_s=0.3, start_s=0.1)
     push = Push(1.2, 0.2, force_enu_n=(0.0, 0.5, 0.0), torque_thesis_nm=(0.01, -0.02, 0.015))
@@ -173,8 +175,11 @@ def test_althold_lqi_trims_a_forward_cg_out_with_the_moment_balance_r_x_f_asks_f
     assert np.abs(theta[settled]).max() < 1e-4          # then level: the integrator absorbed it
     assert np.abs(result.state[settled, STATE_NAMES.index("z")] - 2.0).max() < 1e-3
     forces = np.array([[vehicle.thrust.force_n(c) for c in row] for row in result.motor_command[settled]])
-    front = forces[:, 0] + forces[:, 1]                 # 'X': M1 front-left, M2 front-right
-    rear = forces[:, 2] + forces[:, 3]
+    from fcd.models.motors import motor_table
+
+    motors = motor_table(vehicle.frame, vehicle.motor_order)  # ArduCopter's 'X': M1, M3 front; M2, M4 rear
+    front = sum(forces[:, m.number - 1] for m in motors if m.forward == 1)
+    rear = sum(forces[:, m.number - 1] for m in motors if m.forward == -1)
     lx = vehicle.arm_length_m * math.cos(math.pi / 4)
     np.testing.assert_allclose(front / rear, (lx + offset_m) / (lx - offset_m), rtol=1e-3)
     np.testing.assert_allclose(front + rear, vehicle.hover_thrust_n, rtol=1e-3)
