@@ -11,9 +11,9 @@ from bench.registry import registry
 __all__ = ["add_parser"]
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
+def add_parser(subparsers: argparse._SubParsersAction, help_text: str) -> None:
     """Register ``fcd bench``."""
-    p = subparsers.add_parser("bench", help="run benchmarks and print their figures",
+    p = subparsers.add_parser("bench", help=help_text,
                               description="Run benchmarks. Figures carry their unit in their key.")
     p.add_argument("names", nargs="*", metavar="NAME", help="benchmarks to run (see --list)")
     p.add_argument("--list", action="store_true", help="name every benchmark and exit")

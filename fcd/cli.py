@@ -1,7 +1,9 @@
 """The ``fcd`` command line: one entry point, a sub-command per tool.
 
 Each sub-command lives beside the code it drives and registers itself through an
-``add_parser(subparsers)`` function; this module only assembles them.  Exit
+``add_parser(subparsers, help)`` function; this module only names them.  Only the
+sub-command that runs is imported (its module may pull in numba, scipy, the
+plant), so ``fcd --help`` and ``fcd run`` load nothing they do not use.  Exit
 status: 0 success, 1 a run that failed its own checks, 2 bad usage or input
 (with one line on stderr naming the problem).
 """
@@ -9,36 +11,50 @@ status: 0 success, 1 a run that failed its own checks, 2 bad usage or input
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from typing import Sequence
 
 from fcd import __version__
 
-__all__ = ["main", "build_parser"]
+__all__ = ["COMMANDS", "main", "build_parser"]
+
+#: Every sub-command: the module whose ``add_parser`` registers it, and its one-line help.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "run": ("fcd.daemon.cli", "run the flight controller daemon"),
+    "sim": ("sitl.cli", "run a closed-loop SITL scenario"),
+    "campaign": ("sitl.campaign.cli", "run a robustness campaign on Dask, or report on one"),
+    "design": ("fcd.control.cli", "design a controller and print its figures"),
+    "compare": ("sitl.comparison", "regenerate the thesis comparison page"),
+    "identify": ("fcd.identify.cli", "identify inertia (bifilar pendulum) and the motor thrust curve"),
+    "params-metadata": ("fcd.params.cli", "write the parameter metadata for ground stations"),
+    "bench": ("bench.cli", "run benchmarks and print their figures"),
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``fcd`` parser with every sub-command registered."""
-    from bench import cli as bench_cli
-    from fcd.control import cli as design_cli
-    from fcd.daemon import cli as run_cli
-    from fcd.identify import cli as identify_cli
-    from fcd.params import cli as params_cli
-    from sitl import cli as sim_cli
-    from sitl.campaign import cli as campaign_cli
-    from sitl import comparison as compare_cli
+def _command_in(argv: Sequence[str]) -> str | None:
+    """The sub-command ``argv`` names (its first word that is not an option), if any."""
+    return next((word for word in argv if not word.startswith("-")), None)
 
-    parser = argparse.ArgumentParser(prog="fcd", description=__doc__.splitlines()[0])
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``fcd`` parser: ``command`` (default: every one) with its options, the others by name and help."""
+    parser = argparse.ArgumentParser(prog="fcd", description="fcd, a quadrotor flight controller: one command, a sub-command per tool.")
     parser.add_argument("--version", action="version", version=f"fcd {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module in (run_cli, sim_cli, campaign_cli, design_cli, compare_cli, identify_cli, params_cli, bench_cli):
-        module.add_parser(sub)
+    for name, (module, help_text) in COMMANDS.items():
+        if command is None or name == command:
+            importlib.import_module(module).add_parser(sub, help_text)
+        else:
+            sub.add_parser(name, help=help_text, add_help=False)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``fcd`` with ``argv`` (default: the process's arguments); return the exit status."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = _command_in(argv)
+    parser = build_parser(command if command in COMMANDS else "")
     args = parser.parse_args(argv)
     return int(args.handler(args) or 0)
 

@@ -23,3 +23,7 @@ class ParameterError(ValueError):
         self.value = value
         self.allowed = allowed
         super().__init__(f"{name} = {value!r} is invalid: allowed {allowed}")
+
+    def __reduce__(self):
+        # Rebuilt from its three parts, so that it survives pickling (the design process's answer).
+        return type(self), (self.name, self.value, self.allowed)

@@ -9,11 +9,11 @@ import sys
 __all__ = ["add_parser"]
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
+def add_parser(subparsers: argparse._SubParsersAction, help_text: str) -> None:
     """Register ``fcd sim``."""
     from sitl.scenarios import SCENARIOS
 
-    p = subparsers.add_parser("sim", help="run a closed-loop SITL scenario",
+    p = subparsers.add_parser("sim", help=help_text,
                               description="Run a closed-loop scenario on the built-in plant and print its table.")
     p.add_argument("scenario", help="scenario name: " + ", ".join(SCENARIOS))
     p.add_argument("--controller", default="lqi", help="lqi or hinf (thesis scenarios)")

@@ -95,9 +95,9 @@ def write_comparison(out_path: str = "docs/thesis-comparison.md", image_dir: str
     return out_path
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
+def add_parser(subparsers: argparse._SubParsersAction, help_text: str) -> None:
     """Register ``fcd compare``."""
-    p = subparsers.add_parser("compare", help="regenerate docs/thesis-comparison.md",
+    p = subparsers.add_parser("compare", help=help_text,
                               description="Fly every scenario and write the thesis comparison page.")
     p.add_argument("--out", default="docs/thesis-comparison.md")
     p.add_argument("--images", default="docs/img")

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
+import importlib.metadata
 import importlib.util
 import json
 import os
@@ -25,14 +26,13 @@ import zipfile
 from pathlib import Path
 from typing import Callable
 
-import control
 import numpy as np
 import scipy
 
 from fcd.atomic_file import atomic_write
 from fcd.control.design import ControllerDesign
 
-__all__ = ["DESIGN_VERSION", "cache_dir", "design_key", "cached_design"]
+__all__ = ["DESIGN_VERSION", "cache_dir", "design_key", "cached_entry", "cached_design"]
 
 #: Bump when a change to the design code changes its results.
 DESIGN_VERSION = 4
@@ -80,7 +80,9 @@ def design_key(**inputs) -> str:
         "inputs": _plain(inputs),
         "design_version": DESIGN_VERSION,
         "design_sources": _source_digest(),
-        "libraries": {"control": control.__version__, "numpy": np.__version__, "scipy": scipy.__version__},
+        # python-control's version from its metadata: the daemon computes keys without importing it.
+        "libraries": {"control": importlib.metadata.version("control"), "numpy": np.__version__,
+                      "scipy": scipy.__version__},
     }
     return hashlib.sha256(json.dumps(document, sort_keys=True).encode()).hexdigest()
 
@@ -109,18 +111,22 @@ def _store(path: Path, design: ControllerDesign) -> None:
     atomic_write(path, lambda handle: np.savez(handle, meta=np.array(json.dumps(meta)), **design.arrays()))
 
 
+def cached_entry(key: str) -> ControllerDesign | None:
+    """The design the cache holds for ``key``; None when it holds none (or an unreadable one)."""
+    path = cache_dir() / f"{key}.npz"
+    return _load(path) if path.exists() else None
+
+
 def cached_design(key: str, compute: Callable[[], ControllerDesign], use_cache: bool = True) -> tuple[ControllerDesign, bool]:
     """The design for ``key`` from the cache, or computed (and stored) by ``compute``.
 
     Returns the design and whether it came from the cache.  ``compute`` raising
     (a failed design) propagates and stores nothing.
     """
-    path = cache_dir() / f"{key}.npz"
-    if use_cache and path.exists():
-        design = _load(path)
-        if design is not None:
-            return design, True
+    design = cached_entry(key) if use_cache else None
+    if design is not None:
+        return design, True
     design = compute()
     if use_cache:
-        _store(path, design)
+        _store(cache_dir() / f"{key}.npz", design)
     return design, False

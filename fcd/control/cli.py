@@ -11,9 +11,9 @@ import numpy as np
 __all__ = ["add_parser"]
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
+def add_parser(subparsers: argparse._SubParsersAction, help_text: str) -> None:
     """Register ``fcd design``."""
-    p = subparsers.add_parser("design", help="design a controller and print its figures",
+    p = subparsers.add_parser("design", help=help_text,
                               description="Design an LQI or H-infinity controller for one mode.")
     p.add_argument("--mode", required=True, help="stabilize, althold or gnss")
     p.add_argument("--controller", required=True, help="lqi or hinf")

@@ -44,6 +44,10 @@ class DesignError(RuntimeError):
         self.mode, self.controller, self.reason = mode, controller, reason
         super().__init__(f"{controller} design for {mode} failed: {reason}")
 
+    def __reduce__(self):
+        # Rebuilt from its three parts: it crosses from the design process (fcd.control.design_process).
+        return type(self), (self.mode, self.controller, self.reason)
+
 
 @dataclass(frozen=True)
 class ControllerDesign:

@@ -3,24 +3,43 @@
 ``design_controller(mode, controller, design=...)`` picks the weights (the
 thesis's unchanged, or our tuned ones), designs through :mod:`fcd.control.lqi` or
 :mod:`fcd.control.hinf`, and keeps the result in the on-disk cache keyed by every
-input (:mod:`fcd.control.cache`).
+input (:mod:`fcd.control.cache`).  ``design_controllers(requests, isolated=True)``
+is the daemon's way: what the cache holds is read with numpy alone, and what it
+lacks is designed in a short-lived process of its own
+(:mod:`fcd.control.design_process`), so the flight controller never loads
+python-control, scipy.signal or matplotlib, and their memory goes when the design
+is done.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from typing import Sequence
 
-from fcd.control.cache import cached_design, design_key
+from fcd.control.cache import cached_design, cached_entry, design_key
 from fcd.control.design import CONTROLLERS, ControllerDesign
 from fcd.control.weights import THESIS_HINF, THESIS_LQI, TUNED_HINF, TUNED_LQI
 from fcd.errors import ParameterError
 from fcd.models.reduced import MODES, SAMPLE_TIME_S
 from fcd.models.vehicle import VehicleParameters
 
-__all__ = ["DESIGNS", "weights_for", "design_controller"]
+__all__ = ["DESIGNS", "DesignRequest", "weights_for", "design_controller", "design_controllers"]
 
 #: Named weight sets.
 DESIGNS = ("thesis", "tuned")
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignRequest:
+    """The inputs of one design: :func:`design_controller`'s arguments but ``use_cache``."""
+
+    mode: str
+    controller: str
+    vehicle: VehicleParameters | None = None
+    design: str = "tuned"
+    sample_time_s: float = SAMPLE_TIME_S
+    weights: object = None
 
 
 def weights_for(mode: str, controller: str, design: str):
@@ -72,23 +91,69 @@ def design_controller(mode: str, controller: str, vehicle: VehicleParameters | N
         If the design itself fails.
     """
     started = time.perf_counter()
-    vehicle = vehicle or VehicleParameters()
-    named = weights_for(mode, controller, design)
+    request, key = _resolved(DesignRequest(mode, controller, vehicle, design, sample_time_s, weights))
+    result, hit = cached_design(key, lambda: _compute(request), use_cache)
+    return _reported(result, request, hit, started)
+
+
+def design_controllers(requests: Sequence[DesignRequest], use_cache: bool = True,
+                       isolated: bool = False) -> list[ControllerDesign]:
+    """Every request's design, in order, as :func:`design_controller` gives it.
+
+    Parameters
+    ----------
+    requests : sequence of DesignRequest
+    use_cache : bool
+        Read and write the on-disk cache.
+    isolated : bool
+        Design what the cache does not hold in one short-lived process
+        (:func:`fcd.control.design_process.design_in_process`) rather than in this one.
+
+    Raises
+    ------
+    fcd.errors.ParameterError, fcd.control.design.DesignError
+        As :func:`design_controller`, for the first request that fails.
+    """
+    if not isolated:
+        return [design_controller(**_arguments(request), use_cache=use_cache) for request in requests]
+    from fcd.control.design_process import design_in_process
+
+    started = time.perf_counter()
+    resolved = [_resolved(request) for request in requests]
+    found = [cached_entry(key) if use_cache else None for _, key in resolved]
+    designed = iter(design_in_process([r for (r, _), d in zip(resolved, found) if d is None], use_cache))
+    return [next(designed) if d is None else _reported(d, r, True, started) for (r, _), d in zip(resolved, found)]
+
+
+def _arguments(request: DesignRequest) -> dict:
+    return {f.name: getattr(request, f.name) for f in dataclasses.fields(request)}
+
+
+def _resolved(request: DesignRequest) -> tuple[DesignRequest, str]:
+    """The request with its vehicle and weights filled in, and its cache key; refuses unknown names."""
+    vehicle = request.vehicle or VehicleParameters()
+    named = weights_for(request.mode, request.controller, request.design)
+    weights = request.weights
     if weights is not None and type(weights) is not type(named):
-        raise ParameterError("weights", type(weights).__name__, f"{type(named).__name__} for the {design} design")
-    weights = weights if weights is not None else named
-    key = design_key(mode=mode, controller=controller, vehicle=vehicle, weights=weights,
-                     sample_time_s=sample_time_s)
+        raise ParameterError("weights", type(weights).__name__,
+                             f"{type(named).__name__} for the {request.design} design")
+    request = dataclasses.replace(request, vehicle=vehicle, weights=weights if weights is not None else named)
+    key = design_key(mode=request.mode, controller=request.controller, vehicle=vehicle, weights=request.weights,
+                     sample_time_s=request.sample_time_s)
+    return request, key
 
-    def compute() -> ControllerDesign:
-        if controller == "lqi":
-            from fcd.control.lqi import design_lqi
 
-            return design_lqi(mode, vehicle, weights, sample_time_s)
-        from fcd.control.hinf import design_hinf
+def _compute(request: DesignRequest) -> ControllerDesign:
+    if request.controller == "lqi":
+        from fcd.control.lqi import design_lqi
 
-        return design_hinf(mode, vehicle, weights, sample_time_s)
+        return design_lqi(request.mode, request.vehicle, request.weights, request.sample_time_s)
+    from fcd.control.hinf import design_hinf
 
-    result, hit = cached_design(key, compute, use_cache)
-    report = {**result.report, "design": design, "cached": hit, "fetch_time_s": time.perf_counter() - started}
+    return design_hinf(request.mode, request.vehicle, request.weights, request.sample_time_s)
+
+
+def _reported(result: ControllerDesign, request: DesignRequest, hit: bool, started: float) -> ControllerDesign:
+    report = {**result.report, "design": request.design, "cached": hit,
+              "fetch_time_s": time.perf_counter() - started}
     return ControllerDesign(**{**result.__dict__, "report": report})

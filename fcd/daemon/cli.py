@@ -39,9 +39,9 @@ def _setup_logging(level: str) -> None:
     root.setLevel(level.upper())
 
 
-def add_parser(sub) -> None:
+def add_parser(sub, help_text: str) -> None:
     """Add ``fcd run`` and its options to the ``fcd`` command line's subparsers ``sub``."""
-    p = sub.add_parser("run", help="run the flight controller daemon",
+    p = sub.add_parser("run", help=help_text,
                        description="Run the flight controller: the control loop, the flight modes, the links.")
     p.add_argument("--config", metavar="FILE", help="TOML config (defaults for every key)")
     p.add_argument("--sitl", action="store_true", help="fly the built-in simulated vehicle")

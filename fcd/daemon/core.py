@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fcd.control.designer import design_controller
+from fcd.control.designer import DesignRequest, design_controllers
 from fcd.control.runtime import LinearController, leash_reference
 from fcd.daemon.arming import prearm_failures
 from fcd.daemon.commands import CommandResult, Outcome, Severity
@@ -128,16 +128,17 @@ ControllerBank = dict[tuple[str, str], LinearController]
 
 
 def design_bank(params: ParameterSet, use_cache: bool = True) -> ControllerBank:
-    """Every (reduced model, controller kind) controller for the parameters; raises DesignError."""
+    """Every (reduced model, controller kind) controller for the parameters; raises DesignError.
+
+    What the design cache lacks is designed in a short-lived process
+    (:mod:`fcd.control.design_process`): the flight controller never loads the design libraries.
+    """
     vehicle = vehicle_from_params(params)
-    period = loop_period_s(params)
-    bank: ControllerBank = {}
-    for model in MODES:
-        for kind in CONTROLLER_KINDS:
-            design = design_controller(model, kind, vehicle, design_name(params), sample_time_s=period,
-                                       use_cache=use_cache, weights=weights_from_params(params, model, kind))
-            bank[(model, kind)] = LinearController(design)
-    return bank
+    requests = [DesignRequest(model, kind, vehicle, design_name(params), loop_period_s(params),
+                              weights_from_params(params, model, kind))
+                for model in MODES for kind in CONTROLLER_KINDS]
+    designs = design_controllers(requests, use_cache, isolated=True)
+    return {(r.mode, r.controller): LinearController(d) for r, d in zip(requests, designs)}
 
 
 @dataclass

@@ -165,7 +165,7 @@ from typing import Iterable, Literal
 
 import numpy as np
 import scipy.linalg
-import scipy.stats
+import scipy.special
 from numba import njit
 
 from fcd.errors import ParameterError
@@ -196,7 +196,7 @@ from fcd.geodesy.projection import (
     make_projection,
 )
 from fcd.messages import AccelSample, AttitudeSample, BaroSample, GnssSample, GyroSample, SensorSample
-from fcd.models.reduced import reduced_model
+from fcd.models.linearization import linearize
 from fcd.models.rigid_body import MODEL_NAMES
 from fcd.models.vehicle import VehicleParameters
 
@@ -392,7 +392,7 @@ def gate_thresholds(probability: float) -> np.ndarray:
     [15.14, 18.42, 21.11]
     """
     out = np.zeros(4)
-    out[1:] = scipy.stats.chi2.ppf(probability, [1, 2, 3])
+    out[1:] = scipy.special.chdtri([1, 2, 3], 1.0 - probability)  # chi2.ppf, without loading scipy.stats
     return out
 
 
@@ -1102,9 +1102,9 @@ class KalmanFilter:
     def _build_model(self) -> None:
         cfg = self.config
         dt = cfg.period_s
-        mode = reduced_model("gnss", self.vehicle, model=cfg.model, sample_time_s=dt)
-        a_c = np.asarray(mode.continuous.A, dtype=float)
-        b_c = np.asarray(mode.continuous.B, dtype=float)
+        # The gnss mode's model, all twelve states (eq. 4.40), ZOH-discretized as the designs' is.
+        linear = linearize(self.vehicle, cfg.model)
+        a_c, b_c = linear.a, linear.b
         n = self._n
         # Per period, the rate each torque adds to its Euler rate (B's diagonal: 1 / J).
         self._rate_per_torque = dt * np.array([b_c[DPSI, 1], b_c[DTHETA, 2], b_c[DPHI, 3]])
@@ -1112,8 +1112,9 @@ class KalmanFilter:
             qc = np.zeros(n)
             qc[[DPSI, DTHETA, DPHI]] = cfg.angular_accel_noise_rads2_per_rthz ** 2
             qc[[1, 3, 5]] = cfg.translational_accel_noise_mps2_per_rthz ** 2
-            self._a = np.ascontiguousarray(mode.discrete.A, dtype=float)
-            self._b = np.ascontiguousarray(mode.discrete.B, dtype=float)
+            a_d, b_d = _zoh(a_c, b_c, dt)
+            self._a = np.ascontiguousarray(a_d, dtype=float)
+            self._b = np.ascontiguousarray(b_d, dtype=float)
             self._q = np.ascontiguousarray(_van_loan(a_c, qc, dt))
         else:
             # Translation: double integrators driven by the measured world acceleration

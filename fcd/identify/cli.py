@@ -42,13 +42,15 @@ _INERTIA_OPTIONS = {
 }
 
 
-def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+def add_parser(subparsers: Any, help_text: str) -> argparse.ArgumentParser:
     """Register ``identify`` and its ``inertia`` and ``thrust`` tools.
 
     Parameters
     ----------
     subparsers
         The object returned by ``ArgumentParser.add_subparsers`` of the ``fcd`` parser.
+    help_text
+        The one-line help ``fcd --help`` shows for it (:data:`fcd.cli.COMMANDS`).
 
     Returns
     -------
@@ -56,7 +58,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         The ``identify`` parser; each tool sets ``handler`` (Namespace -> exit status).
     """
     parser = subparsers.add_parser(
-        "identify", help="identify inertia (bifilar pendulum) and the motor thrust curve",
+        "identify", help=help_text,
         description="The thesis's chapter-3 identification tools: bifilar-pendulum "
                     "inertia (eq. 3.3) and the motor thrust curve (eq. 3.5, 3.6).")
     tools = parser.add_subparsers(dest="identify_tool", metavar="TOOL", required=True)

@@ -24,12 +24,15 @@ equivalent check.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from fcd.models.linearization import INPUT_NAMES, STATE_NAMES, LinearModel, linearize
 from fcd.models.vehicle import VehicleParameters
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["MODES", "SAMPLE_TIME_S", "GRAMIAN_HORIZON_S", "ModeModel", "reduced_model", "all_reduced_models"]
 
@@ -144,6 +147,8 @@ def reduced_model(mode: str, vehicle: VehicleParameters | None = None, model: st
     >>> m.discrete.nstates, m.controllability_rank, m.observability_rank
     (8, 8, 8)
     """
+    import control  # here, not at the top: the flight core imports this module's tables, never the designs
+
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}: one of {', '.join(MODES)}")
     vehicle = vehicle or VehicleParameters()

@@ -17,9 +17,9 @@ from typing import Any
 __all__ = ["add_parser"]
 
 
-def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+def add_parser(subparsers: Any, help_text: str) -> argparse.ArgumentParser:
     """Register ``params-metadata``."""
-    parser = subparsers.add_parser("params-metadata", help="write the parameter metadata for ground stations",
+    parser = subparsers.add_parser("params-metadata", help=help_text,
                                    description=__doc__.splitlines()[0])
     parser.add_argument("--out", metavar="FILE", help="where to write it (default: standard output)")
     parser.set_defaults(handler=_run)

@@ -8,10 +8,10 @@ import sys
 __all__ = ["add_parser", "run"]
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
+def add_parser(subparsers: argparse._SubParsersAction, help_text: str) -> None:
     """Register ``fcd campaign``."""
     p = subparsers.add_parser(
-        "campaign", help="run a robustness campaign on Dask, or report on one",
+        "campaign", help=help_text,
         description="fcd campaign SPEC.toml [--scheduler tcp://HOST:PORT] [--workers N] [--out DIR]  |  "
                     "fcd campaign report DIR")
     p.add_argument("target", help="a campaign spec (TOML), or the word 'report'")

@@ -1,0 +1,88 @@
+"""Controller designs in a short-lived process of their own.
+
+The daemon asks for its designs through
+``design_controllers(requests, isolated=True)`` (:mod:`fcd.control.designer`):
+what the cache holds is read with numpy alone; what it lacks is designed here,
+in ``python -m fcd.control.design_process``, which imports python-control,
+slycot, scipy.signal (and, through python-control, matplotlib), designs, stores
+each result in the cache, hands the designs back and exits.  The flight
+controller's process never holds those libraries, and a design that crashes or
+exhausts memory takes down the design process, not the vehicle.
+
+The protocol is the pickle of ``(requests, use_cache)`` on the child's standard
+input and the pickle of its designs, or of the exception that stopped it, on the
+descriptor that was its standard output (the child points its own standard
+output at standard error first, so that nothing a library prints can corrupt
+the answer).  Both ends are this package at the same version: the pickles never
+cross a trust boundary.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+from typing import Sequence
+
+from fcd.control.design import ControllerDesign, DesignError
+
+__all__ = ["DESIGN_PROCESS_TIMEOUT_S", "design_in_process", "main"]
+
+#: The longest a design process may take before it is killed and the designs refused [s]
+#: (the six tuned designs take about 10 s on this project's 2-core machine, cold).
+DESIGN_PROCESS_TIMEOUT_S = 600.0
+
+
+def design_in_process(requests: Sequence, use_cache: bool = True) -> list[ControllerDesign]:
+    """The designs of ``requests`` (:class:`fcd.control.designer.DesignRequest`), made in a child process.
+
+    Raises
+    ------
+    fcd.errors.ParameterError, fcd.control.design.DesignError
+        The first request's failure, as the child raised it; a child that dies, or
+        runs past :data:`DESIGN_PROCESS_TIMEOUT_S`, is a ``DesignError`` naming its
+        exit status and the last line it wrote.
+    """
+    if not requests:
+        return []
+    first = requests[0]
+    try:
+        done = subprocess.run([sys.executable, "-m", "fcd.control.design_process"],
+                              input=pickle.dumps((list(requests), use_cache)), capture_output=True,
+                              timeout=DESIGN_PROCESS_TIMEOUT_S, check=False)
+    except subprocess.TimeoutExpired:
+        raise DesignError(first.mode, first.controller,
+                          f"the design process ran past {DESIGN_PROCESS_TIMEOUT_S:g} s") from None
+    except OSError as error:
+        raise DesignError(first.mode, first.controller, f"the design process did not start: {error}") from None
+    lines = done.stderr.decode(errors="replace").strip().splitlines()
+    try:
+        answer = pickle.loads(done.stdout)
+    except Exception:  # noqa: BLE001 - a dead child's answer is missing or torn, whatever the error
+        last = lines[-1] if lines else "no output"
+        raise DesignError(first.mode, first.controller,
+                          f"the design process exited with status {done.returncode}: {last}") from None
+    if isinstance(answer, BaseException):
+        raise answer
+    return answer
+
+
+def main() -> int:
+    """The child: read the requests, design each (the cache first), answer, exit 0."""
+    from fcd.control.designer import design_controllers
+
+    answer_fd = os.dup(1)
+    os.dup2(2, 1)  # what a library prints goes to standard error, not into the answer
+    requests, use_cache = pickle.loads(sys.stdin.buffer.read())
+    try:
+        answer = design_controllers(requests, use_cache)
+    except Exception as error:  # noqa: BLE001 - every failure goes back to the parent, which decides
+        answer = error
+    with os.fdopen(answer_fd, "wb") as out:
+        out.write(pickle.dumps(answer))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
