@@ -1,12 +1,15 @@
 # One entry point.  Every target builds the virtual environment it needs first, so each
-# works on a fresh clone of a machine that has only Python, pip and apt.  The versions
-# installed are the ones the suite was run against: constraints/daemon.txt (fcd and
-# gcs-tui) and constraints/test.txt (the same, plus the test tools); `make constraints`
-# re-resolves both to the newest releases the package index serves.
+# works on a fresh clone of a machine that has only Python, pip and apt.  Three of them:
+# the vehicle's (fcd alone, `.venv/.installed-daemon`, what docs/daemon.md installs), the
+# desk's (fcd with the ground station, figures and campaigns) and the tests'.  The versions
+# installed are the ones the suite was run against: constraints/daemon.txt (fcd and its
+# gcs, plot and campaign extras) and constraints/test.txt (the same, plus the test tools);
+# `make constraints` re-resolves both to the newest releases the package index serves.
 PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 DAEMON_ENV = $(VENV)/.installed-daemon
+DESK_ENV   = $(VENV)/.installed-desk
 TEST_ENV   = $(VENV)/.installed-test
 TOOLS_VENV = .venv-tools
 
@@ -18,6 +21,12 @@ $(DAEMON_ENV): pyproject.toml constraints/daemon.txt
 	$(BIN)/pip install --quiet --constraint constraints/daemon.txt -e .
 	touch $@
 
+$(DESK_ENV): pyproject.toml constraints/daemon.txt
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet --constraint constraints/daemon.txt -e '.[gcs,plot,campaign]'
+	touch $@
+
 $(TEST_ENV): pyproject.toml constraints/test.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
@@ -25,12 +34,12 @@ $(TEST_ENV): pyproject.toml constraints/test.txt
 	touch $@
 
 ## demo: set up, start `fcd run --sitl` in the background and open gcs-tui on it (quitting stops both)
-demo: $(DAEMON_ENV)
+demo: $(DESK_ENV)
 	$(BIN)/gcs-tui --sitl
 
 ## square: set up, then fly the thesis's GNSS square in SITL (Kalman filter, tuned LQI, gusts);
 ## prints its table and writes out/gnss-square.png
-square: $(DAEMON_ENV)
+square: $(DESK_ENV)
 	$(BIN)/fcd sim gnss-square --plot out/gnss-square.png
 
 ## test: set up, then run the whole test suite (needs root on a fresh machine, for apt-get), a test file
@@ -46,7 +55,7 @@ bench: $(TEST_ENV) toolchain
 	$(BIN)/fcd bench --all
 
 ## thesis-comparison: regenerate docs/thesis-comparison.md and its plots
-thesis-comparison: $(DAEMON_ENV)
+thesis-comparison: $(DESK_ENV)
 	$(BIN)/fcd compare
 
 ## constraints: re-resolve constraints/test.txt, then constraints/daemon.txt within it, to the
@@ -57,7 +66,8 @@ constraints:
 	CUSTOM_COMPILE_COMMAND="make constraints" $(TOOLS_VENV)/bin/pip-compile --quiet --upgrade --extra test \
 	    --strip-extras --no-emit-index-url --no-emit-find-links --output-file constraints/test.txt pyproject.toml
 	CUSTOM_COMPILE_COMMAND="make constraints" $(TOOLS_VENV)/bin/pip-compile --quiet --upgrade \
-	    --constraint constraints/test.txt --strip-extras --no-emit-index-url --no-emit-find-links \
+	    --constraint constraints/test.txt --extra gcs --extra plot --extra campaign \
+	    --strip-extras --no-emit-index-url --no-emit-find-links \
 	    --output-file constraints/daemon.txt pyproject.toml
 
 clean:

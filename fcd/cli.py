@@ -39,7 +39,8 @@ def _command_in(argv: Sequence[str]) -> str | None:
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The ``fcd`` parser: ``command`` (default: every one) with its options, the others by name and help."""
-    parser = argparse.ArgumentParser(prog="fcd", description="fcd, a quadrotor flight controller: one command, a sub-command per tool.")
+    parser = argparse.ArgumentParser(prog="fcd", description="fcd, a quadrotor flight controller: one command, "
+                                                              "a sub-command per tool.")
     parser.add_argument("--version", action="version", version=f"fcd {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, (module, help_text) in COMMANDS.items():

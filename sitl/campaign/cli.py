@@ -24,6 +24,7 @@ def add_parser(subparsers: argparse._SubParsersAction, help_text: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run or report; exit 0 when done, 1 if some runs failed, 2 on a bad spec or folder."""
+    from fcd.extras import MissingExtra, require
     from sitl.campaign.spec import SpecError, load_spec
     from sitl.campaign.store import StoreMismatch
 
@@ -49,6 +50,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         spec = load_spec(args.target)
     except SpecError as exc:
+        print(f"fcd campaign: {exc}", file=sys.stderr)
+        return 2
+    try:
+        require("campaign", "fcd campaign")
+    except MissingExtra as exc:
         print(f"fcd campaign: {exc}", file=sys.stderr)
         return 2
     from sitl.campaign.engine import run_campaign
