@@ -13,7 +13,7 @@ DESK_ENV   = $(VENV)/.installed-desk
 TEST_ENV   = $(VENV)/.installed-test
 TOOLS_VENV = .venv-tools
 
-.PHONY: demo square test bench thesis-comparison constraints clean
+.PHONY: demo square test bench thesis-comparison constraints wheels-check clean
 
 $(DAEMON_ENV): pyproject.toml constraints/daemon.txt
 	$(PYTHON) -m venv $(VENV)
@@ -56,7 +56,7 @@ bench: $(TEST_ENV) toolchain
 
 ## thesis-comparison: regenerate docs/thesis-comparison.md and its plots
 thesis-comparison: $(DESK_ENV)
-	$(BIN)/fcd compare
+	$(BIN)/fcd compare --out docs/thesis-comparison.md --images docs/img
 
 ## constraints: re-resolve constraints/test.txt, then constraints/daemon.txt within it, to the
 ## newest releases the index serves (pip-tools' pip-compile); then `make test` before committing them
@@ -69,6 +69,19 @@ constraints:
 	    --constraint constraints/test.txt --extra gcs --extra plot --extra campaign \
 	    --strip-extras --no-emit-index-url --no-emit-find-links \
 	    --output-file constraints/daemon.txt pyproject.toml
+
+## wheels-check: does every core dependency (and theirs) have a wheel for a vehicle's platform?  pip
+## resolves and downloads them for WHEEL_ARCH (default aarch64) and glibc 2.17..2.36 (Debian 9..12), or
+## WHEEL_PLATFORMS as pip's --platform tags (e.g. "musllinux_1_2_aarch64"); needs the package index
+WHEEL_ARCH ?= aarch64
+WHEEL_PLATFORMS ?= $(foreach g,36 35 34 33 32 31 30 29 28 27 26 24 17,manylinux_2_$(g)_$(WHEEL_ARCH)) manylinux2014_$(WHEEL_ARCH)
+wheels-check:
+	mkdir -p build
+	$(PYTHON) -c 'import tomllib; print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]))' \
+	    > build/core-requirements.txt
+	$(PYTHON) -m pip download --quiet --dest build/wheels-$(WHEEL_ARCH) --only-binary=:all: --python-version 3.11 \
+	    $(foreach p,$(WHEEL_PLATFORMS),--platform $(p)) --constraint constraints/daemon.txt -r build/core-requirements.txt
+	@echo "every core dependency has a wheel for this platform: build/wheels-$(WHEEL_ARCH)"
 
 clean:
 	rm -rf $(VENV) $(TOOLS_VENV) out build *.egg-info

@@ -1,4 +1,8 @@
-"""``fcd compare``: regenerate docs/thesis-comparison.md, the thesis's numbers next to ours.
+"""``fcd compare``: the thesis comparison page, the thesis's numbers next to ours.
+
+It writes where ``--out`` and ``--images`` say (default ``out/``, as the other
+commands' results); ``make thesis-comparison`` writes the repository's
+``docs/thesis-comparison.md`` and ``docs/img``.
 
 Every scenario is flown with both controllers and both designs on ideal sensors,
 and the tuned designs again with the phone's noise; the page is written from
@@ -51,7 +55,7 @@ def _ours(result) -> str:
     return "; ".join(parts)
 
 
-def write_comparison(out_path: str = "docs/thesis-comparison.md", image_dir: str = "docs/img") -> str:
+def write_comparison(out_path: str = "out/thesis-comparison.md", image_dir: str = "out/img") -> str:
     """Fly every run, write the page and its plots; return the page's path."""
     from sitl.scenarios import plot_result, run_scenario
 
@@ -68,7 +72,7 @@ def write_comparison(out_path: str = "docs/thesis-comparison.md", image_dir: str
     lines = [
         "# The thesis's results next to ours",
         "",
-        "Regenerate with `fcd compare` (about a minute). Non-linear plant (Newton-Euler), the Kalman filter",
+        "Regenerate with `make thesis-comparison` (about a minute). Non-linear plant (Newton-Euler), the Kalman filter",
         "in the loop (the thesis's filter for `thesis` designs, the IMU-aided one for `tuned`), X frame, seed 0.",
         "Settling is the 2 % settling time; recovery is the time from a disturbance's start until the",
         "deviation from an identical run without it stays inside 5 cm (position) or 0.01 rad (attitude).",
@@ -99,13 +103,15 @@ def add_parser(subparsers: argparse._SubParsersAction, help_text: str) -> None:
     """Register ``fcd compare``."""
     p = subparsers.add_parser("compare", help=help_text,
                               description="Fly every scenario and write the thesis comparison page.")
-    p.add_argument("--out", default="docs/thesis-comparison.md")
-    p.add_argument("--images", default="docs/img")
+    p.add_argument("--out", metavar="FILE.md", default="out/thesis-comparison.md",
+                   help="the page (default: out/thesis-comparison.md)")
+    p.add_argument("--images", metavar="DIR", default="out/img", help="its plots (default: out/img)")
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Write the page; exit 0."""
+    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     path = write_comparison(args.out, args.images)
     print(f"wrote {path}", file=sys.stderr)
     return 0

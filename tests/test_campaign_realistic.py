@@ -7,15 +7,14 @@ flies them (same spec, same draws), so that the 99 % target has a test that says
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import pytest
 
 from sitl.campaign.runner import run_job
 from sitl.campaign.sampling import jobs
-from sitl.campaign.spec import load_spec
+from sitl.campaign.spec import SPECS_DIR, load_spec
 
-SPEC = Path(__file__).resolve().parents[1] / "campaigns" / "realistic.toml"
+SPEC = SPECS_DIR / "realistic.toml"
 HARDEST_SAMPLES = (27, 109, 190)
 
 

@@ -250,7 +250,7 @@ def cg_torque_response(design: ControllerDesign, model: ModeModel, vehicle: Vehi
 
 
 #: The vehicles every tuned design must fly without re-tuning, as the realistic campaign spans them
-#: (``campaigns/realistic.toml``): mass and inertia within +-30 % scale the loop's input gain by
+#: (``fcd campaign realistic``): mass and inertia within +-30 % scale the loop's input gain by
 #: 1 / 1.3 .. 1 / 0.7 (all inputs at once, the worst case) ...
 VEHICLE_INPUT_GAINS = (1.0 / 1.3, 1.0, 1.0 / 0.7)
 #: ... and the motors lag the command by a first-order time constant of 0 to 50 ms [s].

@@ -12,9 +12,10 @@ def add_parser(subparsers: argparse._SubParsersAction, help_text: str) -> None:
     """Register ``fcd campaign``."""
     p = subparsers.add_parser(
         "campaign", help=help_text,
-        description="fcd campaign SPEC.toml [--scheduler tcp://HOST:PORT] [--workers N] [--out DIR]  |  "
+        description="fcd campaign SPEC.toml|NAME [--scheduler tcp://HOST:PORT] [--workers N] [--out DIR]  |  "
                     "fcd campaign report DIR")
-    p.add_argument("target", help="a campaign spec (TOML), or the word 'report'")
+    p.add_argument("target", help="a campaign spec (TOML), the name of one fcd ships (default, realistic, "
+                                   "small), or the word 'report'")
     p.add_argument("folder", nargs="?", help="with 'report': the campaign's output folder")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask scheduler (default: a local cluster)")
     p.add_argument("--workers", type=int, metavar="N", help="local cluster workers (default: one per core)")

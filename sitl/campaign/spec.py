@@ -43,9 +43,10 @@ import json
 import math
 import tomllib
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 __all__ = ["SpecError", "Interval", "CampaignSpec", "UNCERTAIN_PARAMETERS", "PER_PART_PARAMETERS", "NOMINAL",
-           "load_spec", "parse_spec"]
+           "SPECS_DIR", "shipped_specs", "load_spec", "parse_spec"]
 
 
 class SpecError(ValueError):
@@ -319,13 +320,31 @@ def parse_spec(document: dict) -> CampaignSpec:
                         estimator=estimator, per_part=tuple(per_part), sensor_biases=sensor_biases)
 
 
+#: The campaign specs fcd ships (``fcd campaign NAME`` flies ``NAME.toml`` from here).
+SPECS_DIR = Path(__file__).resolve().parent / "specs"
+
+
+def shipped_specs() -> tuple[str, ...]:
+    """The names of the campaign specs fcd ships."""
+    return tuple(sorted(path.stem for path in SPECS_DIR.glob("*.toml")))
+
+
 def load_spec(path: str) -> CampaignSpec:
-    """Read and validate a campaign spec file; raises :class:`SpecError` naming the key."""
+    """Read and validate a campaign spec: a file, or the name of a shipped one; raises :class:`SpecError`.
+
+    Examples
+    --------
+    >>> load_spec("realistic").samples
+    200
+    """
+    if not Path(path).exists() and path in shipped_specs():
+        path = str(SPECS_DIR / f"{path}.toml")
     try:
         with open(path, "rb") as handle:
             document = tomllib.load(handle)
     except OSError as exc:
-        raise SpecError("spec file", f"cannot read {path} ({exc.strerror})") from None
+        raise SpecError("spec file", f"cannot read {path} ({exc.strerror}); fcd ships "
+                        + ", ".join(shipped_specs())) from None
     except tomllib.TOMLDecodeError as exc:
         raise SpecError("spec file", f"not valid TOML ({exc})") from None
     return parse_spec(document)
