@@ -8,13 +8,14 @@ import sys
 __all__ = ["add_parser", "run"]
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
+def add_parser(subparsers: argparse._SubParsersAction, help_text: str) -> None:
     """Register ``fcd campaign``."""
     p = subparsers.add_parser(
-        "campaign", help="run a robustness campaign on Dask, or report on one",
-        description="fcd campaign SPEC.toml [--scheduler tcp://HOST:PORT] [--workers N] [--out DIR]  |  "
+        "campaign", help=help_text,
+        description="fcd campaign SPEC.toml|NAME [--scheduler tcp://HOST:PORT] [--workers N] [--out DIR]  |  "
                     "fcd campaign report DIR")
-    p.add_argument("target", help="a campaign spec (TOML), or the word 'report'")
+    p.add_argument("target", help="a campaign spec (TOML), the name of one fcd ships (default, realistic, "
+                                   "small), or the word 'report'")
     p.add_argument("folder", nargs="?", help="with 'report': the campaign's output folder")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask scheduler (default: a local cluster)")
     p.add_argument("--workers", type=int, metavar="N", help="local cluster workers (default: one per core)")
@@ -24,6 +25,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run or report; exit 0 when done, 1 if some runs failed, 2 on a bad spec or folder."""
+    from fcd.extras import MissingExtra, require
     from sitl.campaign.spec import SpecError, load_spec
     from sitl.campaign.store import StoreMismatch
 
@@ -49,6 +51,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         spec = load_spec(args.target)
     except SpecError as exc:
+        print(f"fcd campaign: {exc}", file=sys.stderr)
+        return 2
+    try:
+        require("campaign", "fcd campaign")
+    except MissingExtra as exc:
         print(f"fcd campaign: {exc}", file=sys.stderr)
         return 2
     from sitl.campaign.engine import run_campaign
