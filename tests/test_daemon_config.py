@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
 import pytest
 
-from fcd.daemon.config import DEFAULTS, SITL_LINKS, ConfigError, format_config, load_config
+from fcd.daemon.config import DEFAULTS, SITL_LINKS, STATE_PATHS, ConfigError, format_config, load_config, state_paths
 
 
 def _fcd(*args, **kwargs):
@@ -93,3 +94,36 @@ def test_a_bad_sitl_vehicle_file_is_refused_naming_its_key(tmp_path):
     with pytest.raises(ConfigError) as refused:
         load_config(path)
     assert str(refused.value).startswith("config: sitl.vehicle: vehicle.mass_kg = -1.0 is invalid")
+
+
+def test_print_config_writes_no_state_path_of_the_machine_it_runs_on(tmp_path):
+    # As the install runs it: as root, with a home of its own; the unit's user must not inherit root's paths.
+    env = {**os.environ, "HOME": str(tmp_path / "root-home"), "XDG_STATE_HOME": str(tmp_path / "xdg")}
+    env.pop("STATE_DIRECTORY", None)
+    printed = _fcd("run", "--print-config", env=env).stdout
+    assert str(tmp_path) not in printed and ".local/state" not in printed
+    for (section, key) in STATE_PATHS:
+        assert load_config(None)[section][key] == ""
+        assert f'[{section}]' in printed and f'{key} = ""' in printed
+
+
+@pytest.mark.parametrize("environ, state, logs", [
+    ({"STATE_DIRECTORY": "/var/lib/fcd", "LOGS_DIRECTORY": "/var/log/fcd"}, "/var/lib/fcd", "/var/log/fcd"),
+    ({"STATE_DIRECTORY": "/var/lib/fcd:/var/lib/other"}, "/var/lib/fcd", "/var/lib/fcd/logs"),
+    ({"XDG_STATE_HOME": "/x/state", "HOME": "/h"}, "/x/state/fcd", "/x/state/fcd/logs"),
+    ({"HOME": "/h"}, "/h/.local/state/fcd", "/h/.local/state/fcd/logs"),
+])
+def test_empty_paths_follow_the_service_manager_then_xdg(environ, state, logs):
+    paths = state_paths(load_config(None), environ)
+    assert paths["logs"]["directory"] == logs
+    assert paths["params"]["path"] == f"{state}/params.json"
+    assert paths["mission"]["path"] == f"{state}/mission.json"
+    assert paths["signing"]["key_path"] == f"{state}/signing.key"
+
+
+def test_a_path_the_config_names_is_kept(tmp_path):
+    path = tmp_path / "fcd.toml"
+    path.write_text('[params]\npath = "/data/params.json"\n[logs]\ndirectory = "/data/logs"\n')
+    paths = state_paths(load_config(path), {"STATE_DIRECTORY": "/var/lib/fcd", "LOGS_DIRECTORY": "/var/log/fcd"})
+    assert paths["params"]["path"] == "/data/params.json" and paths["logs"]["directory"] == "/data/logs"
+    assert paths["mission"]["path"] == "/var/lib/fcd/mission.json"

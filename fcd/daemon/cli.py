@@ -60,7 +60,7 @@ def _fail(message: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """``fcd run``: load the config, then serve until stopped; returns the exit status (module docstring)."""
-    from fcd.daemon.config import ConfigError, format_config, load_config
+    from fcd.daemon.config import ConfigError, format_config, load_config, state_paths
 
     try:
         config = load_config(args.config, sitl=args.sitl)
@@ -69,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     if args.print_config:
         print(format_config(config), end="")
         return 0
+    config = state_paths(config)  # here, not in the printed config: the state directory is this process's
     if not (args.speedup > 0 and args.speedup <= 1000):
         return _fail("--speedup must be in 0..1000")
     if (args.speedup != 1.0 or args.lockstep) and not args.sitl:

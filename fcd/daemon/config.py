@@ -41,6 +41,11 @@ user has not measured: its mass, CG offset, motors); empty: the configured vehic
 ``[mission]`` ``path``: the mission store (the last accepted upload, kept across restarts).
 ``[signing]`` ``key_path``: the MAVLink 2 signing key SETUP_SIGNING stores (mode 0600); ``require``:
 drop unsigned and replayed messages once a key exists (RADIO_STATUS excepted).
+
+The four paths above default to ``""``: the daemon's state directory, found when it
+starts (:func:`state_paths`), so that ``--print-config`` writes no machine's path into a
+config file.
+
 ``[home]`` ``lat_deg``, ``lon_deg``, ``alt_amsl_m``: origin of the local frame (and SITL's start).
 ``[vehicle]`` ``frame``: ``X`` or ``+`` (sets ``FRAME`` at start).
 ``[loop]`` ``rt_priority``: SCHED_FIFO priority of the control thread (1..99; 0: an
@@ -58,7 +63,7 @@ from pathlib import Path
 
 from fcd.geodesy.projection import THESIS_HOME
 
-__all__ = ["ConfigError", "DEFAULTS", "load_config", "format_config", "SITL_LINKS", "BAUD_RATES", "GNSS_KINDS",
+__all__ = ["ConfigError", "DEFAULTS", "load_config", "format_config", "state_paths", "STATE_PATHS", "SITL_LINKS", "BAUD_RATES", "GNSS_KINDS",
            "SITL_SENSOR_PATHS", "SENSOR_SOURCES"]
 
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400, 250000, 460800, 500000, 921600, 1000000, 2000000)
@@ -69,13 +74,6 @@ ATTITUDE_SOURCES = ("rotation-vector", "ahrs")
 GNSS_KINDS = ("gpsd", "nmea", "ubx", "none")
 SITL_SENSOR_PATHS = ("models", "iio-gpsd")
 LOG_LEVELS = ("debug", "info", "warning", "error")
-
-
-def _state_dir() -> str:
-    # systemd's StateDirectory= sets STATE_DIRECTORY; otherwise the XDG state home.
-    base = os.environ.get("STATE_DIRECTORY") or os.path.join(
-        os.environ.get("XDG_STATE_HOME") or os.path.expanduser("~/.local/state"), "fcd")
-    return base
 
 
 DEFAULTS: dict[str, dict] = {
@@ -90,15 +88,43 @@ DEFAULTS: dict[str, dict] = {
                 "ahrs": {"accel_gain": 0.05, "mag_gain": 0.5, "bias_gain": 0.005, "declination_deg": 0.0,
                          "gyro_cal_at_start": True}},
     "sitl": {"noise": "ideal", "seed": 0, "sensor_path": "models", "gateway": "emulated", "vehicle": ""},
-    "logs": {"directory": os.path.join(_state_dir(), "logs"), "level": "info", "max_files": 20,
-             "max_bytes": 64_000_000},
-    "params": {"path": os.path.join(_state_dir(), "params.json")},
-    "mission": {"path": os.path.join(_state_dir(), "mission.json")},
-    "signing": {"key_path": os.path.join(_state_dir(), "signing.key"), "require": False},
+    "logs": {"directory": "", "level": "info", "max_files": 20, "max_bytes": 64_000_000},
+    "params": {"path": ""},
+    "mission": {"path": ""},
+    "signing": {"key_path": "", "require": False},
     "home": {"lat_deg": THESIS_HOME.lat_deg, "lon_deg": THESIS_HOME.lon_deg, "alt_amsl_m": THESIS_HOME.alt_amsl_m},
     "vehicle": {"frame": "X"},
     "loop": {"rt_priority": 20},
 }
+
+
+#: The paths that default to the state directory: (section, key) -> the name in it (``logs``: see state_paths).
+STATE_PATHS = {("logs", "directory"): "logs", ("params", "path"): "params.json",
+               ("mission", "path"): "mission.json", ("signing", "key_path"): "signing.key"}
+
+
+def state_paths(config: dict, environ=os.environ) -> dict:
+    """``config`` with every empty path of :data:`STATE_PATHS` resolved for this process.
+
+    The state directory is systemd's ``$STATE_DIRECTORY`` (``StateDirectory=``; the
+    first of several), else ``$XDG_STATE_HOME/fcd``, else ``~/.local/state/fcd``; the
+    flight logs go to ``$LOGS_DIRECTORY`` (``LogsDirectory=``) when it is set, else to
+    ``logs`` in the state directory.  A path the config names is kept as it is.
+
+    Examples
+    --------
+    >>> paths = state_paths(load_config(), {"STATE_DIRECTORY": "/var/lib/fcd", "LOGS_DIRECTORY": "/var/log/fcd"})
+    >>> paths["params"]["path"], paths["logs"]["directory"]
+    ('/var/lib/fcd/params.json', '/var/log/fcd')
+    """
+    state = (environ.get("STATE_DIRECTORY") or "").split(":")[0] or os.path.join(
+        environ.get("XDG_STATE_HOME") or os.path.join(environ.get("HOME") or os.path.expanduser("~"), ".local", "state"), "fcd")
+    logs = (environ.get("LOGS_DIRECTORY") or "").split(":")[0] or os.path.join(state, "logs")
+    resolved = copy.deepcopy(config)
+    for (section, key), name in STATE_PATHS.items():
+        if not resolved[section][key]:
+            resolved[section][key] = logs if name == "logs" else os.path.join(state, name)
+    return resolved
 
 
 class ConfigError(ValueError):
