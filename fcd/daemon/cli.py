@@ -121,8 +121,11 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     gateway = config["sitl"]["gateway"]
     record = None
     if gateway in PROCESS_GATEWAYS:  # its reports outlive the daemon: what it did after a crash
-        Path(config["logs"]["directory"]).mkdir(parents=True, exist_ok=True)
-        record = Path(config["logs"]["directory"]) / "sitl-gateway.log"
+        try:
+            Path(config["logs"]["directory"]).mkdir(parents=True, exist_ok=True)
+            record = Path(config["logs"]["directory"]) / "sitl-gateway.log"
+        except OSError as error:  # the flight log's pre-arm check reports the directory
+            log.warning("no record of the simulated gateway: %s", error)
     try:
         plant_vehicle = load_vehicle(config["sitl"]["vehicle"]) if config["sitl"]["vehicle"] else core.vehicle
         hardware = make_sitl_gateway_vehicle(plant_vehicle, core.period_s, gateway, lockstep=args.lockstep,
@@ -201,10 +204,11 @@ async def _fly(config: dict, args, core, hardware, store, mission_store, hub=Non
     from fcd.mavlink.tlog import FlightLog
     from fcd.sensors.hub import injection_source
 
-    flight_log = FlightLog(config["logs"]["directory"], config["logs"]["max_files"], config["logs"]["max_bytes"],
-                           config["links"]["sysid"])
-    flight_log.projection = core.projection
     endpoint: VehicleEndpoint | None = None
+    # The log's state reaches the core as a queued call: a pre-arm failure, SYS_STATUS's logging bit.
+    flight_log = FlightLog(config["logs"]["directory"], config["logs"]["max_files"], config["logs"]["max_bytes"],
+                           config["links"]["sysid"], on_fault=lambda fault: daemon.call(core.logging_status, fault))
+    flight_log.projection = core.projection
 
     def on_output(item) -> None:
         if isinstance(item, tuple):  # an event
@@ -212,13 +216,10 @@ async def _fly(config: dict, args, core, hardware, store, mission_store, hub=Non
             if endpoint is not None:
                 endpoint.on_event(item)
             return
-        if item.armed and not flight_log.open:
-            log.info("flight log %s", flight_log.start())
-        elif not item.armed and flight_log.open:
-            flight_log.close()
-        flight_log.record(item)
+        flight_log.period(item)
 
     daemon = Daemon(core, hardware, Pacing(args.speedup, args.lockstep, config["loop"]["rt_priority"]), on_output)
+    flight_log.check()  # before the first period: an ARM is judged with the log directory's state
     daemon.parameters = ParameterService(daemon, store)
     endpoint = VehicleEndpoint(daemon, config["links"]["mavlink"], config["links"]["sysid"], mission_store,
                                Path(config["signing"]["key_path"]), config["signing"]["require"],

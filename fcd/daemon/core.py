@@ -155,6 +155,7 @@ class _Links:
     gnss_fix_s: float = -math.inf
     gnss: GnssSample | None = None
     gateway_heard_s: float = 0.0
+    logging_fault: str = ""
     events: deque = field(default_factory=lambda: deque(maxlen=200))
 
 
@@ -235,6 +236,16 @@ class FlightCore:
         self.links.pilot = PilotInput(pilot.t_s, *(min(max(v, -1.0), 1.0) for v in values[:3]),
                                       min(max(pilot.throttle, 0.0), 1.0))
 
+    def logging_status(self, fault: str) -> None:
+        """The flight log's state from the I/O side: why it cannot be written ('' when it can)."""
+        if fault == self.links.logging_fault:
+            return
+        self.links.logging_fault = fault
+        if fault:
+            self.event(Severity.ERROR if self.armed else Severity.WARNING, f"Logging failed: {fault}")
+        else:
+            self.event(Severity.INFO, "Logging ok")
+
     def event(self, severity: Severity, text: str) -> None:
         """Record a message for the ground station (STATUSTEXT) and the log."""
         self.links.events.append((self._t_s or 0.0, severity, text))
@@ -284,6 +295,7 @@ class FlightCore:
             rc_age_s=None if pilot is None else t - pilot.t_s,
             throttle=pilot.throttle if pilot is not None else 0.0,
             sensor_faults=tuple(sorted(self.sensors.faults(t).items())),
+            logging_fault=self.links.logging_fault,
         )
 
     def prearm_failures(self) -> list[str]:

@@ -37,6 +37,8 @@ class Health:
     sensor_faults : tuple of (str, str)
         Every unhealthy sensor as (kind, one-line reason), kinds of
         :data:`fcd.sensors.plausibility.KINDS` (empty: all healthy).
+    logging_fault : str
+        Why the flight log cannot be written ('' while it can; :mod:`fcd.mavlink.tlog`).
     """
 
     t_s: float
@@ -51,6 +53,7 @@ class Health:
     rc_age_s: float | None
     throttle: float
     sensor_faults: tuple[tuple[str, str], ...] = ()
+    logging_fault: str = ""
 
     def sensor_fault(self, kind: str) -> str:
         """Why sensor ``kind`` is unhealthy ('' when it is not)."""

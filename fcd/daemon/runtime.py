@@ -113,7 +113,8 @@ class Daemon:
     hardware : Hardware
     pacing : Pacing
     on_output : callable, optional
-        Called on the I/O loop with each period's :class:`CoreOutput` (flight log, telemetry).
+        Called on the I/O loop with each period's :class:`CoreOutput` and each event (flight log,
+        telemetry); what it raises is counted in :attr:`output_errors` and logged, never raised.
     notifier : Notifier, optional
         systemd notifications (default: from ``$NOTIFY_SOCKET``).
     clock : callable, optional
@@ -143,6 +144,9 @@ class Daemon:
         self.exit_reason = ""
         self._signals = 0
         self.events: list[tuple[float, int, str]] = []
+        #: Outputs whose consumer (``on_output``) raised: counted, the first of each kind logged.
+        self.output_errors = 0
+        self._output_error_kinds: set[str] = set()
 
     # -- the control thread ---------------------------------------------------------------
 
@@ -267,10 +271,16 @@ class Daemon:
                 return
             if isinstance(item, tuple):
                 self.events.append(item)
-                if self.on_output is not None:
-                    self.on_output(item)
-            elif self.on_output is not None:
+            if self.on_output is None:
+                continue
+            try:
                 self.on_output(item)
+            except Exception as error:  # a consumer's bug (log, telemetry) must not end the flight
+                self.output_errors += 1
+                kind = type(error).__name__
+                if kind not in self._output_error_kinds:
+                    self._output_error_kinds.add(kind)
+                    log.exception("period output consumer failed (%s); counting the others", kind)
 
     async def run(self, tasks: list[Callable[["Daemon"], "asyncio.Future"]] = ()) -> int:
         """Run until stopped; returns the exit status (0 clean, 1 the control loop failed)."""

@@ -1,9 +1,10 @@
 """The mission protocol's shell on the I/O loop: uploads, downloads, clear, set current, progress.
 
 The protocol's state is :mod:`fcd.mavlink.mission_protocol`; this class moves
-messages in and out of it, asks the flight core (through :meth:`Daemon.call`)
-to take a checked mission, and then writes it to the mission store
-(:mod:`fcd.mission.store`) off the loop.  It keeps the I/O side's copy of the
+messages in and out of it, writes a checked mission to the mission store
+(:mod:`fcd.mission.store`) off the loop, and then asks the flight core (through
+:meth:`Daemon.call`) to take it: a mission the store cannot keep is answered
+MAV_MISSION_ERROR with a STATUSTEXT, and the core's mission stays as it was.  It keeps the I/O side's copy of the
 stored mission, so a download never reaches into the flight core.  One upload
 runs at a time: a second ground station's MISSION_COUNT is DENIED while one is
 under way (the same station's restarts it).  Fence and rally lists
@@ -175,24 +176,34 @@ class MissionServer:
         except MissionRefusal as refusal:
             self._fail(link, peer, Failed(refusal.result, refusal.reason))
             return
+        # Stored first: a mission the store cannot keep is refused, and the core's stays as it was.
+        if not await self._store(items):
+            self._fail(link, peer, Failed(MissionResult.ERROR, "not stored, mission unchanged"))
+            return
         core = self.daemon.core
         outcome = await asyncio.wrap_future(self.daemon.call(core.set_mission, items))
         if not outcome.ok:
+            await self._store(self.items)  # the store back to the mission the core flies
             self._fail(link, peer, Failed(MissionResult.INVALID, outcome.reason))
             return
         self.items = list(items)
         self.uploads_accepted += 1
         for warning in warnings:
             self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission: {warning}")
-        if self.store_path is not None:
-            try:
-                await asyncio.get_running_loop().run_in_executor(None, save_mission, self.items, self.store_path)
-            except OSError as error:
-                log.error("mission store %s: %s", self.store_path, error)
-                self.endpoint.statustext(mavlink.MAV_SEVERITY_ERROR, "Mission kept but not stored: "
-                                         + (error.strerror or str(error)))
         self._ack(link, peer, MissionResult.ACCEPTED)
         self._current = (-1, "", 0)  # announce the (new) current item
+
+    async def _store(self, items: list[MissionItem]) -> bool:
+        """Write ``items`` to the store off the loop; False (reported) when it cannot be written."""
+        if self.store_path is None:
+            return True
+        try:
+            await asyncio.get_running_loop().run_in_executor(None, save_mission, items, self.store_path)
+        except OSError as error:
+            log.error("mission store %s: %s", self.store_path, error)
+            self.endpoint.statustext(mavlink.MAV_SEVERITY_ERROR, "Mission store: " + (error.strerror or str(error)))
+            return False
+        return True
 
     # -- download --------------------------------------------------------------------------
 

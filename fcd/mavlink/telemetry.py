@@ -37,7 +37,7 @@ SENSORS = (_S.MAV_SYS_STATUS_SENSOR_3D_GYRO | _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL 
            | _S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | _S.MAV_SYS_STATUS_SENSOR_YAW_POSITION
            | _S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | _S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
            | _S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | _S.MAV_SYS_STATUS_AHRS | _S.MAV_SYS_STATUS_SENSOR_BATTERY
-           | _S.MAV_SYS_STATUS_PREARM_CHECK)
+           | _S.MAV_SYS_STATUS_PREARM_CHECK | _S.MAV_SYS_STATUS_LOGGING)
 #: The SYS_STATUS bit of each sensor kind the health names (fcd.sensors.plausibility.KINDS); a fused
 #: attitude from the hardware (a phone's rotation vector) is the AHRS bit.
 SENSOR_BITS = {"gyro": _S.MAV_SYS_STATUS_SENSOR_3D_GYRO, "accel": _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
@@ -103,6 +103,8 @@ def sys_status(out, status, projection):
         healthy |= _S.MAV_SYS_STATUS_SENSOR_GPS
     if health.battery_v is not None:
         healthy |= _S.MAV_SYS_STATUS_SENSOR_BATTERY
+    if not health.logging_fault:
+        healthy |= _S.MAV_SYS_STATUS_LOGGING
     for kind, _ in health.sensor_faults:  # stale, stuck, implausible or vanished: present, enabled, unhealthy
         healthy &= ~SENSOR_BITS.get(kind, 0)
     if status is not None and not status.prearm_failures:

@@ -11,20 +11,38 @@ motor commands (SERVO_OUTPUT_RAW as pulse widths, 1000 + 1000 c / 255 us for the
 thesis's Appendix C plots can be redrawn from it; a HEARTBEAT each second and
 every STATUSTEXT; in SITL, the plant's truth as SIM_STATE after each ATTITUDE.  Logs rotate by size (``max_bytes``) and the newest
 ``max_files`` are kept.
+
+Logging never stops a flight.  While disarmed the log directory is checked every
+:data:`CHECK_INTERVAL_S` (it can be made, written and has :data:`MIN_FREE_BYTES` free);
+what is wrong is :attr:`FlightLog.fault`, which the daemon hands to the flight core as a
+pre-arm failure ("Logging failed: ...").  A write that fails in flight (a full card, a
+vanished device) closes the log, sets the fault and calls ``on_fault``; the flight goes
+on unlogged until the next check after disarming finds the directory usable again.
 """
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
+import os
 import struct
 import time
 from pathlib import Path
+from typing import Callable
 
 from fcd.daemon.core import CoreOutput
 from fcd.frames import mavlink_attitude
 from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, NED_FROM_ENU, encoder, mavlink
 
-__all__ = ["FlightLog", "pulse_us"]
+__all__ = ["FlightLog", "pulse_us", "CHECK_INTERVAL_S", "MIN_FREE_BYTES"]
+
+log = logging.getLogger(__name__)
+
+#: How often the log directory is checked while disarmed [s of wall clock].
+CHECK_INTERVAL_S = 1.0
+#: Free space the log directory needs for an arming [bytes] (a few seconds of log at 100 Hz).
+MIN_FREE_BYTES = 64 * 1024
 
 
 def pulse_us(command: float) -> int:
@@ -43,11 +61,21 @@ class FlightLog:
     max_bytes : int
         A log reaching this size continues in a new file.
     system_id : int
+    on_fault : callable, optional
+        Called with :attr:`fault` whenever it changes (a new fault, or ``""`` once it is gone).
     """
 
     def __init__(self, directory: Path | str, max_files: int = 20, max_bytes: int = 64_000_000,
-                 system_id: int = 1) -> None:
+                 system_id: int = 1, on_fault: Callable[[str], None] | None = None) -> None:
         self.directory = Path(directory)
+        self.on_fault = on_fault
+        #: Why nothing is logged ('' while logging works): a pre-arm failure, SYS_STATUS's logging bit.
+        self.fault = ""
+        #: Writes that failed, and records dropped because they could not be encoded.
+        self.write_failures = 0
+        self.dropped_records = 0
+        self._armed = False
+        self._next_check_s = -math.inf
         self.max_files, self.max_bytes = max_files, max_bytes
         self.mav = encoder(system_id)
         self._file = None
@@ -62,12 +90,68 @@ class FlightLog:
     def open(self) -> bool:
         return self._file is not None
 
-    def start(self) -> Path:
-        """Begin a new log (at arming)."""
+    def _set_fault(self, fault: str) -> None:
+        if fault != self.fault:
+            self.fault = fault
+            if fault:
+                log.error("logging failed: %s", fault)
+            else:
+                log.info("logging ok: %s", self.directory)
+            if self.on_fault is not None:
+                self.on_fault(fault)
+
+    def check(self) -> str:
+        """Check the directory (made if missing, writable, :data:`MIN_FREE_BYTES` free); returns :attr:`fault`."""
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            if not os.access(self.directory, os.W_OK | os.X_OK):
+                raise PermissionError(13, "Permission denied", str(self.directory))
+            stat = os.statvfs(self.directory)
+            free = stat.f_bavail * stat.f_frsize
+            fault = "" if free >= MIN_FREE_BYTES else f"{self.directory}: {free // 1024} KiB free"
+        except OSError as error:
+            fault = f"{self.directory}: {error.strerror or error}"
+        self._set_fault(fault)
+        return fault
+
+    def period(self, out: CoreOutput, now_s: float | None = None) -> None:
+        """One period's output: a log begins at arming, ends at disarming; the directory is checked while disarmed.
+
+        ``now_s``: wall clock of the checks [s] (default ``time.monotonic()``).
+        """
+        now_s = time.monotonic() if now_s is None else now_s
+        if out.armed and not self._armed:
+            if (path := self.start()) is not None:
+                log.info("flight log %s", path)
+        elif not out.armed and self._armed:
+            self.close()
+            self._next_check_s = -math.inf
+        self._armed = out.armed
+        if not out.armed and now_s >= self._next_check_s:
+            self._next_check_s = now_s + CHECK_INTERVAL_S
+            self.check()
+        self.record(out)
+
+    def start(self) -> Path | None:
+        """Begin a new log (at arming); None when it cannot be opened (then :attr:`fault` says why)."""
         self.close()
-        self._part = 0
+        self._part, self.path = 0, None
         self._stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
-        return self._open_part()
+        try:
+            return self._open_part()
+        except OSError as error:
+            self._failed(error)
+            return None
+
+    def _failed(self, error: OSError) -> None:
+        """Stop logging after a failed write: close what is open, say why."""
+        self.write_failures += 1
+        if self._file is not None:
+            with contextlib.suppress(OSError):  # the buffer's flush fails again
+                self._file.close()
+            self._file = None
+        where = self.path.name if self.path is not None else self.directory
+        self._set_fault(f"{where}: {error.strerror or error}; logging stopped")
 
     def _open_part(self) -> Path:
         self.directory.mkdir(parents=True, exist_ok=True)
@@ -83,14 +167,21 @@ class FlightLog:
         return self.path
 
     def _prune(self) -> None:
-        logs = sorted(self.directory.glob("flight-*.tlog"), key=lambda p: p.stat().st_mtime)
-        for old in logs[:-self.max_files]:
-            old.unlink(missing_ok=True)
+        try:
+            logs = sorted(self.directory.glob("flight-*.tlog"), key=lambda p: p.stat().st_mtime)
+            for old in logs[:-self.max_files]:
+                old.unlink(missing_ok=True)
+        except OSError as error:  # a log removed meanwhile, a read-only entry: the new log goes on
+            log.warning("old flight logs not pruned: %s", error)
 
     def close(self) -> None:
+        """End the log (at disarming); a failure to flush its end is reported, not raised."""
         if self._file is not None:
-            self._file.close()
-            self._file = None
+            file, self._file = self._file, None
+            try:
+                file.close()
+            except OSError as error:
+                self._failed(error)
 
     def _write(self, message, wall_s: float) -> None:
         packet = message.pack(self.mav)
@@ -98,9 +189,20 @@ class FlightLog:
         self._bytes += 8 + len(packet)
 
     def record(self, out: CoreOutput, wall_s: float | None = None) -> None:
-        """One control period."""
+        """One control period; a failed write stops logging (:meth:`_failed`), a record that does not encode
+        is dropped and counted."""
         if self._file is None:
             return
+        try:
+            self._record(out, wall_s)
+        except OSError as error:
+            self._failed(error)
+        except (ValueError, OverflowError, struct.error) as error:  # a non-finite value where an integer goes
+            self.dropped_records += 1
+            if self.dropped_records == 1:
+                log.error("flight log: a period's record dropped (%s); counting the others", error)
+
+    def _record(self, out: CoreOutput, wall_s: float | None) -> None:
         wall_s = time.time() if wall_s is None else wall_s
         boot_ms = int(out.t_s * 1000) & 0xFFFFFFFF
         usec = int(out.t_s * 1e6)
@@ -135,9 +237,13 @@ class FlightLog:
             self._open_part()
 
     def statustext(self, severity: int, text: str, wall_s: float | None = None) -> None:
+        """A STATUSTEXT into the open log (none: nothing)."""
         if self._file is not None:
-            self._write(mavlink.MAVLink_statustext_message(severity, text.encode()[:50]),
-                        time.time() if wall_s is None else wall_s)
+            try:
+                self._write(mavlink.MAVLink_statustext_message(severity, text.encode()[:50]),
+                            time.time() if wall_s is None else wall_s)
+            except OSError as error:
+                self._failed(error)
 
 
 def _sim_state(truth, projection):

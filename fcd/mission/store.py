@@ -1,7 +1,7 @@
 """The mission on disk, replaced atomically, so that it survives a restart.
 
 The same discipline as the parameter store (:mod:`fcd.params.store`): a write
-goes through :func:`fcd.params.store.atomic_write_text`, so a crash leaves the
+goes through :func:`fcd.atomic_file.atomic_write_text`, so a crash leaves the
 old mission or the new one, never a torn file.  A store that cannot be read,
 or holds a mission that no longer validates, is moved aside to
 ``<store>.corrupt-<UTC time>`` and reported; the daemon then starts with no
@@ -17,7 +17,7 @@ from dataclasses import asdict, fields
 from pathlib import Path
 
 from fcd.mission.items import MissionError, MissionItem, validate_mission
-from fcd.params.store import atomic_write_text
+from fcd.atomic_file import atomic_write_text, stale_temporaries
 
 __all__ = ["MISSION_FORMAT", "save_mission", "load_mission"]
 
@@ -45,12 +45,14 @@ def load_mission(path: Path | str) -> tuple[list[MissionItem], list[str]]:
     (5.0, [])
     """
     path = Path(path)
-    for stale in path.parent.glob(f".{path.name}.*.tmp"):  # a write that a crash interrupted
-        stale.unlink(missing_ok=True)
     try:
+        for stale in stale_temporaries(path):  # a write that a crash interrupted
+            stale.unlink(missing_ok=True)
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         return [], []
+    except OSError as error:  # not a directory, permission denied: say so and start empty
+        return [], [f"mission store {path} cannot be read ({error.strerror or error}); starting empty"]
     try:
         document = json.loads(text)
         if not isinstance(document, dict) or document.get("format") != MISSION_FORMAT \

@@ -66,11 +66,14 @@ def load_parameters(path: Path | str, params: ParameterSet) -> LoadReport:
     """
     path = Path(path)
     report = LoadReport()
-    for stale in stale_temporaries(path):  # a write that a crash interrupted
-        stale.unlink(missing_ok=True)
     try:
+        for stale in stale_temporaries(path):  # a write that a crash interrupted
+            stale.unlink(missing_ok=True)
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
+        return report
+    except OSError as error:  # not a directory, permission denied: say so and fly the defaults
+        report.problems.append(f"parameter store {path} cannot be read ({error.strerror or error}); using defaults")
         return report
     try:
         document = json.loads(text)
