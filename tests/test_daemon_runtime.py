@@ -227,3 +227,41 @@ def test_warming_up_loads_the_flight_only_kernels_and_changes_nothing(script):
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tests,
                             env={**os.environ, "PYTHONPATH": tests})
     assert result.returncode == 0, result.stderr[-2000:]
+
+
+async def test_a_failing_output_consumer_is_counted_and_the_vehicle_flies_on():
+    # The flight log and telemetry consume each period on the I/O loop: what they raise must not end Daemon.run,
+    # whose exit stops the motors, in the air too.
+    core, hw = ready_vehicle()
+    seen = []
+
+    def consumer(item):
+        seen.append(item)
+        if len(seen) % 2:
+            raise ValueError("a consumer's bug")
+
+    daemon = Daemon(core, hw, Pacing(lockstep=True), on_output=consumer)
+    runner = asyncio.ensure_future(daemon.run())
+    await asyncio.wrap_future(daemon.call(core.set_mode, "guided"))
+    assert (await asyncio.wrap_future(daemon.call(core.arm))).ok
+    assert (await asyncio.wrap_future(daemon.call(core.takeoff, 5.0))).ok
+    await until(lambda: daemon.output_errors > 50 and daemon.latest.estimate[4] > 4.0, "a climb to 5 m")
+    assert not runner.done() and daemon.latest.armed
+    daemon.request_stop("test")
+    assert await asyncio.wait_for(runner, 60) == 0
+    assert daemon.output_errors == (len(seen) + 1) // 2
+
+
+async def test_a_parameter_store_the_core_asks_for_that_fails_is_an_event_not_an_exception(tmp_path):
+    from fcd.daemon.parameters import ParameterService
+
+    (tmp_path / "blocker").write_text("a file where the store's directory should be")
+    core, hw = ready_vehicle()
+    daemon = Daemon(core, hw, Pacing(lockstep=True))
+    daemon.parameters = ParameterService(daemon, tmp_path / "blocker" / "params.json")
+    runner = asyncio.ensure_future(daemon.run())
+    await asyncio.wrap_future(daemon.call(daemon.parameters.store_soon))  # as a calibration does, on the control thread
+    await until(lambda: any("parameters not stored" in text for _, _, text in daemon.events), "the event")
+    assert not runner.done()
+    daemon.request_stop("test")
+    assert await asyncio.wait_for(runner, 30) == 0

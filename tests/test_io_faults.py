@@ -126,3 +126,124 @@ def test_a_full_filesystem_in_flight_stops_logging_refuses_store_writes_and_the_
         (log,) = (card / "logs").glob("flight-*.tlog")
         assert log.stat().st_size > 256 * 1024  # what was written before the card filled is kept
         assert "Traceback" not in vehicle.log_tail()
+
+
+# -- each path alone, in process ----------------------------------------------------------------------------
+
+
+def test_stores_that_cannot_be_read_at_start_are_reported_and_the_daemon_starts_on_defaults(tmp_path):
+    from fcd.mission.store import load_mission
+    from fcd.params.registry import ParameterSet
+    from fcd.params.store import load_parameters
+
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file where the state directory should be")
+    params = ParameterSet()
+    report = load_parameters(blocker / "params.json", params)
+    assert report.loaded == 0 and report.problems == [
+        f"parameter store {blocker / 'params.json'} cannot be read (Not a directory); using defaults"]
+    assert params.values() == ParameterSet().values()
+    items, problems = load_mission(blocker / "mission.json")
+    assert items == [] and problems == [
+        f"mission store {blocker / 'mission.json'} cannot be read (Not a directory); starting empty"]
+
+
+def test_a_period_that_cannot_be_encoded_is_dropped_and_counted_and_the_log_goes_on(tmp_path):
+    import dataclasses
+
+    from daemon_helpers import ready_vehicle
+    from fcd.mavlink.tlog import FlightLog
+
+    core, _ = ready_vehicle(settle_s=0.5)
+    faults = []
+    flight_log = FlightLog(tmp_path / "logs", on_fault=faults.append)
+    armed = dataclasses.replace(core.last, armed=True)
+    flight_log.period(armed)
+    flight_log.period(dataclasses.replace(armed, t_s=float("nan")))  # a bug upstream: no integer time stamp
+    flight_log.period(dataclasses.replace(armed, t_s=armed.t_s + 0.01))
+    assert flight_log.dropped_records == 1 and flight_log.open and not faults and not flight_log.fault
+    flight_log.close()
+    reader = mavutil.mavlink_connection(str(flight_log.path))
+    assert len([m for m in iter(lambda: reader.recv_match(type="ATTITUDE"), None)]) == 2
+
+
+@root_only
+def test_a_log_that_fills_its_filesystem_stops_with_its_reason_and_the_check_keeps_it_from_arming(tmp_path):
+    import dataclasses
+
+    from daemon_helpers import ready_vehicle
+    from fcd.mavlink.tlog import FlightLog
+
+    core, _ = ready_vehicle(settle_s=0.5)
+    with _tmpfs(tmp_path / "card", "128k") as card:
+        faults = []
+        flight_log = FlightLog(card, on_fault=faults.append)
+        assert flight_log.check() == ""
+        out = dataclasses.replace(core.last, armed=True)
+        for i in range(2000):  # 20 s at 100 Hz: far more than 128 KiB
+            flight_log.period(dataclasses.replace(out, t_s=out.t_s + 0.01 * i))
+        assert not flight_log.open and flight_log.write_failures == 1
+        assert faults == [f"{flight_log.path.name}: No space left on device; logging stopped"]
+        flight_log.period(dataclasses.replace(out, armed=False))  # disarmed: checked again, still full
+        assert faults[-1] == f"{card}: 0 KiB free" and flight_log.fault == faults[-1]
+
+
+async def test_a_telemetry_builder_that_raises_loses_its_message_not_the_link(monkeypatch):
+    import asyncio
+
+    from daemon_helpers import ready_vehicle
+    from fcd.daemon.runtime import Daemon, Pacing
+    from fcd.mavlink import telemetry
+    from fcd.mavlink.endpoint import VehicleEndpoint
+    from mavlink_helpers import free_udp_port
+
+    def broken(out, status, projection):
+        raise ZeroDivisionError("a builder's bug")
+
+    monkeypatch.setitem(telemetry.BUILDERS, "ATTITUDE", broken)
+    core, hw = ready_vehicle(settle_s=0.5)
+    daemon = Daemon(core, hw, Pacing(lockstep=True))
+    port = free_udp_port()
+    client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    endpoint = VehicleEndpoint(daemon, [f"udpout:127.0.0.1:{port}"])
+    runner = asyncio.ensure_future(daemon.run([lambda d: endpoint.run()]))
+    loop = asyncio.get_running_loop()
+    try:
+        heard = []
+        for _ in range(3):  # heartbeats go on, at 1 Hz, while every ATTITUDE fails
+            heard.append(await loop.run_in_executor(None, lambda: client.recv_match(type="HEARTBEAT", blocking=True,
+                                                                                    timeout=10)))
+        assert all(heard) and endpoint.handler_errors >= 3 and not runner.done()
+    finally:
+        daemon.request_stop("test")
+        assert await asyncio.wait_for(runner, 30) == 0
+        client.close()
+
+
+def test_a_sensor_source_whose_poll_raises_loses_its_samples_not_the_period():
+    from fcd.messages import BaroSample
+    from fcd.sensors.hub import SourceHub
+    from fcd.sensors.source import SourceStatus
+
+    class Source:  # the SensorSource protocol: one source that works and one with a bug
+        def __init__(self, name, broken):
+            self.name, self.broken = name, broken
+
+        def start(self):
+            pass
+
+        def poll(self, now_s):
+            if self.broken:
+                raise IndexError("a decoder's bug")
+            return [BaroSample(now_s, 1013.25)]
+
+        def status(self, now_s):
+            return SourceStatus(now_s, True, True, "")
+
+        def close(self):
+            pass
+
+    hub = SourceHub([Source("broken", True), Source("good", False)], clock=lambda: 1.0)
+    for _ in range(3):
+        assert hub.read() == [BaroSample(1.0, 1013.25)]
+    assert hub.poll_failures == {"broken": 3}

@@ -173,12 +173,8 @@ class VehicleEndpoint:
         """Route one received message; a handler's failure is logged and counted, never raised into the link."""
         try:
             self._route(link, message)
-        except Exception:  # a bug met by some input: the daemon keeps flying and says so once per kind
-            self.handler_errors += 1
-            kind = message.get_type()
-            if kind not in self._failed_kinds:
-                self._failed_kinds.add(kind)
-                log.exception("handling %s failed", kind)
+        except Exception as error:  # a bug met by some input: the daemon keeps flying and says so once per kind
+            self._contain(message.get_type(), error)
 
     def _route(self, link: Link, message) -> None:
         if self._checker is not None and not self._signature_ok(message):
@@ -282,23 +278,10 @@ class VehicleEndpoint:
         try:
             while True:
                 await asyncio.sleep(LOOP_PERIOD_S)
-                now = time.monotonic()
-                if self._gcs_heard:
-                    self._gcs_heard = False
-                    core, hardware = self.daemon.core, self.daemon.hardware
-                    self.daemon.call(lambda: core.gcs_heard(hardware.now_s()))
-                if now >= self._status_due_s and not self._status_pending:
-                    self._status_due_s, self._status_pending = now + STATUS_PERIOD_S, True
-                    asyncio.ensure_future(self._refresh_status())
-                out = self.daemon.latest
-                state = (out.mode, out.armed) if out else None
-                if state != self._last_state or self.schedule.due("HEARTBEAT", now):
-                    self._last_state = state
-                    self.schedule.sent("HEARTBEAT", now)
-                    self.send(self._heartbeat_message(out))
-                self.mission.tick(now)
-                if out is not None:
-                    self._telemetry(out, now)
+                try:
+                    self._tick(time.monotonic())
+                except Exception as error:  # a builder's bug: this tick's telemetry is lost, not the link
+                    self._contain("telemetry", error)
         finally:
             c = self.signing_counters
             log.info("mavlink: received %d, bad frames %d, for others %d, dropped unsigned %d, bad signature %d, "
@@ -309,6 +292,32 @@ class VehicleEndpoint:
             self.mission.close()
             for link in self.links:
                 link.close()
+
+    def _tick(self, now: float) -> None:
+        """One pass of the links' loop: the GCS heard, the status fetched, HEARTBEAT, mission progress, streams."""
+        if self._gcs_heard:
+            self._gcs_heard = False
+            core, hardware = self.daemon.core, self.daemon.hardware
+            self.daemon.call(lambda: core.gcs_heard(hardware.now_s()))
+        if now >= self._status_due_s and not self._status_pending:
+            self._status_due_s, self._status_pending = now + STATUS_PERIOD_S, True
+            asyncio.ensure_future(self._refresh_status())
+        out = self.daemon.latest
+        state = (out.mode, out.armed) if out else None
+        if state != self._last_state or self.schedule.due("HEARTBEAT", now):
+            self._last_state = state
+            self.schedule.sent("HEARTBEAT", now)
+            self.send(self._heartbeat_message(out))
+        self.mission.tick(now)
+        if out is not None:
+            self._telemetry(out, now)
+
+    def _contain(self, kind: str, error: Exception) -> None:
+        """A handler's or builder's failure: counted in :attr:`handler_errors`, logged once per kind."""
+        self.handler_errors += 1
+        if kind not in self._failed_kinds:
+            self._failed_kinds.add(kind)
+            log.error("handling %s failed", kind, exc_info=error)
 
     def on_event(self, event: tuple) -> None:
         """A core event (t_s, severity, text) goes out as STATUSTEXT."""

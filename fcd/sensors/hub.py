@@ -35,6 +35,8 @@ class SourceHub:
         self.sources = list(sources)
         self.clock = clock
         self._started = False
+        #: Polls that raised, per source name (on the control thread: counted, logged once, never raised).
+        self.poll_failures: dict[str, int] = {}
 
     def start(self) -> None:
         for source in self.sources:
@@ -51,7 +53,12 @@ class SourceHub:
         now = self.clock()
         samples: list[SensorSample] = []
         for source in self.sources:
-            samples.extend(source.poll(now))
+            try:
+                samples.extend(source.poll(now))
+            except Exception as error:  # a source's bug: its sensors go stale (a sensor fault), the period goes on
+                self.poll_failures[source.name] = self.poll_failures.get(source.name, 0) + 1
+                if self.poll_failures[source.name] == 1:
+                    log.error("sensor source %s: poll failed; counting the others", source.name, exc_info=error)
         return samples
 
     def sensor_faults(self) -> dict[str, str]:
