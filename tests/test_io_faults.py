@@ -32,7 +32,8 @@ root_only = pytest.mark.skipif(os.geteuid() != 0 or shutil.which("mount") is Non
                                reason="mounting a small tmpfs needs root")
 
 
-def _move_state(vehicle: VehicleProcess, directory, what=("logs", "params.json", "mission.json")) -> None:
+def _move_state(vehicle: VehicleProcess, directory,
+                what=("logs", "params.json", "mission.json", "signing.key")) -> None:
     """Point the config's log directory and stores at ``directory`` instead of the vehicle's state directory."""
     text = vehicle.config.read_text()
     for name in what:
@@ -114,6 +115,11 @@ def test_a_full_filesystem_in_flight_stops_logging_refuses_store_writes_and_the_
             lat, lon = home.lat / 1e7, home.lon / 1e7
             ack = _upload(vehicle, [(0, 16, 0, 0, lat, lon, 0.0), (3, 16, 0, 0, lat + 1e-4, lon, 10.0)])
             assert ack.type == m.MAV_MISSION_ERROR
+
+            vehicle.mav.setup_signing_send(1, 1, list(range(1, 33)), 0)
+            _texts_until(vehicle, "signing key not stored")
+            vehicle.drain()
+            assert vehicle.command(512, 148) == m.MAV_RESULT_ACCEPTED  # still served unsigned: signing unchanged
 
             climbed = vehicle.recv("GLOBAL_POSITION_INT", lambda p: p.relative_alt > 9000, ANSWER_S)
             assert climbed is not None, "the vehicle did not reach 10 m with its card full"
