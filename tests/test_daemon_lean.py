@@ -106,6 +106,18 @@ def test_the_design_process_answers_designs_and_failures_as_this_process_would(t
         design_controllers([DesignRequest("gnss", "hinf")], isolated=True)
 
 
+def test_where_no_design_process_can_start_the_designs_are_made_here(tmp_path, monkeypatch, caplog):
+    from fcd.control.designer import DesignRequest, design_controllers
+
+    monkeypatch.setenv("FCD_CACHE_DIR", str(tmp_path / "designs"))
+    interpreter = tmp_path / "python"
+    interpreter.write_text("")  # not executable: Permission denied, as an interpreter the service user cannot reach
+    monkeypatch.setattr(sys, "executable", str(interpreter))
+    (made,) = design_controllers([DesignRequest("stabilize", "lqi")], isolated=True)
+    assert made.mode == "stabilize" and not made.report["cached"]
+    assert "the design process did not start" in caplog.text and "designing in this process" in caplog.text
+
+
 def _without(modules: tuple[str, ...], code: str) -> subprocess.CompletedProcess:
     """Run ``code`` in a Python in which ``modules`` cannot be imported (as if not installed)."""
     hide = "import sys\n" + "".join(f"sys.modules[{name!r}] = None\n" for name in modules)

@@ -7,7 +7,10 @@ in ``python -m fcd.control.design_process``, which imports python-control,
 slycot, scipy.signal (and, through python-control, matplotlib), designs, stores
 each result in the cache, hands the designs back and exits.  The flight
 controller's process never holds those libraries, and a design that crashes or
-exhausts memory takes down the design process, not the vehicle.
+exhausts memory takes down the design process, not the vehicle.  Where no
+process can be started (the interpreter cannot be executed, no process slots)
+the designs are made here after all, with a warning: a vehicle is never left
+without its controllers for the sake of memory.
 
 The protocol is the pickle of ``(requests, use_cache)`` on the child's standard
 input and the pickle of its designs, or of the exception that stopped it, on the
@@ -19,6 +22,7 @@ cross a trust boundary.
 
 from __future__ import annotations
 
+import logging
 import os
 import pickle
 import subprocess
@@ -28,6 +32,8 @@ from typing import Sequence
 from fcd.control.design import ControllerDesign, DesignError
 
 __all__ = ["DESIGN_PROCESS_TIMEOUT_S", "design_in_process", "main"]
+
+log = logging.getLogger(__name__)
 
 #: The longest a design process may take before it is killed and the designs refused [s]
 #: (the six tuned designs take about 10 s on this project's 2-core machine, cold).
@@ -42,7 +48,8 @@ def design_in_process(requests: Sequence, use_cache: bool = True) -> list[Contro
     fcd.errors.ParameterError, fcd.control.design.DesignError
         The first request's failure, as the child raised it; a child that dies, or
         runs past :data:`DESIGN_PROCESS_TIMEOUT_S`, is a ``DesignError`` naming its
-        exit status and the last line it wrote.
+        exit status and the last line it wrote.  A child that cannot be started is
+        no error: the designs are made in this process.
     """
     if not requests:
         return []
@@ -55,7 +62,10 @@ def design_in_process(requests: Sequence, use_cache: bool = True) -> list[Contro
         raise DesignError(first.mode, first.controller,
                           f"the design process ran past {DESIGN_PROCESS_TIMEOUT_S:g} s") from None
     except OSError as error:
-        raise DesignError(first.mode, first.controller, f"the design process did not start: {error}") from None
+        from fcd.control.designer import design_controllers
+
+        log.warning("the design process did not start (%s): designing in this process", error)
+        return design_controllers(requests, use_cache)
     lines = done.stderr.decode(errors="replace").strip().splitlines()
     try:
         answer = pickle.loads(done.stdout)
