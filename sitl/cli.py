@@ -15,15 +15,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser("sim", help="run a closed-loop SITL scenario",
                               description="Run a closed-loop scenario on the built-in plant and print its table.")
-    p.add_argument("scenario", help="scenario name: " + ", ".join(SCENARIOS))
-    p.add_argument("--controller", default="lqi", help="lqi or hinf (thesis scenarios)")
-    p.add_argument("--design", default="tuned", help="thesis (the thesis's weights) or tuned (ours)")
-    p.add_argument("--noise", default="ideal", help="sensor noise: ideal, thesis-phone or gnss-module")
-    p.add_argument("--estimator", default=None,
-                   help="kalman (the thesis's), kalman-imu, kalman-ins, or truth; default kalman for --design "
-                        "thesis, kalman-ins for tuned")
-    p.add_argument("--model", default="newton-euler", help="plant model: newton-euler or euler-lagrange")
-    p.add_argument("--frame", default=None, help="motor geometry: + or X (default: the vehicle's, X)")
+    p.add_argument("scenario", metavar="{" + ",".join(SCENARIOS) + "}", help="the scenario")
+    p.add_argument("--controller", default="lqi", metavar="{lqi,hinf}", help="the controller (default lqi)")
+    p.add_argument("--design", default="tuned", metavar="{thesis,tuned}",
+                   help="the thesis's weights or ours (default tuned)")
+    p.add_argument("--noise", default="ideal", metavar="{ideal,thesis-phone,gnss-module}",
+                   help="sensor noise profile (default ideal)")
+    p.add_argument("--estimator", default=None, metavar="{kalman,kalman-imu,kalman-ins,truth}",
+                   help="the state estimate; default kalman (the thesis's) for --design thesis, kalman-ins for tuned")
+    p.add_argument("--model", default="newton-euler", metavar="{newton-euler,euler-lagrange}",
+                   help="plant model (default newton-euler)")
+    p.add_argument("--frame", default=None, metavar="{+,X}", help="motor geometry (default: the vehicle's, X)")
     p.add_argument("--vehicle", metavar="FILE.toml", help="override the thesis's vehicle parameters")
     p.add_argument("--seed", type=int, default=0, help="seeds the sensor noise")
     p.add_argument("--plot", metavar="FILE.png", help="write a figure of the responses")

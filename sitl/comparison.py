@@ -99,8 +99,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``fcd compare``."""
     p = subparsers.add_parser("compare", help="regenerate docs/thesis-comparison.md",
                               description="Fly every scenario and write the thesis comparison page.")
-    p.add_argument("--out", default="docs/thesis-comparison.md")
-    p.add_argument("--images", default="docs/img")
+    p.add_argument("--out", default="docs/thesis-comparison.md", metavar="FILE.md",
+                   help="the page to write (default docs/thesis-comparison.md)")
+    p.add_argument("--images", default="docs/img", metavar="DIR", help="folder of its figures (default docs/img)")
     p.set_defaults(handler=run)
 
 

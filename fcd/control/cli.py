@@ -15,9 +15,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``fcd design``."""
     p = subparsers.add_parser("design", help="design a controller and print its figures",
                               description="Design an LQI or H-infinity controller for one mode.")
-    p.add_argument("--mode", required=True, help="stabilize, althold or gnss")
-    p.add_argument("--controller", required=True, help="lqi or hinf")
-    p.add_argument("--design", default="tuned", help="thesis (its weights) or tuned (ours)")
+    p.add_argument("--mode", required=True, metavar="{stabilize,althold,gnss}", help="the flight mode's model")
+    p.add_argument("--controller", required=True, metavar="{lqi,hinf}", help="the controller")
+    p.add_argument("--design", default="tuned", metavar="{thesis,tuned}",
+                   help="the thesis's weights or ours (default tuned)")
     p.add_argument("--vehicle", metavar="FILE.toml", help="override the thesis's vehicle parameters")
     p.add_argument("--no-cache", action="store_true", help="design afresh and store nothing")
     p.add_argument("--json", action="store_true", help="print one JSON object")

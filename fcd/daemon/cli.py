@@ -1,7 +1,15 @@
 """``fcd run``: the flight controller daemon.
 
+The SITL options follow ArduPilot's ``sim_vehicle.py`` and PX4's SITL (docs/daemon.md,
+"Running SITL"): ``--home LAT,LON,ALT[,HEADING]`` (``sim_vehicle.py -l``), ``--out LINK``
+(repeatable, MAVProxy's spellings, added to the other links as MAVProxy's ``--out`` adds
+outputs), ``--sysid N``, ``--instance N`` (``sim_vehicle.py -I N``: the default links' ports
+move by :func:`fcd.daemon.config.sitl_links`, and the system id is N + 1 unless ``--sysid``
+says otherwise, as ``--auto-sysid`` and PX4 do), ``-v`` / ``-q`` (``[logs] level`` debug / warning).
+
 Exit status: 0 after a clean stop, 1 when the control loop failed, 2 for a bad
-config or command line (one line on stderr naming the key).
+config or command line, or a link that cannot be opened (one line on stderr naming
+the key, the option or the link).
 """
 
 from __future__ import annotations
@@ -18,6 +26,10 @@ __all__ = ["add_parser", "run"]
 
 log = logging.getLogger("fcd")
 
+#: The highest ``--instance``: its system id, N + 1, is MAVLink's highest, 255.
+MAX_INSTANCE = 254
+#: The config keys each command-line option sets, so that a refusal names the option.
+_OPTION_KEYS = {"--home": ("home.", "sitl.heading_deg"), "--sysid": ("links.sysid",)}
 _SYSLOG_PRIORITY = {logging.DEBUG: 7, logging.INFO: 6, logging.WARNING: 4, logging.ERROR: 3, logging.CRITICAL: 2}
 
 
@@ -49,8 +61,65 @@ def add_parser(sub) -> None:
     pace.add_argument("--speedup", type=float, default=1.0, metavar="X",
                       help="simulated time X times faster than real time (SITL)")
     pace.add_argument("--lockstep", action="store_true", help="simulate as fast as possible (SITL)")
+    p.add_argument("--home", metavar="LAT,LON,ALT[,HEADING]",
+                   help="SITL: where the vehicle starts, degrees and metres above mean sea level, nose HEADING "
+                        "degrees clockwise from North (sets [home] and [sitl] heading_deg)")
+    p.add_argument("--out", action="append", default=[], metavar="LINK",
+                   help="one more MAVLink link (repeatable): udp:HOST:PORT or udpout:HOST:PORT (send there), "
+                        "udpin:HOST:PORT, tcpin:HOST:PORT (listen), tcp:HOST:PORT (connect), serial:DEVICE:BAUD")
+    p.add_argument("--sysid", type=int, metavar="N", help="MAVLink system id, 1..255 (sets [links] sysid)")
+    p.add_argument("--instance", type=int, metavar="N",
+                   help=f"SITL: run as instance N, 0..{MAX_INSTANCE}, beside the others: default links on UDP "
+                        "14550+10N and 14540+N, TCP 5760+10N; system id N+1 unless --sysid")
+    level = p.add_mutually_exclusive_group()
+    level.add_argument("-v", "--verbose", action="store_const", const="debug", dest="log_level",
+                       help="log at debug level (sets [logs] level)")
+    level.add_argument("-q", "--quiet", action="store_const", const="warning", dest="log_level",
+                       help="log warnings and errors only")
     p.add_argument("--print-config", action="store_true", help="print the effective config and exit")
     p.set_defaults(handler=run)
+
+
+
+def _home(text: str) -> dict:
+    """The ``[home]`` and ``[sitl]`` values of ``--home LAT,LON,ALT[,HEADING]`` (ValueError: not 3 or 4 numbers)."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in (3, 4):
+        raise ValueError("not LAT,LON,ALT or LAT,LON,ALT,HEADING (numbers: degrees, metres, degrees)")
+    home = {"home": dict(zip(("lat_deg", "lon_deg", "alt_amsl_m"), values))}
+    if len(values) == 4:
+        home["sitl"] = {"heading_deg": values[3]}
+    return home
+
+
+def _command_line_config(args: argparse.Namespace) -> tuple[dict, str | None]:
+    """The config sections the options set, or the one-line refusal of a bad option."""
+    from fcd.mavlink.link_spec import parse_link
+
+    overrides: dict = {}
+    if args.home is not None:
+        try:
+            overrides.update(_home(args.home))
+        except ValueError as error:
+            return {}, f"--home {args.home!r}: {error}"
+    if args.instance is not None and not 0 <= args.instance <= MAX_INSTANCE:
+        return {}, f"--instance {args.instance}: must be in 0..{MAX_INSTANCE}"
+    if (args.home is not None or args.instance is not None) and not args.sitl:
+        return {}, "--home and --instance need --sitl: a vehicle's home is where it is"
+    sysid = args.sysid if args.sysid is not None else (args.instance + 1 if args.instance is not None else None)
+    if sysid is not None:
+        overrides["links"] = {"sysid": sysid}
+    if args.log_level:
+        overrides["logs"] = {"level": args.log_level}
+    for link in args.out:
+        try:
+            parse_link(link)
+        except ValueError as error:
+            return {}, f"--out: {error}"
+    return overrides, None
 
 
 def _fail(message: str) -> int:
@@ -62,10 +131,16 @@ def run(args: argparse.Namespace) -> int:
     """``fcd run``: load the config, then serve until stopped; returns the exit status (module docstring)."""
     from fcd.daemon.config import ConfigError, format_config, load_config
 
+    overrides, refusal = _command_line_config(args)
+    if refusal:
+        return _fail(refusal)
     try:
-        config = load_config(args.config, sitl=args.sitl)
+        config = load_config(args.config, sitl=args.sitl, overrides=overrides, instance=args.instance or 0,
+                             extra_links=args.out)
     except ConfigError as error:
-        return _fail(str(error))
+        option = next((name for name, keys in _OPTION_KEYS.items()
+                       if getattr(args, name[2:]) is not None and error.key.startswith(keys)), None)
+        return _fail(f"{option}: {error}" if option else str(error))
     if args.print_config:
         print(format_config(config), end="")
         return 0
@@ -125,6 +200,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     try:
         plant_vehicle = load_vehicle(config["sitl"]["vehicle"]) if config["sitl"]["vehicle"] else core.vehicle
         hardware = make_sitl_gateway_vehicle(plant_vehicle, core.period_s, gateway, lockstep=args.lockstep,
+                                             initial_state=_on_the_ground(config["sitl"]["heading_deg"]),
                                              record_path=record, noise=config["sitl"]["noise"],
                                              seed=config["sitl"]["seed"], home=home,
                                              device=config["gateway"]["port"], baudrate=config["gateway"]["baud"],
@@ -144,6 +220,17 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
                  real.gpsd.device if real.gpsd else "-", config["sensors"]["gnss"]["port"])
     hub = getattr(hardware.sensors, "hub", None) if gateway != "in-process" else None
     return await _fly(config, args, core, hardware, store, mission_store, hub)
+
+
+def _on_the_ground(heading_deg: float):
+    """The plant's start (thesis state, eq. 2.30): at home, at rest, its nose ``heading_deg`` clockwise from North."""
+    import numpy as np
+
+    from fcd.frames import thesis_euler_from_mavlink
+
+    state = np.zeros(12)
+    state[6] = thesis_euler_from_mavlink(0.0, 0.0, math.radians(heading_deg))[0]
+    return state
 
 
 def _front_end(config: dict, sitl: bool):
@@ -197,6 +284,7 @@ async def _fly(config: dict, args, core, hardware, store, mission_store, hub=Non
     from fcd.daemon.runtime import Daemon, Pacing
     from fcd.daemon.scheduler import format_loop_statistics
     from fcd.mavlink.endpoint import VehicleEndpoint
+    from fcd.mavlink.links import LinkError
     from fcd.mavlink.tlog import FlightLog
     from fcd.sensors.hub import injection_source
 
@@ -223,8 +311,14 @@ async def _fly(config: dict, args, core, hardware, store, mission_store, hub=Non
                                Path(config["signing"]["key_path"]), config["signing"]["require"],
                                sensor_injection=injection_source(hub.sources) if hub is not None else None)
     core.sensors.on_stored = core.on_params_changed = daemon.parameters.store_soon
-    log.info("fcd running: %s, %s, links %s", "SITL" if args.sitl else "hardware",
-             "lockstep" if args.lockstep else f"{args.speedup:g}x real time",
+    try:
+        await endpoint.open_links()
+    except LinkError as error:  # before the loop starts: the motors have never been driven
+        daemon.parameters.close()
+        hardware.close()
+        return _fail(str(error))
+    log.info("fcd running: %s, %s, system %d, links %s", "SITL" if args.sitl else "hardware",
+             "lockstep" if args.lockstep else f"{args.speedup:g}x real time", config["links"]["sysid"],
              ", ".join(config["links"]["mavlink"]) or "none")
     try:
         status = await daemon.run([lambda d: endpoint.run()])

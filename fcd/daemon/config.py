@@ -8,7 +8,9 @@ and that one line.
 Sections and keys (defaults in :data:`DEFAULTS`):
 
 ``[links]`` ``mavlink``: MAVLink link strings (``udpout:HOST:PORT``, ``udpin:HOST:PORT``,
-``tcpin:HOST:PORT``, ``serial:DEVICE:BAUD``); ``sysid`` (1..255).
+``tcpin:HOST:PORT``, ``tcp:HOST:PORT``, ``serial:DEVICE:BAUD``, and MAVProxy's ``udp:HOST:PORT``
+and ``HOST:PORT`` for udpout: :mod:`fcd.mavlink.link_spec`); ``sysid`` (1..255).  With ``--sitl``
+and no links here, :func:`sitl_links` (``fcd run --instance`` offsets their ports).
 ``[gateway]`` ``port`` (serial device of the ESC gateway), ``baud``.
 ``[sensors]`` ``source``: ``sitl`` (the built-in plant, with ``--sitl``) or ``hardware`` (the sources
 below, without ``--sitl``); ``attitude``: ``rotation-vector`` (the hardware's fused attitude: a phone's
@@ -35,7 +37,9 @@ Python emulator on a pty in simulated time; ``simavr`` the real sketch on a simu
 gateway at ``[gateway] port`` on the bench, in real time; ``in-process`` no serial link at
 all); ``vehicle``: a ``[vehicle]`` file (:func:`fcd.models.vehicle.load_vehicle`) the plant flies
 in place of the configured vehicle, which the controllers are still designed for (a build the
-user has not measured: its mass, CG offset, motors); empty: the configured vehicle.  Only ``serial`` uses ``[gateway] port``: the simulated gateways make their own pty.
+user has not measured: its mass, CG offset, motors); empty: the configured vehicle;
+``heading_deg``: where the simulated vehicle's nose points at start, clockwise from North (0..360;
+the default 90 is East, the thesis's start).  Only ``serial`` uses ``[gateway] port``: the simulated gateways make their own pty.
 ``[logs]`` ``directory``, ``level``, ``max_files`` (flight logs kept), ``max_bytes`` (per log).
 ``[params]`` ``path``: the parameter store.
 ``[mission]`` ``path``: the mission store (the last accepted upload, kept across restarts).
@@ -58,12 +62,29 @@ from pathlib import Path
 
 from fcd.geodesy.projection import THESIS_HOME
 
-__all__ = ["ConfigError", "DEFAULTS", "load_config", "format_config", "SITL_LINKS", "BAUD_RATES", "GNSS_KINDS",
-           "SITL_SENSOR_PATHS", "SENSOR_SOURCES"]
+__all__ = ["ConfigError", "DEFAULTS", "load_config", "format_config", "SITL_LINKS", "sitl_links", "BAUD_RATES",
+           "GNSS_KINDS", "SITL_SENSOR_PATHS", "SENSOR_SOURCES"]
 
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400, 250000, 460800, 500000, 921600, 1000000, 2000000)
-#: The links ``--sitl`` uses when the config names none: as the common simulators do.
-SITL_LINKS = ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540", "tcpin:127.0.0.1:5760"]
+#: The links of ``--sitl`` when the config names none, as the common simulators open them: (kind, port of
+#: instance 0, step per instance).  ArduPilot's SITL (``sim_vehicle.py -I N``): a ground station on UDP
+#: 14550 + 10 N, a TCP server on 5760 + 10 N; PX4's: the offboard API (MAVSDK's default) on UDP 14540 + N.
+_SITL_PORTS = (("udpout", 14550, 10), ("udpout", 14540, 1), ("tcpin", 5760, 10))
+
+
+def sitl_links(instance: int = 0) -> list[str]:
+    """The default links of SITL instance ``instance`` (``fcd run --sitl --instance N``), on the loopback.
+
+    Examples
+    --------
+    >>> sitl_links(1)
+    ['udpout:127.0.0.1:14560', 'udpout:127.0.0.1:14541', 'tcpin:127.0.0.1:5770']
+    """
+    return [f"{kind}:127.0.0.1:{port + step * instance}" for kind, port, step in _SITL_PORTS]
+
+
+#: The links of ``fcd run --sitl`` (instance 0) when the config names none.
+SITL_LINKS = sitl_links(0)
 SENSOR_SOURCES = ("sitl", "hardware")
 ATTITUDE_SOURCES = ("rotation-vector", "ahrs")
 GNSS_KINDS = ("gpsd", "nmea", "ubx", "none")
@@ -89,7 +110,8 @@ DEFAULTS: dict[str, dict] = {
                          "baud": 9600},
                 "ahrs": {"accel_gain": 0.05, "mag_gain": 0.5, "bias_gain": 0.005, "declination_deg": 0.0,
                          "gyro_cal_at_start": True}},
-    "sitl": {"noise": "ideal", "seed": 0, "sensor_path": "models", "gateway": "emulated", "vehicle": ""},
+    "sitl": {"noise": "ideal", "seed": 0, "sensor_path": "models", "gateway": "emulated", "vehicle": "",
+             "heading_deg": 90.0},
     "logs": {"directory": os.path.join(_state_dir(), "logs"), "level": "info", "max_files": 20,
              "max_bytes": 64_000_000},
     "params": {"path": os.path.join(_state_dir(), "params.json")},
@@ -110,17 +132,14 @@ class ConfigError(ValueError):
 
 
 def _check_link(key: str, link: str) -> None:
-    kind, _, rest = link.partition(":")
-    if kind in ("udpout", "udpin", "tcpin", "tcp"):
-        host, _, port = rest.rpartition(":")
-        if not host or not port.isdigit() or not 0 < int(port) < 65536:
-            raise ConfigError(key, f"{link!r} is not {kind}:HOST:PORT")
-    elif kind == "serial":
-        device, _, baud = rest.rpartition(":")
-        if not device or not baud.isdigit() or int(baud) not in BAUD_RATES:
-            raise ConfigError(key, f"{link!r} is not serial:DEVICE:BAUD with a standard baud rate")
-    else:
-        raise ConfigError(key, f"{link!r}: the link kind must be udpout, udpin, tcpin or serial")
+    from fcd.mavlink.link_spec import parse_link
+
+    try:
+        spec = parse_link(link)
+    except ValueError as error:
+        raise ConfigError(key, str(error)) from None
+    if spec.kind == "serial" and spec.port not in BAUD_RATES:
+        raise ConfigError(key, f"{link!r}: {spec.port} is not a standard baud rate ({', '.join(map(str, BAUD_RATES))})")
 
 
 def _validate(config: dict) -> None:
@@ -146,6 +165,7 @@ def _validate(config: dict) -> None:
     if config["sitl"]["noise"] not in PROFILES:
         raise ConfigError("sitl.noise", f"{config['sitl']['noise']!r}: one of {', '.join(PROFILES)}")
     number("sitl.seed", config["sitl"]["seed"], 0, 2**32 - 1, integer=True)
+    number("sitl.heading_deg", config["sitl"]["heading_deg"], 0, 360)
     number("loop.rt_priority", config["loop"]["rt_priority"], 0, 99, integer=True)
     if config["sitl"]["gateway"] not in GATEWAYS:
         raise ConfigError("sitl.gateway", f"{config['sitl']['gateway']!r}: one of {', '.join(GATEWAYS)}")
@@ -235,8 +255,22 @@ def _merge(section: str, defaults: dict, values: dict, into: dict) -> None:
         into[key] = value
 
 
-def load_config(path: str | Path | None = None, sitl: bool = False) -> dict:
-    """The effective configuration: defaults, overridden by the file at ``path``.
+def load_config(path: str | Path | None = None, sitl: bool = False, overrides: dict | None = None,
+                instance: int = 0, extra_links=()) -> dict:
+    """The effective configuration: defaults, overridden by the file at ``path``, then by ``overrides``.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        The TOML file (none: the defaults).
+    sitl : bool
+        ``--sitl``: with no links in the file, the default links of SITL ``instance`` (:func:`sitl_links`).
+    overrides : dict, optional
+        Sections of keys set on the command line (``{"home": {"lat_deg": ...}}``), checked as the file's.
+    instance : int
+        The SITL instance whose default links ``sitl`` takes.
+    extra_links : sequence of str
+        Links added to the others (``fcd run --out``).
 
     Raises
     ------
@@ -258,8 +292,11 @@ def load_config(path: str | Path | None = None, sitl: bool = False) -> dict:
             if not isinstance(values, dict):
                 raise ConfigError(section, "must be a table")
             _merge(section, DEFAULTS[section], values, config[section])
+    for section, values in (overrides or {}).items():
+        _merge(section, DEFAULTS[section], values, config[section])
     if sitl and not config["links"]["mavlink"]:
-        config["links"]["mavlink"] = list(SITL_LINKS)
+        config["links"]["mavlink"] = sitl_links(instance)
+    config["links"]["mavlink"] = config["links"]["mavlink"] + list(extra_links)
     _validate(config)
     return config
 

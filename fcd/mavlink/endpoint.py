@@ -33,7 +33,7 @@ import time
 from fcd.daemon.core import CoreOutput, VehicleStatus
 from fcd.mavlink.command_server import FORCE_MAGIC, CommandServer
 from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, encoder, mavlink
-from fcd.mavlink.links import Link, open_link
+from fcd.mavlink.links import Link, LinkError, open_link
 from fcd.mavlink.mission_server import MissionServer
 from fcd.mavlink.params_server import ParamServer
 from fcd.mavlink.signing import (UNSIGNED_ALLOWED, SignatureChecker, SigningCounters, Verdict, load_key,
@@ -91,6 +91,7 @@ class VehicleEndpoint:
         self.system_id = system_id
         self.mav = encoder(system_id, 1)
         self.links: list[Link] = []
+        self._links_open = False
         self.schedule = StreamSchedule()
         self.status: VehicleStatus | None = None
         self._gcs_heard = False
@@ -272,13 +273,26 @@ class VehicleEndpoint:
         finally:
             self._status_pending = False
 
-    async def run(self) -> None:
-        """Open the links, then send and forward until cancelled."""
-        for spec in self.link_specs:
-            try:
+    async def open_links(self) -> None:
+        """Open every link; the first that cannot be opened raises :class:`~fcd.mavlink.links.LinkError`.
+
+        The links opened before it are closed again: a vehicle that is not reachable
+        where its config says does not fly (``fcd run`` exits 2 naming the link).
+        """
+        try:
+            for spec in self.link_specs:
                 self.links.append(await open_link(spec, self.on_message))
-            except OSError as error:
-                log.error("link %s: %s", spec, error)
+        except LinkError:
+            for link in self.links:
+                link.close()
+            self.links.clear()
+            raise
+        self._links_open = True
+
+    async def run(self) -> None:
+        """Open the links (unless :meth:`open_links` did), then send and forward until cancelled."""
+        if not self._links_open:
+            await self.open_links()
         try:
             while True:
                 await asyncio.sleep(LOOP_PERIOD_S)

@@ -1,26 +1,44 @@
-"""MAVLink links on the asyncio loop: UDP out, UDP in, TCP server, serial.
+"""MAVLink links on the asyncio loop: UDP out, UDP in, TCP server, TCP client, serial.
 
 Each link parses its own byte stream with its own pymavlink parser (so one
 client's garbage never corrupts another's frames), counts the bad frames, and
 hands good messages to a callback.  Sending goes to every peer the link knows:
 the fixed address of ``udpout``, every address heard on ``udpin``, every
-connected ``tcpin`` client, the serial device.
+connected ``tcpin`` client, the ground station a ``tcp`` link is connected to,
+the serial device.  The strings are those of :mod:`fcd.mavlink.link_spec`.
+
+:func:`open_link` raises :class:`LinkError` for a link that cannot be opened
+(a port in use, a host name that does not resolve, a missing device).  A ``tcp``
+link whose ground station is not listening yet is no such error: it tries again
+every :data:`TCP_RECONNECT_S`, as MAVProxy's outputs do.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import socket
 from typing import Callable
 
 from fcd.mavlink.dialect import encoder, mavlink
+from fcd.mavlink.link_spec import parse_link
 
-__all__ = ["Link", "open_link"]
+__all__ = ["Link", "LinkError", "open_link"]
 
 log = logging.getLogger(__name__)
 
 #: A udpin link forgets a peer it has not heard for this long [s].
 UDP_PEER_TIMEOUT_S = 10.0
+#: A ``tcp`` link that lost (or never had) its ground station connects again after this long [s].
+TCP_RECONNECT_S = 1.0
+
+
+class LinkError(Exception):
+    """A link that cannot be opened: ``"link SPEC: the system's reason"`` (``spec``: the link string)."""
+
+    def __init__(self, spec: str, error: OSError) -> None:
+        super().__init__(f"link {spec}: {error.strerror or error}")
+        self.spec = spec
 
 
 class Link:
@@ -149,6 +167,52 @@ class TcpServerLink(Link):
             writer.close()
 
 
+class TcpClientLink(Link):
+    """``tcp``: a client of a ground station that listens; it connects again whenever the connection is lost."""
+
+    def __init__(self, name, on_message, address: tuple) -> None:
+        super().__init__(name, on_message)
+        self.address = address
+        self.writer: asyncio.StreamWriter | None = None
+        self.task = asyncio.ensure_future(self._keep_connected())
+
+    async def _keep_connected(self) -> None:
+        said = False
+        while True:
+            try:
+                reader, self.writer = await asyncio.open_connection(*self.address)
+            except OSError as error:
+                if not said:  # once: a ground station that starts later is normal
+                    log.info("link %s: %s; trying every %g s", self.name, error.strerror or error, TCP_RECONNECT_S)
+                    said = True
+                await asyncio.sleep(TCP_RECONNECT_S)
+                continue
+            log.info("link %s: connected", self.name)
+            said = False
+            parser = self._parser()
+            try:
+                while data := await reader.read(4096):
+                    self._feed(parser, data)
+            except ConnectionError:
+                pass
+            finally:
+                self.writer.close()
+                self.writer = None
+            await asyncio.sleep(TCP_RECONNECT_S)
+
+    def send(self, packet: bytes) -> None:
+        writer = self.writer
+        if writer is None or writer.is_closing() or writer.transport.get_write_buffer_size() > 256_000:
+            return  # not connected, or a ground station that does not read: it loses telemetry, not the daemon
+        writer.write(packet)
+        self.sent += 1
+
+    def close(self) -> None:
+        self.task.cancel()
+        if self.writer is not None:
+            self.writer.close()
+
+
 class SerialLink(Link):
     """``serial:DEVICE:BAUD`` through pyserial, read without blocking from the loop."""
 
@@ -177,27 +241,37 @@ class SerialLink(Link):
         self.port.close()
 
 
-async def open_link(spec: str, on_message: Callable[[Link, object], None]) -> Link:
-    """Open the link a config string names (validated by :mod:`fcd.daemon.config`)."""
-    kind, _, rest = spec.partition(":")
+async def _resolve(spec, kind: int) -> tuple:
+    """The IPv4 address of ``spec``'s host and port (a name that does not resolve is an OSError)."""
+    infos = await asyncio.get_running_loop().getaddrinfo(spec.host, spec.port, family=socket.AF_INET, type=kind)
+    return infos[0][4]
+
+
+async def open_link(text: str, on_message: Callable[[Link, object], None]) -> Link:
+    """Open the link ``text`` names (:func:`fcd.mavlink.link_spec.parse_link`).
+
+    Raises
+    ------
+    LinkError
+        When it cannot be opened, naming it and the system's reason.
+    ValueError
+        For a string :func:`~fcd.mavlink.link_spec.parse_link` refuses (the config checks them first).
+    """
+    spec = parse_link(text)
     loop = asyncio.get_running_loop()
-    if kind in ("udpout", "udpin"):
-        host, _, port = rest.rpartition(":")
-        address = (host, int(port))
-        if kind == "udpout":
-            link = UdpLink(spec, on_message, fixed_peer=address)
-            link.transport, _ = await loop.create_datagram_endpoint(lambda: _UdpProtocol(link),
-                                                                    local_addr=("0.0.0.0", 0))
-        else:
-            link = UdpLink(spec, on_message)
-            link.transport, _ = await loop.create_datagram_endpoint(lambda: _UdpProtocol(link), local_addr=address)
-        return link
-    if kind == "tcpin":
-        host, _, port = rest.rpartition(":")
-        link = TcpServerLink(spec, on_message)
-        link.server = await asyncio.start_server(link.client, host, int(port), reuse_address=True)
-        return link
-    if kind == "serial":
-        device, _, baud = rest.rpartition(":")
-        return SerialLink(spec, on_message, device, int(baud))
-    raise ValueError(f"unknown link kind in {spec!r}")
+    try:
+        if spec.kind in ("udpout", "udpin"):
+            address = await _resolve(spec, socket.SOCK_DGRAM)
+            link = UdpLink(text, on_message, fixed_peer=address if spec.kind == "udpout" else None)
+            local = ("0.0.0.0", 0) if spec.kind == "udpout" else address
+            link.transport, _ = await loop.create_datagram_endpoint(lambda: _UdpProtocol(link), local_addr=local)
+            return link
+        if spec.kind == "tcpin":
+            link = TcpServerLink(text, on_message)
+            link.server = await asyncio.start_server(link.client, spec.host, spec.port, reuse_address=True)
+            return link
+        if spec.kind == "tcp":
+            return TcpClientLink(text, on_message, await _resolve(spec, socket.SOCK_STREAM))
+        return SerialLink(text, on_message, spec.host, spec.port)
+    except OSError as error:  # pyserial's SerialException is one too
+        raise LinkError(text, error) from None

@@ -20,7 +20,7 @@ __all__ = ["add_parser"]
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``params-metadata``."""
     parser = subparsers.add_parser("params-metadata", help="write the parameter metadata for ground stations",
-                                   description=__doc__.splitlines()[0])
+                                   description=__doc__.splitlines()[0].replace("``", ""))
     parser.add_argument("--out", metavar="FILE", help="where to write it (default: standard output)")
     parser.set_defaults(handler=_run)
     return parser
