@@ -46,9 +46,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``fcd`` with ``argv`` (default: the process's arguments); return the exit status."""
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
-        status = int(args.handler(args) or 0)
-        sys.stdout.flush()  # here, so that a closed pipe is met inside the try
+        try:
+            args = parser.parse_args(argv)
+            status = int(args.handler(args) or 0)
+        finally:  # --help's exit too: a closed pipe is met here, not in the interpreter's flush at exit
+            sys.stdout.flush()
     except BrokenPipeError:
         # Python's recipe (the signal module's "Note on SIGPIPE"): what is still buffered goes to
         # /dev/null, so that the interpreter's own flush at exit does not raise a second time.

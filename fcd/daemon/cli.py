@@ -19,6 +19,7 @@ import asyncio
 import logging
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -48,7 +49,10 @@ def _setup_logging(level: str) -> None:
         handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
     root = logging.getLogger()
     root.handlers[:] = [handler]
-    root.setLevel(level.upper())
+    # Debug is the daemon's own: numba's and asyncio's debug output would drown it.
+    root.setLevel(max(logging.INFO, logging.getLevelName(level.upper())))
+    for name in ("fcd", "sitl"):
+        logging.getLogger(name).setLevel(level.upper())
 
 
 def add_parser(sub) -> None:
@@ -77,6 +81,9 @@ def add_parser(sub) -> None:
     level.add_argument("-q", "--quiet", action="store_const", const="warning", dest="log_level",
                        help="log warnings and errors only")
     p.add_argument("--print-config", action="store_true", help="print the effective config and exit")
+    # A southern or western home starts with a minus: argparse takes "-35.36,149.17,584" for an option unless
+    # its (private) negative-number pattern says otherwise.  No option of fcd run starts with a digit.
+    p._negative_number_matcher = re.compile(r"^-\.?\d")
     p.set_defaults(handler=run)
 
 
@@ -170,8 +177,13 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.params.registry import ParameterSet
     from fcd.params.store import load_parameters
     from fcd.models.vehicle import load_vehicle
+    from fcd.mavlink.links import LinkError, open_links
     from sitl.vehicle import PROCESS_GATEWAYS, make_sitl_gateway_vehicle
 
+    try:  # first: a vehicle that cannot be reached where its config says does not start
+        links = await open_links(config["links"]["mavlink"])
+    except LinkError as error:
+        return _fail(str(error))
     params = ParameterSet()
     store = Path(config["params"]["path"])
     report = load_parameters(store, params)
@@ -191,7 +203,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     if mission and not (outcome := core.set_mission(mission)).ok:
         log.warning("stored mission not loaded: %s", outcome.reason)
     if not args.sitl:
-        return await _serve_hardware(config, core, store, mission_store)
+        return await _serve_hardware(config, core, store, mission_store, links)
     gateway = config["sitl"]["gateway"]
     record = None
     if gateway in PROCESS_GATEWAYS:  # its reports outlive the daemon: what it did after a crash
@@ -219,7 +231,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         log.info("SITL sensors through IIO at %s and gpsd on %s, port %s", real.tree.devices_dir,
                  real.gpsd.device if real.gpsd else "-", config["sensors"]["gnss"]["port"])
     hub = getattr(hardware.sensors, "hub", None) if gateway != "in-process" else None
-    return await _fly(config, args, core, hardware, store, mission_store, hub)
+    return await _fly(config, args, core, hardware, store, mission_store, links, hub)
 
 
 def _on_the_ground(heading_deg: float):
@@ -258,7 +270,7 @@ def _front_end(config: dict, sitl: bool):
     return make
 
 
-async def _serve_hardware(config: dict, core, store, mission_store) -> int:
+async def _serve_hardware(config: dict, core, store, mission_store, links) -> int:
     """The vehicle: the configured sources (IIO, GNSS) and the ESC gateway on ``[gateway] port``."""
     from fcd.gateway.driver import GatewayDriver, GatewayHardware
     from fcd.sensors.hub import SourceHub, make_sources
@@ -275,16 +287,16 @@ async def _serve_hardware(config: dict, core, store, mission_store) -> int:
     hardware = GatewayHardware(hub, driver)
     log.info("hardware: gateway %s, sensors %s", config["gateway"]["port"], ", ".join(s.name for s in hub.sources))
     return await _fly(config, argparse.Namespace(speedup=1.0, lockstep=False, sitl=False), core, hardware, store,
-                      mission_store, hub)
+                      mission_store, links, hub)
 
 
-async def _fly(config: dict, args, core, hardware, store, mission_store, hub=None) -> int:
-    """Run the daemon on ``hardware`` until stopped: links, flight log, parameters (``hub``: its sensor sources)."""
+async def _fly(config: dict, args, core, hardware, store, mission_store, links, hub=None) -> int:
+    """Run the daemon on ``hardware`` until stopped: the open ``links``, flight log, parameters (``hub``: its
+    sensor sources)."""
     from fcd.daemon.parameters import ParameterService
     from fcd.daemon.runtime import Daemon, Pacing
     from fcd.daemon.scheduler import format_loop_statistics
     from fcd.mavlink.endpoint import VehicleEndpoint
-    from fcd.mavlink.links import LinkError
     from fcd.mavlink.tlog import FlightLog
     from fcd.sensors.hub import injection_source
 
@@ -310,13 +322,8 @@ async def _fly(config: dict, args, core, hardware, store, mission_store, hub=Non
     endpoint = VehicleEndpoint(daemon, config["links"]["mavlink"], config["links"]["sysid"], mission_store,
                                Path(config["signing"]["key_path"]), config["signing"]["require"],
                                sensor_injection=injection_source(hub.sources) if hub is not None else None)
+    endpoint.adopt_links(links)
     core.sensors.on_stored = core.on_params_changed = daemon.parameters.store_soon
-    try:
-        await endpoint.open_links()
-    except LinkError as error:  # before the loop starts: the motors have never been driven
-        daemon.parameters.close()
-        hardware.close()
-        return _fail(str(error))
     log.info("fcd running: %s, %s, system %d, links %s", "SITL" if args.sitl else "hardware",
              "lockstep" if args.lockstep else f"{args.speedup:g}x real time", config["links"]["sysid"],
              ", ".join(config["links"]["mavlink"]) or "none")

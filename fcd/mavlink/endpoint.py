@@ -33,7 +33,7 @@ import time
 from fcd.daemon.core import CoreOutput, VehicleStatus
 from fcd.mavlink.command_server import FORCE_MAGIC, CommandServer
 from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, encoder, mavlink
-from fcd.mavlink.links import Link, LinkError, open_link
+from fcd.mavlink.links import Link, open_links
 from fcd.mavlink.mission_server import MissionServer
 from fcd.mavlink.params_server import ParamServer
 from fcd.mavlink.signing import (UNSIGNED_ALLOWED, SignatureChecker, SigningCounters, Verdict, load_key,
@@ -273,26 +273,20 @@ class VehicleEndpoint:
         finally:
             self._status_pending = False
 
-    async def open_links(self) -> None:
-        """Open every link; the first that cannot be opened raises :class:`~fcd.mavlink.links.LinkError`.
-
-        The links opened before it are closed again: a vehicle that is not reachable
-        where its config says does not fly (``fcd run`` exits 2 naming the link).
-        """
-        try:
-            for spec in self.link_specs:
-                self.links.append(await open_link(spec, self.on_message))
-        except LinkError:
-            for link in self.links:
-                link.close()
-            self.links.clear()
-            raise
+    def adopt_links(self, links: list[Link]) -> None:
+        """Serve ``links``, opened already (:func:`fcd.mavlink.links.open_links`), instead of opening its own."""
+        for link in links:
+            link.on_message = self.on_message
+        self.links = list(links)
         self._links_open = True
 
     async def run(self) -> None:
-        """Open the links (unless :meth:`open_links` did), then send and forward until cancelled."""
+        """Open the links (unless :meth:`adopt_links` gave them), then send and forward until cancelled.
+
+        A link that cannot be opened raises :class:`~fcd.mavlink.links.LinkError`.
+        """
         if not self._links_open:
-            await self.open_links()
+            self.adopt_links(await open_links(self.link_specs, self.on_message))
         try:
             while True:
                 await asyncio.sleep(LOOP_PERIOD_S)

@@ -23,7 +23,7 @@ from typing import Callable
 from fcd.mavlink.dialect import encoder, mavlink
 from fcd.mavlink.link_spec import parse_link
 
-__all__ = ["Link", "LinkError", "open_link"]
+__all__ = ["Link", "LinkError", "open_link", "open_links"]
 
 log = logging.getLogger(__name__)
 
@@ -275,3 +275,26 @@ async def open_link(text: str, on_message: Callable[[Link, object], None]) -> Li
         return SerialLink(text, on_message, spec.host, spec.port)
     except OSError as error:  # pyserial's SerialException is one too
         raise LinkError(text, error) from None
+
+
+def _drop(link: Link, message) -> None:
+    """The callback of links opened before their reader exists: what arrives so early is dropped."""
+
+
+async def open_links(texts, on_message: Callable[[Link, object], None] = _drop) -> list[Link]:
+    """Open every link of ``texts``; the first that cannot be opened raises :class:`LinkError`.
+
+    The links opened before it are closed again: a vehicle that is not reachable where
+    its config says does not fly (``fcd run`` exits 2 naming the link).  A reader set
+    later (:attr:`Link.on_message`) takes over from ``on_message``.
+    """
+    links: list[Link] = []
+    try:
+        for text in texts:
+            links.append(await open_link(text, on_message))
+            log.debug("link %s open", text)
+    except LinkError:
+        for link in links:
+            link.close()
+        raise
+    return links
