@@ -131,3 +131,55 @@ def test_the_gateway_benchmark_reports_codec_round_trip_size_and_simavr_speed(ca
     assert figures["round_trip_lost"] == 0
     assert 1000 < figures["flash_bytes"] < 64 * 1024 and 0 < figures["ram_bytes"] < 8192
     assert figures["simavr_rtf"] > 0 and isinstance(figures["met"], bool)
+
+
+def _parsers():
+    """(command, parser) for ``fcd`` and every sub-command, nested ones too."""
+    import argparse
+
+    from fcd.cli import build_parser
+
+    stack = [("fcd", build_parser())]
+    while stack:
+        name, parser = stack.pop()
+        yield name, parser
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                stack.extend((f"{name} {sub}", p) for sub, p in action.choices.items())
+
+
+def test_every_help_is_plain_text():
+    """reST markup is for the docs: ``--help`` shows none (the module docstrings feed some descriptions)."""
+    names = []
+    for name, parser in _parsers():
+        names.append(name)
+        assert "`" not in parser.format_help(), name
+    assert {"fcd", "fcd run", "fcd design", "fcd identify thrust", "fcd params-metadata"} <= set(names)
+
+
+def _choices_shown():
+    """(command, option, its valid names where the code keeps them)."""
+    import typing
+
+    from fcd.control.design import CONTROLLERS
+    from fcd.control.designer import DESIGNS
+    from fcd.models import rigid_body
+    from fcd.models.reduced import MODES
+    from fcd.models.vehicle import Frame
+    from sitl.noise import PROFILE_NAMES
+    from sitl.scenarios import ESTIMATORS, SCENARIOS
+
+    return [("fcd sim", "scenario", SCENARIOS), ("fcd sim", "--controller", CONTROLLERS),
+            ("fcd sim", "--design", DESIGNS), ("fcd sim", "--noise", PROFILE_NAMES),
+            ("fcd sim", "--estimator", ESTIMATORS), ("fcd sim", "--model", rigid_body.MODEL_NAMES),
+            ("fcd sim", "--frame", typing.get_args(Frame)), ("fcd design", "--mode", MODES),
+            ("fcd design", "--controller", CONTROLLERS), ("fcd design", "--design", DESIGNS)]
+
+
+def test_help_shows_the_choices_the_code_accepts():
+    parsers = dict(_parsers())
+    for command, option, valid in _choices_shown():
+        [action] = [a for a in parsers[command]._actions if option in (a.dest, *a.option_strings)]
+        shown = "{" + ",".join(valid) + "}"
+        assert action.metavar == shown, (command, option)
+        assert shown in parsers[command].format_help()
