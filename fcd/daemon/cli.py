@@ -87,7 +87,6 @@ def add_parser(sub) -> None:
     p.set_defaults(handler=run)
 
 
-
 def _home(text: str) -> dict:
     """The ``[home]`` and ``[sitl]`` values of ``--home LAT,LON,ALT[,HEADING]`` (ValueError: not 3 or 4 numbers)."""
     try:

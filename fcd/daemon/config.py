@@ -39,7 +39,8 @@ all); ``vehicle``: a ``[vehicle]`` file (:func:`fcd.models.vehicle.load_vehicle`
 in place of the configured vehicle, which the controllers are still designed for (a build the
 user has not measured: its mass, CG offset, motors); empty: the configured vehicle;
 ``heading_deg``: where the simulated vehicle's nose points at start, clockwise from North (0..360;
-the default 90 is East, the thesis's start).  Only ``serial`` uses ``[gateway] port``: the simulated gateways make their own pty.
+the default 90 is East, the thesis's start).  Only ``serial`` uses ``[gateway] port``: the
+simulated gateways make their own pty.
 ``[logs]`` ``directory``, ``level``, ``max_files`` (flight logs kept), ``max_bytes`` (per log).
 ``[params]`` ``path``: the parameter store.
 ``[mission]`` ``path``: the mission store (the last accepted upload, kept across restarts).

@@ -19,7 +19,8 @@ string                     kind        what the vehicle does
 =========================  ==========  ===============================================
 
 The bare form takes an IPv4 address or ``localhost`` only, so that a mistyped kind
-(``udpot:...``) is refused here rather than looked up as a host name.  Pure: no sockets here (:mod:`fcd.mavlink.links` opens them).
+(``udpot:...``) is refused here rather than looked up as a host name.  Pure: no sockets
+here (:mod:`fcd.mavlink.links` opens them).
 """
 
 from __future__ import annotations
