@@ -1,7 +1,15 @@
 """``fcd run``: the flight controller daemon.
 
+The SITL options follow ArduPilot's ``sim_vehicle.py`` and PX4's SITL (docs/daemon.md,
+"Running SITL"): ``--home LAT,LON,ALT[,HEADING]`` (``sim_vehicle.py -l``), ``--out LINK``
+(repeatable, MAVProxy's spellings, added to the other links as MAVProxy's ``--out`` adds
+outputs), ``--sysid N``, ``--instance N`` (``sim_vehicle.py -I N``: the default links' ports
+move by :func:`fcd.daemon.config.sitl_links`, and the system id is N + 1 unless ``--sysid``
+says otherwise, as ``--auto-sysid`` and PX4 do), ``-v`` / ``-q`` (``[logs] level`` debug / warning).
+
 Exit status: 0 after a clean stop, 1 when the control loop failed, 2 for a bad
-config or command line (one line on stderr naming the key).
+config or command line, or a link that cannot be opened (one line on stderr naming
+the key, the option or the link).
 """
 
 from __future__ import annotations
@@ -11,6 +19,7 @@ import asyncio
 import logging
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -18,6 +27,10 @@ __all__ = ["add_parser", "run"]
 
 log = logging.getLogger("fcd")
 
+#: The highest ``--instance``: its system id, N + 1, is MAVLink's highest, 255.
+MAX_INSTANCE = 254
+#: The config keys each command-line option sets, so that a refusal names the option.
+_OPTION_KEYS = {"--home": ("home.", "sitl.heading_deg"), "--sysid": ("links.sysid",)}
 _SYSLOG_PRIORITY = {logging.DEBUG: 7, logging.INFO: 6, logging.WARNING: 4, logging.ERROR: 3, logging.CRITICAL: 2}
 
 
@@ -36,7 +49,10 @@ def _setup_logging(level: str) -> None:
         handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
     root = logging.getLogger()
     root.handlers[:] = [handler]
-    root.setLevel(level.upper())
+    # Debug is the daemon's own: numba's and asyncio's debug output would drown it.
+    root.setLevel(max(logging.INFO, logging.getLevelName(level.upper())))
+    for name in ("fcd", "sitl"):
+        logging.getLogger(name).setLevel(level.upper())
 
 
 def add_parser(sub, help_text: str) -> None:
@@ -49,8 +65,67 @@ def add_parser(sub, help_text: str) -> None:
     pace.add_argument("--speedup", type=float, default=1.0, metavar="X",
                       help="simulated time X times faster than real time (SITL)")
     pace.add_argument("--lockstep", action="store_true", help="simulate as fast as possible (SITL)")
+    p.add_argument("--home", metavar="LAT,LON,ALT[,HEADING]",
+                   help="SITL: where the vehicle starts, degrees and metres above mean sea level, nose HEADING "
+                        "degrees clockwise from North (sets [home] and [sitl] heading_deg)")
+    p.add_argument("--out", action="append", default=[], metavar="LINK",
+                   help="one more MAVLink link (repeatable): udp:HOST:PORT or udpout:HOST:PORT (send there), "
+                        "udpin:HOST:PORT, tcpin:HOST:PORT (listen), tcp:HOST:PORT (connect), serial:DEVICE:BAUD")
+    p.add_argument("--sysid", type=int, metavar="N", help="MAVLink system id, 1..255 (sets [links] sysid)")
+    p.add_argument("--instance", type=int, metavar="N",
+                   help=f"SITL: run as instance N, 0..{MAX_INSTANCE}, beside the others: default links on UDP "
+                        "14550+10N and 14540+N, TCP 5760+10N; system id N+1 unless --sysid")
+    level = p.add_mutually_exclusive_group()
+    level.add_argument("-v", "--verbose", action="store_const", const="debug", dest="log_level",
+                       help="log at debug level (sets [logs] level)")
+    level.add_argument("-q", "--quiet", action="store_const", const="warning", dest="log_level",
+                       help="log warnings and errors only")
     p.add_argument("--print-config", action="store_true", help="print the effective config and exit")
+    # A southern or western home starts with a minus: argparse takes "-35.36,149.17,584" for an option unless
+    # its (private) negative-number pattern says otherwise.  No option of fcd run starts with a digit.
+    p._negative_number_matcher = re.compile(r"^-\.?\d")
     p.set_defaults(handler=run)
+
+
+def _home(text: str) -> dict:
+    """The ``[home]`` and ``[sitl]`` values of ``--home LAT,LON,ALT[,HEADING]`` (ValueError: not 3 or 4 numbers)."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in (3, 4):
+        raise ValueError("not LAT,LON,ALT or LAT,LON,ALT,HEADING (numbers: degrees, metres, degrees)")
+    home = {"home": dict(zip(("lat_deg", "lon_deg", "alt_amsl_m"), values))}
+    if len(values) == 4:
+        home["sitl"] = {"heading_deg": values[3]}
+    return home
+
+
+def _command_line_config(args: argparse.Namespace) -> tuple[dict, str | None]:
+    """The config sections the options set, or the one-line refusal of a bad option."""
+    from fcd.mavlink.link_spec import parse_link
+
+    overrides: dict = {}
+    if args.home is not None:
+        try:
+            overrides.update(_home(args.home))
+        except ValueError as error:
+            return {}, f"--home {args.home!r}: {error}"
+    if args.instance is not None and not 0 <= args.instance <= MAX_INSTANCE:
+        return {}, f"--instance {args.instance}: must be in 0..{MAX_INSTANCE}"
+    if (args.home is not None or args.instance is not None) and not args.sitl:
+        return {}, "--home and --instance need --sitl: a vehicle's home is where it is"
+    sysid = args.sysid if args.sysid is not None else (args.instance + 1 if args.instance is not None else None)
+    if sysid is not None:
+        overrides["links"] = {"sysid": sysid}
+    if args.log_level:
+        overrides["logs"] = {"level": args.log_level}
+    for link in args.out:
+        try:
+            parse_link(link)
+        except ValueError as error:
+            return {}, f"--out: {error}"
+    return overrides, None
 
 
 def _fail(message: str) -> int:
@@ -62,10 +137,16 @@ def run(args: argparse.Namespace) -> int:
     """``fcd run``: load the config, then serve until stopped; returns the exit status (module docstring)."""
     from fcd.daemon.config import ConfigError, format_config, load_config, state_paths
 
+    overrides, refusal = _command_line_config(args)
+    if refusal:
+        return _fail(refusal)
     try:
-        config = load_config(args.config, sitl=args.sitl)
+        config = load_config(args.config, sitl=args.sitl, overrides=overrides, instance=args.instance or 0,
+                             extra_links=args.out)
     except ConfigError as error:
-        return _fail(str(error))
+        option = next((name for name, keys in _OPTION_KEYS.items()
+                       if getattr(args, name[2:]) is not None and error.key.startswith(keys)), None)
+        return _fail(f"{option}: {error}" if option else str(error))
     if args.print_config:
         print(format_config(config), end="")
         return 0
@@ -96,8 +177,13 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.params.registry import ParameterSet
     from fcd.params.store import load_parameters
     from fcd.models.vehicle import load_vehicle
+    from fcd.mavlink.links import LinkError, open_links
     from sitl.vehicle import PROCESS_GATEWAYS, make_sitl_gateway_vehicle
 
+    try:  # first: a vehicle that cannot be reached where its config says does not start
+        links = await open_links(config["links"]["mavlink"])
+    except LinkError as error:
+        return _fail(str(error))
     params = ParameterSet()
     store = Path(config["params"]["path"])
     report = load_parameters(store, params)
@@ -117,7 +203,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     if mission and not (outcome := core.set_mission(mission)).ok:
         log.warning("stored mission not loaded: %s", outcome.reason)
     if not args.sitl:
-        return await _serve_hardware(config, core, store, mission_store)
+        return await _serve_hardware(config, core, store, mission_store, links)
     gateway = config["sitl"]["gateway"]
     record = None
     if gateway in PROCESS_GATEWAYS:  # its reports outlive the daemon: what it did after a crash
@@ -129,6 +215,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     try:
         plant_vehicle = load_vehicle(config["sitl"]["vehicle"]) if config["sitl"]["vehicle"] else core.vehicle
         hardware = make_sitl_gateway_vehicle(plant_vehicle, core.period_s, gateway, lockstep=args.lockstep,
+                                             initial_state=_on_the_ground(config["sitl"]["heading_deg"]),
                                              record_path=record, noise=config["sitl"]["noise"],
                                              seed=config["sitl"]["seed"], home=home,
                                              device=config["gateway"]["port"], baudrate=config["gateway"]["baud"],
@@ -147,7 +234,18 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         log.info("SITL sensors through IIO at %s and gpsd on %s, port %s", real.tree.devices_dir,
                  real.gpsd.device if real.gpsd else "-", config["sensors"]["gnss"]["port"])
     hub = getattr(hardware.sensors, "hub", None) if gateway != "in-process" else None
-    return await _fly(config, args, core, hardware, store, mission_store, hub)
+    return await _fly(config, args, core, hardware, store, mission_store, links, hub)
+
+
+def _on_the_ground(heading_deg: float):
+    """The plant's start (thesis state, eq. 2.30): at home, at rest, its nose ``heading_deg`` clockwise from North."""
+    import numpy as np
+
+    from fcd.frames import thesis_euler_from_mavlink
+
+    state = np.zeros(12)
+    state[6] = thesis_euler_from_mavlink(0.0, 0.0, math.radians(heading_deg))[0]
+    return state
 
 
 def _front_end(config: dict, sitl: bool):
@@ -175,7 +273,7 @@ def _front_end(config: dict, sitl: bool):
     return make
 
 
-async def _serve_hardware(config: dict, core, store, mission_store) -> int:
+async def _serve_hardware(config: dict, core, store, mission_store, links) -> int:
     """The vehicle: the configured sources (IIO, GNSS) and the ESC gateway on ``[gateway] port``."""
     from fcd.gateway.driver import GatewayDriver, GatewayHardware
     from fcd.sensors.hub import SourceHub, make_sources
@@ -192,11 +290,12 @@ async def _serve_hardware(config: dict, core, store, mission_store) -> int:
     hardware = GatewayHardware(hub, driver)
     log.info("hardware: gateway %s, sensors %s", config["gateway"]["port"], ", ".join(s.name for s in hub.sources))
     return await _fly(config, argparse.Namespace(speedup=1.0, lockstep=False, sitl=False), core, hardware, store,
-                      mission_store, hub)
+                      mission_store, links, hub)
 
 
-async def _fly(config: dict, args, core, hardware, store, mission_store, hub=None) -> int:
-    """Run the daemon on ``hardware`` until stopped: links, flight log, parameters (``hub``: its sensor sources)."""
+async def _fly(config: dict, args, core, hardware, store, mission_store, links, hub=None) -> int:
+    """Run the daemon on ``hardware`` until stopped: the open ``links``, flight log, parameters (``hub``: its
+    sensor sources)."""
     from fcd.daemon.parameters import ParameterService
     from fcd.daemon.runtime import Daemon, Pacing
     from fcd.daemon.scheduler import format_loop_statistics
@@ -224,9 +323,10 @@ async def _fly(config: dict, args, core, hardware, store, mission_store, hub=Non
     endpoint = VehicleEndpoint(daemon, config["links"]["mavlink"], config["links"]["sysid"], mission_store,
                                Path(config["signing"]["key_path"]), config["signing"]["require"],
                                sensor_injection=injection_source(hub.sources) if hub is not None else None)
+    endpoint.adopt_links(links)
     core.sensors.on_stored = core.on_params_changed = daemon.parameters.store_soon
-    log.info("fcd running: %s, %s, links %s", "SITL" if args.sitl else "hardware",
-             "lockstep" if args.lockstep else f"{args.speedup:g}x real time",
+    log.info("fcd running: %s, %s, system %d, links %s", "SITL" if args.sitl else "hardware",
+             "lockstep" if args.lockstep else f"{args.speedup:g}x real time", config["links"]["sysid"],
              ", ".join(config["links"]["mavlink"]) or "none")
     try:
         status = await daemon.run([lambda d: endpoint.run()])

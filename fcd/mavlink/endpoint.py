@@ -33,7 +33,7 @@ import time
 from fcd.daemon.core import CoreOutput, VehicleStatus
 from fcd.mavlink.command_server import FORCE_MAGIC, CommandServer
 from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, encoder, mavlink
-from fcd.mavlink.links import Link, open_link
+from fcd.mavlink.links import Link, open_links
 from fcd.mavlink.mission_server import MissionServer
 from fcd.mavlink.params_server import ParamServer
 from fcd.mavlink.signing import (UNSIGNED_ALLOWED, SignatureChecker, SigningCounters, Verdict, load_key,
@@ -91,6 +91,7 @@ class VehicleEndpoint:
         self.system_id = system_id
         self.mav = encoder(system_id, 1)
         self.links: list[Link] = []
+        self._links_open = False
         self.schedule = StreamSchedule()
         self.status: VehicleStatus | None = None
         self._gcs_heard = False
@@ -268,13 +269,20 @@ class VehicleEndpoint:
         finally:
             self._status_pending = False
 
+    def adopt_links(self, links: list[Link]) -> None:
+        """Serve ``links``, opened already (:func:`fcd.mavlink.links.open_links`), instead of opening its own."""
+        for link in links:
+            link.on_message = self.on_message
+        self.links = list(links)
+        self._links_open = True
+
     async def run(self) -> None:
-        """Open the links, then send and forward until cancelled."""
-        for spec in self.link_specs:
-            try:
-                self.links.append(await open_link(spec, self.on_message))
-            except OSError as error:
-                log.error("link %s: %s", spec, error)
+        """Open the links (unless :meth:`adopt_links` gave them), then send and forward until cancelled.
+
+        A link that cannot be opened raises :class:`~fcd.mavlink.links.LinkError`.
+        """
+        if not self._links_open:
+            self.adopt_links(await open_links(self.link_specs, self.on_message))
         try:
             while True:
                 await asyncio.sleep(LOOP_PERIOD_S)
