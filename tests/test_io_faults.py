@@ -11,6 +11,7 @@ import contextlib
 import os
 import shutil
 import subprocess
+import sys
 import time
 
 import pytest
@@ -152,6 +153,18 @@ def test_stores_that_cannot_be_read_at_start_are_reported_and_the_daemon_starts_
     items, problems = load_mission(blocker / "mission.json")
     assert items == [] and problems == [
         f"mission store {blocker / 'mission.json'} cannot be read (Not a directory); starting empty"]
+
+
+def test_a_signing_key_that_cannot_be_read_at_start_is_exit_2_with_one_line(tmp_path):
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file where the key's folder should be")
+    vehicle = VehicleProcess(tmp_path, extra_config=f'[signing]\nkey_path = "{blocker / "signing.key"}"\n'
+                                                    "require = true\n")
+    run = subprocess.run([sys.executable, "-m", "fcd", "run", "--sitl", "--lockstep", "--config", str(vehicle.config)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2
+    assert run.stderr.strip().splitlines() == [
+        f"fcd run: config: signing.key_path: cannot read {blocker / 'signing.key'} (Not a directory)"]
 
 
 def test_a_period_that_cannot_be_encoded_is_dropped_and_counted_and_the_log_goes_on(tmp_path):

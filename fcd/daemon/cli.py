@@ -180,7 +180,14 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.mavlink.links import LinkError, open_links
     from sitl.vehicle import PROCESS_GATEWAYS, make_sitl_gateway_vehicle
 
-    try:  # first: a vehicle that cannot be reached where its config says does not start
+    from fcd.mavlink.signing import load_key
+
+    key_path = config["signing"]["key_path"]
+    try:  # a key that is there but cannot be read: refused, never flown unsigned past signing.require
+        load_key(key_path)
+    except OSError as error:
+        return _fail(f"config: signing.key_path: cannot read {key_path} ({error.strerror})")
+    try:  # then: a vehicle that cannot be reached where its config says does not start
         links = await open_links(config["links"]["mavlink"])
     except LinkError as error:
         return _fail(str(error))
