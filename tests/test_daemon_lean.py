@@ -81,39 +81,41 @@ def test_the_design_process_answers_designs_and_failures_as_this_process_would(t
 
     from fcd.control import design_process
     from fcd.control.design import DesignError
-    from fcd.control.designer import DesignRequest, design_controller, design_controllers
+    from fcd.control.design_process import design_isolated
+    from fcd.control.designer import DesignRequest, design_controller
     from fcd.control.weights import LqiWeights
     from fcd.errors import ParameterError
 
     monkeypatch.setenv("FCD_CACHE_DIR", str(tmp_path / "designs"))
     request = DesignRequest("althold", "lqi")
-    (made,) = design_controllers([request], isolated=True)
+    (made,) = design_isolated([request])
     assert not made.report["cached"] and len(list((tmp_path / "designs").glob("*.npz"))) == 1
     here = design_controller("althold", "lqi", use_cache=False)
     for name, array in made.arrays().items():
         np.testing.assert_array_equal(array, here.arrays()[name], err_msg=name)
-    (again,) = design_controllers([request], isolated=True)  # from the cache, with no process
+    (again,) = design_isolated([request])  # from the cache, with no process
     assert again.report["cached"]
     wrong_length = LqiWeights(q_diag=(1.0,) * 3, r_diag=(1.0,) * 4)
     with pytest.raises(DesignError, match="Q needs") as failed:
-        design_controllers([DesignRequest("althold", "lqi", weights=wrong_length)], isolated=True)
+        design_isolated([DesignRequest("althold", "lqi", weights=wrong_length)])
     assert (failed.value.mode, failed.value.controller) == ("althold", "lqi")
     with pytest.raises(ParameterError) as refused:
-        design_controllers([DesignRequest("hover", "lqi")], isolated=True)
+        design_isolated([DesignRequest("hover", "lqi")])
     assert refused.value.name == "mode"
     monkeypatch.setattr(design_process, "DESIGN_PROCESS_TIMEOUT_S", 0.01)
     with pytest.raises(DesignError, match="ran past"):
-        design_controllers([DesignRequest("gnss", "hinf")], isolated=True)
+        design_isolated([DesignRequest("gnss", "hinf")])
 
 
 def test_where_no_design_process_can_start_the_designs_are_made_here(tmp_path, monkeypatch, caplog):
-    from fcd.control.designer import DesignRequest, design_controllers
+    from fcd.control.design_process import design_isolated
+    from fcd.control.designer import DesignRequest
 
     monkeypatch.setenv("FCD_CACHE_DIR", str(tmp_path / "designs"))
     interpreter = tmp_path / "python"
     interpreter.write_text("")  # not executable: Permission denied, as an interpreter the service user cannot reach
     monkeypatch.setattr(sys, "executable", str(interpreter))
-    (made,) = design_controllers([DesignRequest("stabilize", "lqi")], isolated=True)
+    (made,) = design_isolated([DesignRequest("stabilize", "lqi")])
     assert made.mode == "stabilize" and not made.report["cached"]
     assert "the design process did not start" in caplog.text and "designing in this process" in caplog.text
 

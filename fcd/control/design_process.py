@@ -1,8 +1,8 @@
 """Controller designs in a short-lived process of their own.
 
-The daemon asks for its designs through
-``design_controllers(requests, isolated=True)`` (:mod:`fcd.control.designer`):
-what the cache holds is read with numpy alone; what it lacks is designed here,
+The daemon asks for its designs through :func:`design_isolated`: what the cache
+holds is read with numpy alone (:func:`fcd.control.designer.cached_designs`);
+what it lacks is designed here,
 in ``python -m fcd.control.design_process``, which imports python-control,
 slycot, scipy.signal (and, through python-control, matplotlib), designs, stores
 each result in the cache, hands the designs back and exits.  The flight
@@ -30,8 +30,9 @@ import sys
 from typing import Sequence
 
 from fcd.control.design import ControllerDesign, DesignError
+from fcd.control.designer import DesignRequest, cached_designs, design_controllers
 
-__all__ = ["DESIGN_PROCESS_TIMEOUT_S", "design_in_process", "main"]
+__all__ = ["DESIGN_PROCESS_TIMEOUT_S", "design_isolated", "design_in_process", "main"]
 
 log = logging.getLogger(__name__)
 
@@ -40,8 +41,21 @@ log = logging.getLogger(__name__)
 DESIGN_PROCESS_TIMEOUT_S = 600.0
 
 
-def design_in_process(requests: Sequence, use_cache: bool = True) -> list[ControllerDesign]:
-    """The designs of ``requests`` (:class:`fcd.control.designer.DesignRequest`), made in a child process.
+def design_isolated(requests: Sequence[DesignRequest], use_cache: bool = True) -> list[ControllerDesign]:
+    """Every request's design, in order: from the cache, or made in one child process (:func:`design_in_process`).
+
+    Raises
+    ------
+    fcd.errors.ParameterError, fcd.control.design.DesignError
+        As :func:`fcd.control.designer.design_controller`, for the first request that fails.
+    """
+    found = cached_designs(requests, use_cache)
+    designed = iter(design_in_process([r for r, d in zip(requests, found) if d is None], use_cache))
+    return [next(designed) if d is None else d for d in found]
+
+
+def design_in_process(requests: Sequence[DesignRequest], use_cache: bool = True) -> list[ControllerDesign]:
+    """The designs of ``requests``, made in a child process.
 
     Raises
     ------
@@ -62,8 +76,6 @@ def design_in_process(requests: Sequence, use_cache: bool = True) -> list[Contro
         raise DesignError(first.mode, first.controller,
                           f"the design process ran past {DESIGN_PROCESS_TIMEOUT_S:g} s") from None
     except OSError as error:
-        from fcd.control.designer import design_controllers
-
         log.warning("the design process did not start (%s): designing in this process", error)
         return design_controllers(requests, use_cache)
     lines = done.stderr.decode(errors="replace").strip().splitlines()
@@ -80,8 +92,6 @@ def design_in_process(requests: Sequence, use_cache: bool = True) -> list[Contro
 
 def main() -> int:
     """The child: read the requests, design each (the cache first), answer, exit 0."""
-    from fcd.control.designer import design_controllers
-
     answer_fd = os.dup(1)
     os.dup2(2, 1)  # what a library prints goes to standard error, not into the answer
     requests, use_cache = pickle.loads(sys.stdin.buffer.read())

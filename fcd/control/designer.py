@@ -3,12 +3,10 @@
 ``design_controller(mode, controller, design=...)`` picks the weights (the
 thesis's unchanged, or our tuned ones), designs through :mod:`fcd.control.lqi` or
 :mod:`fcd.control.hinf`, and keeps the result in the on-disk cache keyed by every
-input (:mod:`fcd.control.cache`).  ``design_controllers(requests, isolated=True)``
-is the daemon's way: what the cache holds is read with numpy alone, and what it
-lacks is designed in a short-lived process of its own
-(:mod:`fcd.control.design_process`), so the flight controller never loads
-python-control, scipy.signal or matplotlib, and their memory goes when the design
-is done.
+input (:mod:`fcd.control.cache`).  :func:`cached_designs` reads what the cache
+holds with numpy alone: the daemon designs the rest in a short-lived process
+(:mod:`fcd.control.design_process`), so that it never loads python-control,
+scipy.signal or matplotlib.
 """
 
 from __future__ import annotations
@@ -24,7 +22,7 @@ from fcd.errors import ParameterError
 from fcd.models.reduced import MODES, SAMPLE_TIME_S
 from fcd.models.vehicle import VehicleParameters
 
-__all__ = ["DESIGNS", "DesignRequest", "weights_for", "design_controller", "design_controllers"]
+__all__ = ["DESIGNS", "DesignRequest", "weights_for", "design_controller", "design_controllers", "cached_designs"]
 
 #: Named weight sets.
 DESIGNS = ("thesis", "tuned")
@@ -96,33 +94,23 @@ def design_controller(mode: str, controller: str, vehicle: VehicleParameters | N
     return _reported(result, request, hit, started)
 
 
-def design_controllers(requests: Sequence[DesignRequest], use_cache: bool = True,
-                       isolated: bool = False) -> list[ControllerDesign]:
-    """Every request's design, in order, as :func:`design_controller` gives it.
+def design_controllers(requests: Sequence[DesignRequest], use_cache: bool = True) -> list[ControllerDesign]:
+    """Every request's design, in order, as :func:`design_controller` gives it."""
+    return [design_controller(**_arguments(request), use_cache=use_cache) for request in requests]
 
-    Parameters
-    ----------
-    requests : sequence of DesignRequest
-    use_cache : bool
-        Read and write the on-disk cache.
-    isolated : bool
-        Design what the cache does not hold in one short-lived process
-        (:func:`fcd.control.design_process.design_in_process`) rather than in this one.
+
+def cached_designs(requests: Sequence[DesignRequest], use_cache: bool = True) -> list[ControllerDesign | None]:
+    """What the cache holds for each request (None: nothing; every one without ``use_cache``), read with numpy alone.
 
     Raises
     ------
-    fcd.errors.ParameterError, fcd.control.design.DesignError
-        As :func:`design_controller`, for the first request that fails.
+    fcd.errors.ParameterError
+        As :func:`design_controller`, for the first request with an unknown name.
     """
-    if not isolated:
-        return [design_controller(**_arguments(request), use_cache=use_cache) for request in requests]
-    from fcd.control.design_process import design_in_process
-
     started = time.perf_counter()
     resolved = [_resolved(request) for request in requests]
     found = [cached_entry(key) if use_cache else None for _, key in resolved]
-    designed = iter(design_in_process([r for (r, _), d in zip(resolved, found) if d is None], use_cache))
-    return [next(designed) if d is None else _reported(d, r, True, started) for (r, _), d in zip(resolved, found)]
+    return [None if d is None else _reported(d, r, True, started) for (r, _), d in zip(resolved, found)]
 
 
 def _arguments(request: DesignRequest) -> dict:

@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fcd.control.designer import DesignRequest, design_controllers
+from fcd.control.design_process import design_isolated
+from fcd.control.designer import DesignRequest
 from fcd.control.runtime import LinearController, leash_reference
 from fcd.daemon.arming import prearm_failures
 from fcd.daemon.commands import CommandResult, Outcome, Severity
@@ -137,7 +138,7 @@ def design_bank(params: ParameterSet, use_cache: bool = True) -> ControllerBank:
     requests = [DesignRequest(model, kind, vehicle, design_name(params), loop_period_s(params),
                               weights_from_params(params, model, kind))
                 for model in MODES for kind in CONTROLLER_KINDS]
-    designs = design_controllers(requests, use_cache, isolated=True)
+    designs = design_isolated(requests, use_cache)
     return {(r.mode, r.controller): LinearController(d) for r, d in zip(requests, designs)}
 
 
