@@ -27,16 +27,30 @@ def pins(path: Path) -> dict[str, str]:
     return found
 
 
-def requirements(extra: str | None) -> list[Requirement]:
+def requirements(extras: tuple[str, ...]) -> list[Requirement]:
+    """The core requirements and those of ``extras``; an extra naming fcd's own extras brings theirs."""
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    listed = project["dependencies"] + (project["optional-dependencies"][extra] if extra else [])
-    return [Requirement(text.split("#")[0].strip()) for text in listed]
+    found, todo = [], [Requirement(text.split("#")[0].strip()) for text in project["dependencies"]]
+    for extra in extras:
+        todo += [Requirement(text.split("#")[0].strip()) for text in project["optional-dependencies"][extra]]
+    while todo:
+        requirement = todo.pop(0)
+        if canonicalize_name(requirement.name) == "fcd":
+            todo += [Requirement(text.split("#")[0].strip()) for extra in sorted(requirement.extras)
+                     for text in project["optional-dependencies"][extra]]
+        else:
+            found.append(requirement)
+    return found
 
 
-@pytest.mark.parametrize("environment, extra", [("daemon", None), ("test", "test")])
-def test_every_dependency_is_pinned_within_what_pyproject_admits(environment, extra):
+#: The extras each constraints file covers: the daemon's is the vehicle's and the desk's (make demo, square).
+COVERED = {"daemon": ("gcs", "plot", "campaign"), "test": ("test",)}
+
+
+@pytest.mark.parametrize("environment", sorted(COVERED))
+def test_every_dependency_is_pinned_within_what_pyproject_admits(environment):
     pinned = pins(CONSTRAINTS[environment])
-    for requirement in requirements(extra):
+    for requirement in requirements(COVERED[environment]):
         name = canonicalize_name(requirement.name)
         assert name in pinned, f"{name} is not in {CONSTRAINTS[environment].name}: run make constraints"
         assert requirement.specifier.contains(pinned[name], prereleases=True), (name, pinned[name])
@@ -58,6 +72,7 @@ def test_the_readme_states_the_tested_versions():
 
 def test_the_makefile_installs_each_environment_through_its_constraints():
     makefile = (ROOT / "Makefile").read_text()
-    assert "--constraint constraints/daemon.txt -e ." in makefile
+    assert "--constraint constraints/daemon.txt -e .\n" in makefile  # the vehicle's: fcd alone
+    assert "--constraint constraints/daemon.txt -e '.[gcs,plot,campaign]'" in makefile
     assert "--constraint constraints/test.txt -e '.[test]'" in makefile
-    assert re.search(r"^test: \$\(TEST_ENV\)", makefile, re.M) and re.search(r"^demo: \$\(DAEMON_ENV\)", makefile, re.M)
+    assert re.search(r"^test: \$\(TEST_ENV\)", makefile, re.M) and re.search(r"^demo: \$\(DESK_ENV\)", makefile, re.M)

@@ -52,7 +52,7 @@ def write_csv(path: Path, commands, readings_kg, header: str | None = "command,s
 
 def run_identify(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fcd")
-    identify_cli.add_parser(parser.add_subparsers(dest="command", required=True))
+    identify_cli.add_parser(parser.add_subparsers(dest="command", required=True), "identify")
     args = parser.parse_args(argv)
     return args.handler(args)
 
