@@ -19,6 +19,7 @@ $(DAEMON_ENV): pyproject.toml constraints/daemon.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet --constraint constraints/daemon.txt -e .
+	$(BIN)/python -m fcd.kernels build || echo "fcd: kernels not built ahead of time (gcc, python3-dev): numba's JIT flies"
 	touch $@
 
 $(DESK_ENV): pyproject.toml constraints/daemon.txt
@@ -47,11 +48,13 @@ square: $(DESK_ENV)
 TEST_WORKERS ?= 4
 test: $(TEST_ENV) toolchain
 	$(MAKE) firmware
+	$(BIN)/python -m fcd.kernels build
 	$(BIN)/python -m pytest -q -n auto --maxprocesses $(TEST_WORKERS) --dist loadfile
 
 ## bench: every benchmark, as a table
 bench: $(TEST_ENV) toolchain
 	$(MAKE) firmware
+	$(BIN)/python -m fcd.kernels build
 	$(BIN)/fcd bench --all
 
 ## thesis-comparison: regenerate docs/thesis-comparison.md and its plots
@@ -87,8 +90,9 @@ clean:
 	rm -rf $(VENV) $(TOOLS_VENV) out build *.egg-info
 
 # Debian packages the tests need besides the AVR toolchain: gpsd and gpsfake
-# (tests/test_gnss_gpsd.py runs a real gpsd through gpsfake).
-TEST_PACKAGES := gpsd gpsd-clients
+# (tests/test_gnss_gpsd.py runs a real gpsd through gpsfake), a C compiler and Python's
+# headers (the ahead-of-time kernels, python -m fcd.kernels build).
+TEST_PACKAGES := gpsd gpsd-clients gcc python3-dev
 
 # toolchain (apt-get, only what is missing) and firmware (the sketch, the simavr
 # harness and the host C tests, into build/)

@@ -48,9 +48,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
 from fcd.errors import ParameterError
+from fcd.kernels import kernel
 from fcd.messages import PlantTruth
 from fcd.mixing.mixer import input_matrix
 from fcd.models import rigid_body as rb
@@ -85,7 +85,7 @@ class PlantConfig:
             raise ParameterError("rate_hz", self.rate_hz, "500 <= rate_hz <= 20000 Hz")
 
 
-@njit(cache=True)
+@kernel
 def _thrust_curve(command, a, b, c):
     # ``not command > 0`` also catches NaN: a NaN command stops the propeller, like 0.
     if not command > 0.0:
@@ -95,7 +95,7 @@ def _thrust_curve(command, a, b, c):
     return (a * command + b) * command + c
 
 
-@njit(cache=True)
+@kernel
 def _external(t, wind, pushes, force_out, torque_out):
     """External force (ENU) and torque (thesis axes) at time t."""
     force_out[0], force_out[1], force_out[2] = wind[0], wind[1], wind[2]
@@ -115,7 +115,8 @@ def _external(t, wind, pushes, force_out, torque_out):
                 torque_out[k] += pushes[i, 5 + k]
 
 
-@njit(cache=True)
+@kernel("f8(i8, f8[::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], f8[:, ::1], f8, f8, i8, "
+        "f8[::1], f8[:, ::1])")
 def _step_n(model, s, motor_force, commands, curve, motors, mix, params, wind, pushes,
             t, dt, n, status, work):
     """Advance ``n`` RK4 steps of ``dt``; returns the new time.
@@ -206,7 +207,7 @@ def imu_mount(offset_flu_m, misalignment_deg) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@kernel("void(i8, f8[::1], f8[::1], f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8, b1, f8[:, ::1], f8[::1])")
 def _truth_row(model, s, motor_force, mix, params, imu, wind, pushes, t, landed, work, out):
     """Write the truth at time ``t`` into ``out`` (layout ``TRUTH_*``); ``work`` is a (2, 12) scratch array."""
     x = work[0]
@@ -264,7 +265,8 @@ def _truth_row(model, s, motor_force, mix, params, imu, wind, pushes, t, landed,
         out[26 + k] = m0 * p + m1 * q + m2 * r
 
 
-@njit(cache=True)
+@kernel("i8(i8, f8[::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], i8, "
+        "f8, i8[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1])")
 def _step_recording(model, s, motor_force, commands, curve, motors, mix, params, imu, wind, pushes,
                     step, dt, chunks, status, work, truth_work, rows):
     """Run ``chunks[j]`` steps after each other, writing the truth before each chunk and after the last.

@@ -58,7 +58,6 @@ from dataclasses import dataclass, fields
 from typing import Callable
 
 import numpy as np
-from numba import njit
 
 from fcd.errors import ParameterError
 from fcd.frames import quaternion_from_thesis_euler
@@ -70,6 +69,7 @@ from fcd.geodesy.projection import (
     make_projection,
     pressure_from_altitude_hpa,
 )
+from fcd.kernels import kernel
 from fcd.messages import (
     AccelSample,
     AttitudeSample,
@@ -175,7 +175,7 @@ class SensorRates:
 DUE_SENSORS = tuple(tuple(i for i in range(6) if mask >> i & 1) for mask in range(64))
 
 
-@njit(cache=True)
+@kernel("i8(f8, f8, f8, f8[::1], i8[::1], f8[::1], f8[::1], i8[::1])")
 def _take_due(t_s, start_s, tolerance_s, rates_hz, count, due, next_due, missed):
     """The bitmask of the sensors due at ``t_s``; each moved to its next slot on its own grid.
 
@@ -207,7 +207,8 @@ def _take_due(t_s, start_s, tolerance_s, rates_hz, count, due, next_due, missed)
     return mask
 
 
-@njit(cache=True)
+@kernel("Tuple((i8[::1], i8[::1], f8[::1], i8[::1]))(i8, f8, i8, f8, f8, f8[::1], i8[::1], f8[::1], f8[::1], "
+        "i8[::1])")
 def _take_due_on_grid(step, dt, n_steps, start_s, tolerance_s, rates_hz, count, due, next_due, missed):
     """The plan of :meth:`SensorSuite.sample_on_grid`: (chunks, each due instant's chunk, time, bitmask)."""
     chunks = np.empty(max(n_steps, 1), dtype=np.int64)

@@ -225,5 +225,5 @@ def test_warming_up_loads_the_flight_only_kernels_and_changes_nothing(script):
     would compile them for seconds, answer commands in time."""
     tests = os.path.dirname(os.path.abspath(__file__))
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tests,
-                            env={**os.environ, "PYTHONPATH": tests})
+                            env={**os.environ, "PYTHONPATH": tests, "FCD_KERNELS": "jit"})  # numba's dispatchers
     assert result.returncode == 0, result.stderr[-2000:]

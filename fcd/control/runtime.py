@@ -26,9 +26,9 @@ Bumpless transfer
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from fcd.control.design import ControllerDesign
+from fcd.kernels import kernel
 
 __all__ = ["LinearController", "leash_reference", "POSITION_LEASH_M"]
 
@@ -142,7 +142,8 @@ class LinearController:
         self._next_state = np.zeros_like(self.state)
 
 
-@njit(cache=True)
+@kernel("void(f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], i8[::1], i8[::1], i8, "
+        "f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], b1, b1)")
 def _step(a, b, c, d, f, band, lead, rate_index, output_index, yaw_output, state, next_state, reference, estimate, v,
           du, advance, saturated):
     """One period of the common form, compiled: it runs every control period."""

@@ -61,7 +61,12 @@ def _fail(message: str) -> int:
 def run(args: argparse.Namespace) -> int:
     """``fcd run``: load the config, then serve until stopped; returns the exit status (module docstring)."""
     from fcd.daemon.config import ConfigError, format_config, load_config
+    from fcd.kernels import KernelsUnavailable, ensure_built
 
+    try:  # before the config's checks import the flight core, whose modules define the kernels
+        kernels_note = None if args.print_config else ensure_built()
+    except KernelsUnavailable as error:
+        return _fail(str(error))
     try:
         config = load_config(args.config, sitl=args.sitl)
     except ConfigError as error:
@@ -85,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
         return _fail(f"sitl.gateway = {config['sitl']['gateway']!r} runs in real time: "
                      "no --lockstep or --speedup with it")
     _setup_logging(config["logs"]["level"])
+    if kernels_note:
+        log.log(*kernels_note)
     return asyncio.run(_serve(config, args))
 
 

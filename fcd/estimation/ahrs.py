@@ -68,9 +68,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from fcd.errors import ParameterError
+from fcd.kernels import kernel
 from fcd.messages import AccelSample, AttitudeSample, GyroSample, MagSample, SensorSample
 
 __all__ = ["AhrsConfig", "AttitudeEstimator", "quaternion_from_accel_mag"]
@@ -123,7 +123,7 @@ class AhrsConfig:
                 raise ParameterError(name, value, f"a number in {low:g}..{high:g}")
 
 
-@njit(cache=True)
+@kernel("b1(f8[::1], f8, f8, f8, f8, f8, f8, f8)")
 def _triad(state, ax, ay, az, mx, my, mz, dec):
     """Set the quaternion from one accel and one mag vector; False if they are degenerate."""
     na = math.sqrt(ax * ax + ay * ay + az * az)
@@ -163,7 +163,7 @@ def _triad(state, ax, ay, az, mx, my, mz, dec):
     return True
 
 
-@njit(cache=True)
+@kernel("void(f8[::1], f8, f8, f8, f8, f8, f8, f8, b1, f8, f8, f8, b1, f8, f8, f8, f8, f8, f8)")
 def _step(state, wx, wy, wz, dt, ax, ay, az, use_accel, mx, my, mz, use_mag, kp_a, kp_m, ki, band, g, dec):
     """One Mahony step: the error terms, the bias integral, the quaternion's integration."""
     qx, qy, qz, qw = state[_QX], state[_QY], state[_QZ], state[_QW]

@@ -166,7 +166,6 @@ from typing import Iterable, Literal
 import numpy as np
 import scipy.linalg
 import scipy.special
-from numba import njit
 
 from fcd.errors import ParameterError
 from fcd.estimation.measurements import (
@@ -195,6 +194,7 @@ from fcd.geodesy.projection import (
     Projection,
     make_projection,
 )
+from fcd.kernels import kernel
 from fcd.messages import AccelSample, AttitudeSample, BaroSample, GnssSample, GyroSample, SensorSample
 from fcd.models.linearization import linearize
 from fcd.models.rigid_body import MODEL_NAMES
@@ -603,7 +603,7 @@ class _Counter:
 # ---------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@kernel
 def _cholesky(a, n):
     """Lower Cholesky factor of a[:n, :n] in place; False if not positive definite (or NaN)."""
     for j in range(n):
@@ -622,7 +622,7 @@ def _cholesky(a, n):
     return True
 
 
-@njit(cache=True)
+@kernel
 def _forward(lo, n, b):
     """Solve L y = b in place (L = lo[:n, :n] lower)."""
     for i in range(n):
@@ -632,7 +632,7 @@ def _forward(lo, n, b):
         b[i] = s / lo[i, i]
 
 
-@njit(cache=True)
+@kernel
 def _backward(lo, n, b):
     """Solve L^T y = b in place."""
     for i in range(n - 1, -1, -1):
@@ -642,7 +642,7 @@ def _backward(lo, n, b):
         b[i] = s / lo[i, i]
 
 
-@njit(cache=True)
+@kernel
 def _health(x, p, work):
     """0 if x is finite and P finite and positive definite, else the failure code."""
     n = x.shape[0]
@@ -660,7 +660,7 @@ def _health(x, p, work):
     return 0
 
 
-@njit(cache=True)
+@kernel
 def _cap_variances(p, cap):
     """Scale a row and column of P so that its variance stays <= cap (correlations kept)."""
     n = p.shape[0]
@@ -673,7 +673,7 @@ def _cap_variances(p, cap):
                 p[j, i] *= s
 
 
-@njit(cache=True)
+@kernel
 def _period_kernel(a, a_nnz, a_cols, b, q, cap, x, p, inp, n_predict, n_rows, idx, zm, rv, grp, gate_by_dof,
                    grp_status, grp_nis, w, vec):
     """One filter period's numerics in place.  Returns 0 (healthy) or a failure code (1, 2, 3).
@@ -862,7 +862,9 @@ def _period_kernel(a, a_nnz, a_cols, b, q, cap, x, p, inp, n_predict, n_rows, id
     return _health(x, p, w[1])
 
 
-@njit(cache=True)
+@kernel("i8(f8[:, ::1], i8[::1], i8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], f8[:, ::1], f8[::1], f8[::1], "
+        "i8, i8, i8[::1], f8[::1], f8[::1], i8[::1], f8[::1], i8[::1], f8[::1], f8[:, :, ::1], f8[:, ::1], f8[::1], "
+        "f8[::1], f8[::1])")
 def _step_kernel(a, a_nnz, a_cols, b, q, cap, x, p, du, inp, n_predict, n_rows, idx, zm, rv, grp, gate_by_dof,
                  grp_status, grp_nis, w, vec, x_good, last_meas, out):
     """One step's compiled part: the input, :func:`_period_kernel` and its bookkeeping.
@@ -901,7 +903,7 @@ def _step_kernel(a, a_nnz, a_cols, b, q, cap, x, p, du, inp, n_predict, n_rows, 
     return code | rejected_du << 2 | present << 3
 
 
-@njit(cache=True)
+@kernel("void(f8[::1], f8[:, ::1], f8[::1])")
 def _fill_output(x, p, out):
     """out[:12] = x[:12], out[12:24] = the diagonal of P[:12, :12]."""
     for i in range(12):

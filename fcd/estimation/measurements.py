@@ -29,10 +29,10 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
 
 from fcd.frames import thesis_euler_from_quaternion
 from fcd.geodesy.projection import Projection
+from fcd.kernels import kernel
 from fcd.messages import AccelSample, AttitudeSample, BaroSample, GnssSample, GyroSample
 from fcd.models.rigid_body import rotation_body_to_world
 
@@ -158,7 +158,7 @@ def accel_flu(sample: AccelSample) -> tuple[float, float, float] | None:
     return f if _finite3(f) else None
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def thesis_euler_rates(p, q, r, theta, phi):
     """(psi', theta', phi') [rad/s] of right-handed FLU body rates (p, q, r) [rad/s].
 
@@ -182,7 +182,7 @@ def thesis_euler_rates(p, q, r, theta, phi):
     return dpsi, dtheta, -droll
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def world_acceleration(fx, fy, fz, psi, theta, phi, gravity_mps2):
     """ENU acceleration [m/s^2] R_b^w f - [0, 0, g] of a FLU specific force f [m/s^2].
 

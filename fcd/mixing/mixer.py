@@ -16,8 +16,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from fcd.kernels import kernel
 from fcd.models.thrust import ThrustCurve, command_from_fit, command_from_root
 from fcd.models.vehicle import VehicleParameters
 
@@ -157,7 +157,7 @@ class Mixer:
         return MixResult(forces, commands, achieved, saturated)
 
 
-@njit(cache=True)
+@kernel("b1(f8[::1], f8[:, ::1], f8[:, ::1], f8, f8, f8[::1], b1, f8[::1], f8[::1], f8[::1])")
 def _mix(u, inv, matrix, lo, hi, curve, exact, forces, commands, achieved):
     """The saturating mix (see :class:`Mixer`), compiled: it runs every control period."""
     f_rp = np.empty(4)

@@ -37,7 +37,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from fcd.kernels import kernel
 
 __all__ = [
     "NEWTON_EULER",
@@ -64,7 +65,7 @@ def pack_params(mass_kg: float, gravity_mps2: float, jxx: float, jyy: float, jzz
     return np.array([mass_kg, gravity_mps2, jxx, jyy, jzz], dtype=np.float64)
 
 
-@njit(cache=True, inline="always")
+@kernel("UniTuple(f8, 9)(f8, f8, f8)", inline="always")
 def rotation_body_to_world(roll_rh, theta, psi):
     """R_b^w = Rz(psi) Ry(theta) Rx(roll_rh) (eq. 2.19, right-handed roll), row-major 9-tuple."""
     cr, sr = math.cos(roll_rh), math.sin(roll_rh)
@@ -75,7 +76,7 @@ def rotation_body_to_world(roll_rh, theta, psi):
             -st, ct * sr, ct * cr)
 
 
-@njit(cache=True)
+@kernel("void(i8, f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1])")
 def derivative(model, s, u, params, force_enu_n, torque_thesis_nm, out):
     """Write ds/dt for internal state ``s`` and inputs ``u`` into ``out``.
 
@@ -144,7 +145,7 @@ def derivative(model, s, u, params, force_enu_n, torque_thesis_nm, out):
         out[11] = (droll * dtheta * (jxx - jyy) + tz) / jzz
 
 
-@njit(cache=True)
+@kernel
 def body_rates(model, s, out):
     """Right-handed body rates (p, q, r) [rad/s] for internal state ``s``."""
     if model == 0:
@@ -158,7 +159,7 @@ def body_rates(model, s, out):
         out[2] = -sr * dtheta + cr * ct * dpsi
 
 
-@njit(cache=True)
+@kernel
 def specific_force(s, thrust_n, params, force_enu_n, landed, out):
     """Specific force in FLU [m/s^2]: what an accelerometer measures.
 
@@ -177,7 +178,7 @@ def specific_force(s, thrust_n, params, force_enu_n, landed, out):
     out[2] = (thrust_n + r02 * fx + r12 * fy + r22 * fz) / m
 
 
-@njit(cache=True)
+@kernel("void(i8, f8[::1], f8[::1])")
 def thesis_state(model, s, out):
     """Convert internal state ``s`` to the thesis's eq. 2.30 vector in ``out`` (12,)."""
     roll, theta, psi = s[6], s[7], s[8]
@@ -203,7 +204,7 @@ def thesis_state(model, s, out):
     out[10], out[11] = -roll, -droll
 
 
-@njit(cache=True)
+@kernel("void(i8, f8[::1], f8[::1])")
 def internal_from_thesis(model, x, out):
     """Inverse of :func:`thesis_state`: internal state from an eq. 2.30 vector."""
     psi, theta, roll = x[6], x[8], -x[10]

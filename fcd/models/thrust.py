@@ -11,9 +11,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from numba import njit
 
 from fcd.errors import ParameterError
+from fcd.kernels import kernel
 
 __all__ = ["COMMAND_MAX", "ThrustCurve", "command_from_fit", "command_from_root"]
 
@@ -21,7 +21,7 @@ __all__ = ["COMMAND_MAX", "ThrustCurve", "command_from_fit", "command_from_root"
 COMMAND_MAX = 255.0
 
 
-@njit(cache=True)
+@kernel("f8(f8, f8, f8, f8, f8)")
 def command_from_fit(force_n, inv_a, inv_b, inv_c, max_force_n):
     """Eq. 3.6 clipped to 0..255; 0 for no force, 255 past the curve's maximum."""
     if force_n <= 0.0:
@@ -32,7 +32,7 @@ def command_from_fit(force_n, inv_a, inv_b, inv_c, max_force_n):
     return min(max(c, 0.0), COMMAND_MAX)
 
 
-@njit(cache=True)
+@kernel("f8(f8, f8, f8, f8, f8)")
 def command_from_root(force_n, a, b, c, max_force_n):
     """The exact root of eq. 3.5 in 0..255."""
     if force_n <= max(c, 0.0):

@@ -1,0 +1,227 @@
+"""How the compiled kernels run: numba's JIT, or one module numba compiled ahead of time.
+
+Every kernel is written once, in numba's subset of Python, under :func:`kernel`.
+``@kernel("signature")`` marks an entry point (called from Python, with the
+one signature its callers use, in numba's notation); a bare ``@kernel`` (or
+``@kernel(inline="always")``) marks a callee, only ever called from compiled code.
+
+The mode comes from ``FCD_KERNELS``:
+
+``auto`` (the default)
+    The ahead-of-time module if one is built for exactly these kernel sources,
+    this numba, numpy and Python and this platform (:func:`digest`); numba's JIT
+    otherwise.
+``jit``
+    numba's dispatchers with ``cache=True``, compiled on first call.
+``aot``
+    The ahead-of-time module, or :class:`KernelsUnavailable` at the first import
+    of a kernel module.
+
+With the ahead-of-time module, importing a kernel module imports neither numba
+nor llvmlite (their LLVM alone maps about 110 MB): entry points are the
+extension's functions and callees stay plain Python functions.  The module is
+built by ``python -m fcd.kernels build`` (numba.pycc: a C compiler and Python's
+headers) into ``<digest>/`` of a kernels folder: ``$FCD_KERNELS_DIR`` if set,
+else the first of ``<sys.prefix>/share/fcd/kernels`` (an install's, written by
+``make``) and ``$XDG_CACHE_HOME/fcd/kernels`` (the user's, written on demand by
+``fcd run``, :func:`ensure_built`) that holds it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.machinery
+import importlib.metadata
+import importlib.util
+import logging
+import os
+import platform
+import subprocess
+import sys
+import sysconfig
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+__all__ = ["MODES", "KERNEL_MODULES", "KernelsUnavailable", "Entry", "kernel", "requested_mode", "mode", "entries",
+           "digest", "kernel_dirs", "built_module", "ensure_built"]
+
+MODES = ("auto", "jit", "aot")
+#: Every module that defines kernels, callees before their callers.  The SITL plant's and
+#: sensors' are here too: a SITL flight runs them, and the build only names them.
+KERNEL_MODULES = ("fcd.models.rigid_body", "fcd.models.thrust", "fcd.estimation.measurements",
+                  "fcd.estimation.kalman", "fcd.estimation.ahrs", "fcd.control.runtime", "fcd.mixing.mixer",
+                  "sitl.plant", "sitl.sensors")
+#: The extension module's name (its file: this plus the interpreter's extension suffix).
+EXTENSION = "_fcd_kernels"
+#: Longest a build may take when ``fcd run`` starts one [s].
+BUILD_TIMEOUT_S = 900.0
+
+
+class KernelsUnavailable(RuntimeError):
+    """``FCD_KERNELS`` is not a mode, or ``aot`` was asked for and no module is built."""
+
+
+@dataclass(frozen=True)
+class Entry:
+    """An entry point: where it is defined, its declared signature, and what runs it in this process."""
+
+    module: str
+    name: str
+    signature: str
+    function: Callable
+
+    @property
+    def symbol(self) -> str:
+        """Its name in the ahead-of-time module."""
+        return f"{self.module.replace('.', '_')}__{self.name}"
+
+
+_entries: list[Entry] = []
+_resolved: dict = {}
+
+
+def requested_mode() -> str:
+    """``FCD_KERNELS``'s mode (default ``'auto'``); :class:`KernelsUnavailable` if it names none."""
+    requested = os.environ.get("FCD_KERNELS", "auto") or "auto"
+    if requested not in MODES:
+        raise KernelsUnavailable(f"FCD_KERNELS={requested!r}: expected one of {', '.join(MODES)}")
+    return requested
+
+
+def _source_path(module: str) -> Path:
+    """The source file of ``module``, found without importing it (or its package)."""
+    top, *rest = module.split(".")
+    spec = importlib.util.find_spec(top)
+    return Path(next(iter(spec.submodule_search_locations))).joinpath(*rest[:-1], rest[-1] + ".py")
+
+
+def digest() -> str:
+    """What an ahead-of-time module must be built from to be used: a hex digest.
+
+    It hashes the kernel modules' and this package's sources, the versions of
+    numba, llvmlite and numpy, Python's version and ABI, and the platform.
+    """
+    h = hashlib.sha256()
+    here = Path(__file__).parent
+    for path in [*(_source_path(m) for m in KERNEL_MODULES), here / "__init__.py", here / "build.py"]:
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    for dist in ("numba", "llvmlite", "numpy"):
+        h.update(f"{dist}={importlib.metadata.version(dist)}\0".encode())
+    h.update(f"{sys.version}\0{sys.implementation.cache_tag}\0{sysconfig.get_config_var('EXT_SUFFIX')}\0"
+             f"{sysconfig.get_platform()}\0{platform.machine()}".encode())
+    return h.hexdigest()[:20]
+
+
+def kernel_dirs() -> list[Path]:
+    """The kernels folders searched, in order (module docstring)."""
+    if os.environ.get("FCD_KERNELS_DIR"):
+        return [Path(os.environ["FCD_KERNELS_DIR"])]
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return [Path(sys.prefix) / "share" / "fcd" / "kernels", Path(base) / "fcd" / "kernels"]
+
+
+def built_module(key: str | None = None) -> Path | None:
+    """The ahead-of-time module's file built for ``key`` (default :func:`digest`), or None."""
+    key = key or digest()
+    name = EXTENSION + sysconfig.get_config_var("EXT_SUFFIX")
+    for folder in kernel_dirs():
+        if (folder / key / name).is_file():
+            return folder / key / name
+    return None
+
+
+def _load(path: Path):
+    loader = importlib.machinery.ExtensionFileLoader(EXTENSION, str(path))
+    spec = importlib.util.spec_from_file_location(EXTENSION, path, loader=loader)
+    module = importlib.util.module_from_spec(spec)
+    loader.exec_module(module)
+    return module
+
+
+def _resolve() -> dict:
+    """Decide the mode, once per process, at the first kernel defined."""
+    if not _resolved:
+        requested = requested_mode()
+        path = None if requested == "jit" else built_module()
+        if requested == "aot" and path is None:
+            raise KernelsUnavailable(f"FCD_KERNELS=aot: no ahead-of-time kernels built for this source "
+                                     f"(digest {digest()}); build them with: python -m fcd.kernels build")
+        _resolved.update(mode="aot" if path else "jit", module=_load(path) if path else None, path=path)
+    return _resolved
+
+
+def mode() -> str:
+    """The mode this process runs its kernels in: ``'aot'`` or ``'jit'``."""
+    return _resolve()["mode"]
+
+
+def entries() -> list[Entry]:
+    """The entry points defined so far (every one, once :data:`KERNEL_MODULES` are imported)."""
+    return list(_entries)
+
+
+def _define(function: Callable, signature: str | None, options: dict):
+    resolved = _resolve()
+    if resolved["mode"] == "aot":
+        compiled = function
+        if signature is not None:
+            compiled = getattr(resolved["module"], Entry(function.__module__, function.__name__, signature,
+                                                         function).symbol)
+    else:
+        from numba import njit
+
+        compiled = njit(cache=True, **options)(function)
+    if signature is not None:
+        _entries.append(Entry(function.__module__, function.__name__, signature, compiled))
+    return compiled
+
+
+def kernel(signature=None, **options):
+    """Mark a kernel: ``@kernel`` a callee, ``@kernel("signature")`` an entry point (module docstring).
+
+    Parameters
+    ----------
+    signature : str, optional
+        The entry point's signature in numba's notation, return type included,
+        e.g. ``"void(i8, f8[::1])"``: exactly the types its callers pass (a
+        C-contiguous float64 vector is ``f8[::1]``, a matrix ``f8[:, ::1]``).
+    **options
+        numba options for the JIT (``inline="always"``); the ahead-of-time
+        module was compiled with the same ones.
+    """
+    if callable(signature):
+        return _define(signature, None, options)
+    return lambda function: _define(function, signature, options)
+
+
+def _build_failure(completed: subprocess.CompletedProcess) -> str:
+    lines = [line for line in (completed.stderr or "").strip().splitlines() if line.strip()]
+    return lines[-1].removeprefix("fcd.kernels build: ") if lines else f"exit status {completed.returncode}"
+
+
+def ensure_built() -> tuple[int, str] | None:
+    """In ``auto`` mode, build the ahead-of-time module if it is missing, in a short-lived process.
+
+    Call it before any kernel module is imported.  A build that fails (no C
+    compiler, no Python headers) leaves the kernels to numba's JIT: it never
+    stops a flight.  Returns what to log about it, as (level, message), or None
+    when nothing was to be done.  ``aot`` without a module, or an unknown mode,
+    raises :class:`KernelsUnavailable`.
+    """
+    requested = requested_mode()
+    if requested == "jit" or built_module() is not None:
+        return None
+    if requested == "aot":
+        _resolve()  # raises, naming the build command
+    started = time.monotonic()
+    try:
+        completed = subprocess.run([sys.executable, "-m", "fcd.kernels", "build"], capture_output=True, text=True,
+                                   timeout=BUILD_TIMEOUT_S)
+        failure = None if completed.returncode == 0 else _build_failure(completed)
+    except (OSError, subprocess.TimeoutExpired) as error:
+        failure = str(error)
+    if failure is None and built_module() is not None:
+        return logging.INFO, f"kernels: built the ahead-of-time module in {time.monotonic() - started:.1f} s"
+    return logging.WARNING, f"kernels: no ahead-of-time module ({failure or 'not found'}): flying with numba's JIT"
