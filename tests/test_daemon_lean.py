@@ -6,7 +6,9 @@ redesign), arms, takes off and lands it.  The ground station (textual), the
 campaign engine (dask, distributed), the plots (matplotlib) and the design
 libraries (python-control, slycot, scipy.signal, scipy.stats) must be among none
 of them: designs the cache lacks are made in a short-lived process
-(:mod:`fcd.control.design_process`).
+(:mod:`fcd.control.design_process`).  With the kernels compiled ahead of time
+(``FCD_KERNELS=aot``, :mod:`fcd.kernels`) numba and llvmlite are not loaded either,
+and the process stays within the issue's 150 MB.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ GUIDED, LAND = 4, 9
 #: Packages a vehicle's process must never load.
 NEVER_IN_FLIGHT = ("matplotlib", "dask", "distributed", "textual", "textual_plotext", "control", "slycot",
                    "scipy.signal", "scipy.stats", "PIL")
+#: And with the kernels compiled ahead of time (fcd.kernels): numba's JIT and its LLVM.
+AOT_NEVER_IN_FLIGHT = ("numba", "llvmlite")
 
 
 def _imported(stderr_text: str) -> set[str]:
@@ -47,6 +51,7 @@ def _param(v: VehicleProcess, name: str, value: float | None = None):
 
 def test_a_flying_daemon_imports_no_ground_plot_campaign_or_design_library(tmp_path, monkeypatch):
     monkeypatch.setenv("FCD_CACHE_DIR", str(tmp_path / "designs"))  # empty: every design is made, twice
+    monkeypatch.setenv("FCD_KERNELS", "aot")  # the kernels compiled ahead of time: no numba, no LLVM
     with VehicleProcess(tmp_path, params={"FS_GCS_ENABLE": 0, "DISARM_DELAY": 127.0},
                         python_flags=("-X", "importtime")) as v:
         default = _param(v, "WLQ_G_Q1")
@@ -61,7 +66,7 @@ def test_a_flying_daemon_imports_no_ground_plot_campaign_or_design_library(tmp_p
         assert v.recv("HEARTBEAT", lambda m: not m.base_mode & 128, timeout=90.0) is not None
     imported = _imported((tmp_path / "stderr.log").read_text())
     assert "fcd.daemon.runtime" in imported and "pymavlink" in imported  # the report is the daemon's
-    assert sorted(set(NEVER_IN_FLIGHT) & imported) == []
+    assert sorted(set(NEVER_IN_FLIGHT + AOT_NEVER_IN_FLIGHT) & imported) == []
 
 
 def test_fcd_help_and_a_command_s_help_import_no_command_module():
@@ -131,11 +136,10 @@ def test_a_command_whose_extra_is_missing_names_the_extra_in_one_line(tmp_path):
 TARGET_RSS_MB = 150.0
 
 
-@pytest.mark.xfail(strict=True, reason="measured 239 MB RSS in flight in SITL and 234 MB with a hardware config "
-                                       "(fcd bench startup): numba's LLVM (llvmlite) alone maps 108 MB, its "
-                                       "modules about 25 MB more; python-control, scipy.signal and matplotlib "
-                                       "are no longer loaded (431 MB before)")
-def test_the_daemon_in_flight_stays_within_150_mb(tmp_path):
+def test_the_daemon_in_flight_stays_within_150_mb(tmp_path, monkeypatch):
+    """With the kernels compiled ahead of time (91 MB measured; 226 MB with numba's JIT, whose LLVM alone
+    maps 108 MB): the process a vehicle runs once ``make`` has built them."""
+    monkeypatch.setenv("FCD_KERNELS", "aot")
     with VehicleProcess(tmp_path, params={"FS_GCS_ENABLE": 0, "DISARM_DELAY": 127.0}) as v:
         assert v.command(176, 1, GUIDED) == 0
         v.arm_when_ready()
