@@ -1,13 +1,15 @@
 """Benchmarks of what the flight controller costs a vehicle: start-up time, memory, install size.
 
 ``startup``: ``fcd --help``, and ``fcd run --sitl`` from its start to the first
-HEARTBEAT a client hears: cold (empty design and numba caches, so the six designs
-are made in the design process and the kernels compiled) and warm (both caches
-filled by the cold run); then, in the warm run, the daemon's memory once a client
-has taken off and hovered (``rss_mb_sitl``), and the memory of ``fcd run`` with a
-hardware config (``[sensors] source = "hardware"`` reading an IMU and a barometer
-from an IIO tree laid out as the kernel's, :class:`sitl.iio_tree.IioTree`, and a
-gateway port nobody answers on: the process a vehicle runs, without the plant).
+HEARTBEAT a client hears: cold (empty design, numba and kernels caches, so the
+start builds the ahead-of-time kernels, ``kernels_build_s``, and the six designs
+are made in the design process) and warm (every cache filled by the cold run);
+then, in the warm run, the daemon's memory once a client has taken off and
+hovered (``rss_mb_sitl``), the same with numba's JIT (``FCD_KERNELS=jit``,
+``rss_mb_sitl_jit``), and the memory of ``fcd run`` with a hardware config
+(``[sensors] source = "hardware"`` reading an IMU and a barometer from an IIO
+tree laid out as the kernel's, :class:`sitl.iio_tree.IioTree`, and a gateway port
+nobody answers on: the process a vehicle runs, without the plant).
 
 ``install-size``: the daemon-only install (``pip install fcd``, no extras) in the
 environment this runs in: the closure of fcd's requirements, each distribution's
@@ -58,14 +60,16 @@ def _first_heartbeat(config: Path, env: dict, sitl: bool = True) -> tuple[subpro
     return daemon, client, time.perf_counter() - started
 
 
-def _stop(daemon: subprocess.Popen, client) -> None:
+def _stop(daemon: subprocess.Popen, client) -> str:
+    """Stop the daemon; its log (stderr)."""
     daemon.send_signal(signal.SIGTERM)
     try:
-        daemon.communicate(timeout=60)
+        _, log = daemon.communicate(timeout=60)
     except subprocess.TimeoutExpired:
         daemon.kill()
-        daemon.communicate()
+        _, log = daemon.communicate()
     client.close()
+    return log
 
 
 def _config(workdir: Path, name: str, extra: str = "") -> Path:
@@ -88,17 +92,27 @@ def startup(seconds: float | None = None) -> dict:
     figures: dict = {"help_s_median": sorted(helps)[len(helps) // 2]}
     with tempfile.TemporaryDirectory(prefix="fcd-bench-") as tmp:
         workdir = Path(tmp)
-        env = {**os.environ, "FCD_CACHE_DIR": str(workdir / "designs"), "NUMBA_CACHE_DIR": str(workdir / "numba")}
-        for run in ("cold", "warm"):
-            daemon, client, figures[f"first_heartbeat_s_{run}"] = _first_heartbeat(_config(workdir, run), env)
+        env = {**os.environ, "FCD_CACHE_DIR": str(workdir / "designs"), "NUMBA_CACHE_DIR": str(workdir / "numba"),
+               "FCD_KERNELS_DIR": str(workdir / "kernels"), "FCD_KERNELS": "auto"}
+        jit = {**env, "FCD_KERNELS": "jit"}
+        # cold: every cache empty (the start builds the kernels); warm: as it left them; then numba's JIT,
+        # once to fill numba's cache with the entry points (the build compiled them for pycc only), once measured
+        for run, run_env in (("cold", env), ("warm", env), ("jit-cache", jit), ("jit", jit)):
+            daemon, client, heartbeat_s = _first_heartbeat(_config(workdir, run), run_env)
+            if run in ("cold", "warm"):
+                figures[f"first_heartbeat_s_{run}"] = heartbeat_s
             try:
-                if run == "warm":
+                if run in ("warm", "jit"):
                     _hover(client)
                     time.sleep(5.0 if seconds is None else seconds)
                     memory = _memory_mb(daemon.pid)
-                    figures.update({f"{key}_sitl": value for key, value in memory.items()})
+                    figures.update({f"{key}_sitl{'_jit' if run == 'jit' else ''}": value
+                                    for key, value in memory.items()})
             finally:
-                _stop(daemon, client)
+                log = _stop(daemon, client)
+            built = re.search(r"kernels: built the ahead-of-time module in ([0-9.]+) s", log)
+            if run == "cold":
+                figures["kernels_build_s"] = float(built.group(1)) if built else None
         from sitl.iio_tree import IioTree
 
         tree = IioTree(workdir / "iio")
