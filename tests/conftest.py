@@ -1,6 +1,6 @@
 """Test-wide settings."""
 
-import subprocess
+import logging
 import sys
 
 from hypothesis import settings
@@ -14,14 +14,13 @@ settings.load_profile("fcd")
 
 
 def pytest_configure(config):
-    """Build the ahead-of-time kernels once per session (before any test imports a kernel), unless built.
+    """Build the ahead-of-time kernels once per session, before any test imports a kernel, as ``fcd run`` would.
 
     The tests then run what a vehicle runs; the daemons they start find the same build.
     xdist's workers start after the controller has built them.
     """
-    if hasattr(config, "workerinput") or kernels.requested_mode() != "auto" or kernels.built_module():
+    if hasattr(config, "workerinput") or kernels.requested_mode() != "auto":
         return
-    build = subprocess.run([sys.executable, "-m", "fcd.kernels", "build"], capture_output=True, text=True)
-    if build.returncode != 0:
-        print(f"conftest: no ahead-of-time kernels, the tests run numba's JIT: {build.stderr.strip()[-500:]}",
-              file=sys.stderr)
+    note = kernels.ensure_built()
+    if note and note[0] >= logging.WARNING:
+        print(f"conftest: {note[1]}", file=sys.stderr)

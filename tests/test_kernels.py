@@ -29,8 +29,10 @@ import numpy as np
 from fcd import kernels
 from test_sensors_health import ahrs_vehicle, airborne
 from daemon_helpers import airborne as kalman_airborne, fly
+from fcd.models.thrust import ThrustCurve
 from sitl.scenarios import run_scenario
 
+ThrustCurve().command_exact(2.0)  # public, called from Python (bench plant); the flight mixes by eq. 3.6
 core, hardware = ahrs_vehicle()  # [sensors] attitude = "ahrs"
 airborne(core, hardware)
 core, hardware = kalman_airborne(5.0)

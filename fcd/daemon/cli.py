@@ -61,10 +61,14 @@ def _fail(message: str) -> int:
 def run(args: argparse.Namespace) -> int:
     """``fcd run``: load the config, then serve until stopped; returns the exit status (module docstring)."""
     from fcd.daemon.config import ConfigError, format_config, load_config
-    from fcd.kernels import KernelsUnavailable, ensure_built
+    from fcd.daemon.notify import Notifier
+    from fcd.kernels import BUILD_TIMEOUT_S, KernelsUnavailable, ensure_built
+
+    def building() -> None:  # under systemd, a build on a slow board may outlast the start timeout
+        Notifier().notify(f"EXTEND_TIMEOUT_USEC={int(BUILD_TIMEOUT_S * 1e6)}\nSTATUS=building the kernels")
 
     try:  # before the config's checks import the flight core, whose modules define the kernels
-        kernels_note = None if args.print_config else ensure_built()
+        kernels_note = None if args.print_config else ensure_built(building)
     except KernelsUnavailable as error:
         return _fail(str(error))
     try:

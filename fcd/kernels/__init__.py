@@ -44,8 +44,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-__all__ = ["MODES", "KERNEL_MODULES", "KernelsUnavailable", "Entry", "kernel", "requested_mode", "mode", "entries",
-           "digest", "kernel_dirs", "built_module", "ensure_built"]
+__all__ = ["MODES", "KERNEL_MODULES", "EXTENSION", "BUILD_TIMEOUT_S", "KernelsUnavailable", "Entry", "kernel",
+           "requested_mode", "mode", "entries", "digest", "kernel_dirs", "built_module", "ensure_built"]
 
 MODES = ("auto", "jit", "aot")
 #: Every module that defines kernels, callees before their callers.  The SITL plant's and
@@ -201,20 +201,31 @@ def _build_failure(completed: subprocess.CompletedProcess) -> str:
     return lines[-1].removeprefix("fcd.kernels build: ") if lines else f"exit status {completed.returncode}"
 
 
-def ensure_built() -> tuple[int, str] | None:
+def ensure_built(before_build: Callable[[], None] | None = None) -> tuple[int, str] | None:
     """In ``auto`` mode, build the ahead-of-time module if it is missing, in a short-lived process.
 
     Call it before any kernel module is imported.  A build that fails (no C
     compiler, no Python headers) leaves the kernels to numba's JIT: it never
-    stops a flight.  Returns what to log about it, as (level, message), or None
-    when nothing was to be done.  ``aot`` without a module, or an unknown mode,
-    raises :class:`KernelsUnavailable`.
+    stops a flight.  ``aot`` without a module, or an unknown mode, raises
+    :class:`KernelsUnavailable`.
+
+    Parameters
+    ----------
+    before_build : callable, optional
+        Called when a build starts (the daemon extends systemd's start timeout).
+
+    Returns
+    -------
+    tuple of (int, str) or None
+        What to log about it, as (logging level, message); None when nothing was to be done.
     """
     requested = requested_mode()
     if requested == "jit" or built_module() is not None:
         return None
     if requested == "aot":
         _resolve()  # raises, naming the build command
+    if before_build is not None:
+        before_build()
     started = time.monotonic()
     try:
         completed = subprocess.run([sys.executable, "-m", "fcd.kernels", "build"], capture_output=True, text=True,

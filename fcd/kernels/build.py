@@ -88,6 +88,8 @@ def build(into: Path | None = None) -> Path:
         fcntl.flock(lock, fcntl.LOCK_EX)  # another build of this folder finishes first
         if (root / key / name).is_file():
             return root / key / name
+        for stale in root.glob(".*-*"):  # a build killed midway (none runs: this one holds the lock)
+            shutil.rmtree(stale, ignore_errors=True)
         for module in kernels.KERNEL_MODULES:
             importlib.import_module(module)
         from numba.pycc import CC
