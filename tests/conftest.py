@@ -1,11 +1,17 @@
 """Test-wide settings."""
 
 import logging
+import os
 import sys
 
 from hypothesis import settings
 
 from fcd import kernels
+
+# Every call of an ahead-of-time kernel checked against its declared types, here and in
+# the daemons the tests start (read as the kernel modules are imported, after this): a call
+# whose arrays a flight's kernel would misread fails its test.
+os.environ.setdefault("FCD_KERNELS_CHECK", "1")
 
 # The compiled kernels (numba) are built on first use: the first example of a property
 # may take a second, which is no defect of the code under test.

@@ -125,3 +125,25 @@ def test_a_missing_module_is_built_at_start_or_its_reason_told(tmp_path, monkeyp
     assert level == logging.INFO and message.startswith("kernels: built the ahead-of-time module in ")
     assert kernels.built_module().parent.parent == tmp_path / "kernels"
     assert kernels.ensure_built() is None  # built: nothing to do
+
+
+def test_checked_ahead_of_time_kernels_refuse_arguments_they_would_misread():
+    """The suite runs with FCD_KERNELS_CHECK=1 (conftest): a strided, read-only, mistyped or misshaped array,
+    or a float for an integer, is refused naming the argument, where the unchecked module would misread it."""
+    from fcd.models import rigid_body as rb
+
+    assert kernels.mode() == "aot" and os.environ["FCD_KERNELS_CHECK"] == "1"
+    state, out = np.arange(24.0), np.zeros(12)
+    rb.thesis_state(0, state[:12], out)
+    assert out[0] == 0.0 and out[2] == 1.0 and out[4] == 2.0
+    frozen = state[:12].copy()
+    frozen.flags.writeable = False
+    for args, complaint in (((0, state[::2], out), "argument 2 is float64[1d, strided], declared f8[::1]"),
+                            ((0, state[:12].astype(np.int64), out), "argument 2 is int64[1d, C], declared f8[::1]"),
+                            ((0, state[:12].reshape(3, 4), out), "argument 2 is float64[2d, C], declared f8[::1]"),
+                            ((0, frozen, out), "argument 2 is float64[1d, C, read-only], declared f8[::1]"),
+                            ((0.0, state[:12], out), "argument 1 is float, declared i8"),
+                            ((0, state[:12]), "2 arguments, declared 3")):
+        with pytest.raises(TypeError) as refused:
+            rb.thesis_state(*args)
+        assert str(refused.value) == f"fcd.models.rigid_body.thesis_state: {complaint}"

@@ -17,6 +17,14 @@ The mode comes from ``FCD_KERNELS``:
     The ahead-of-time module, or :class:`KernelsUnavailable` at the first import
     of a kernel module.
 
+The ahead-of-time module's functions take what their declared types allow and
+do not check it: an array of the wrong layout or dtype would be read as the
+declared one.  ``FCD_KERNELS_CHECK=1`` (the test suite sets it) wraps each entry
+point in a check of every argument against its declaration, which refuses such a
+call with a :class:`TypeError`; flights run without it (a microsecond or more a
+call).  ``tests/test_kernels.py`` proves that a flight passes exactly the declared
+types.
+
 With the ahead-of-time module, importing a kernel module imports neither numba
 nor llvmlite (their LLVM alone maps about 110 MB): entry points are the
 extension's functions and callees stay plain Python functions.  The module is
@@ -36,6 +44,7 @@ import importlib.util
 import logging
 import os
 import platform
+import re
 import subprocess
 import sys
 import sysconfig
@@ -162,13 +171,71 @@ def entries() -> list[Entry]:
     return list(_entries)
 
 
+#: The argument types the check knows: numba's notation for the scalars and C-contiguous arrays entries take.
+_ARGUMENT = re.compile(r"^(f8|i8|b1)(\[(?::, )*::1\])?$")
+
+
+def _parameters(signature: str) -> list[str]:
+    """The parameter types of ``"ret(a, b, ...)"``, as written."""
+    depth = 0
+    for start in range(len(signature) - 1, -1, -1):
+        depth += {")": 1, "(": -1}.get(signature[start], 0)
+        if depth == 0:
+            break
+    parameters, depth, current = [], 0, ""
+    for char in signature[start + 1:-1]:
+        depth += {"[": 1, "(": 1, "]": -1, ")": -1}.get(char, 0)
+        if char == "," and depth == 0:
+            parameters.append(current.strip())
+            current = ""
+        else:
+            current += char
+    return parameters + ([current.strip()] if current.strip() else [])
+
+
+def _checked(compiled: Callable, entry: Entry) -> Callable:
+    """``compiled`` behind a check of every argument against ``entry``'s declared signature."""
+    import numpy as np
+
+    scalars = {"f8": (float, int, np.floating, np.integer), "i8": (int, np.integer), "b1": (bool, np.bool_)}
+    dtypes = {"f8": np.dtype(np.float64), "i8": np.dtype(np.int64)}
+    declared = _parameters(entry.signature)
+    specs = []
+    for text in declared:
+        match = _ARGUMENT.match(text)
+        if match is None:
+            raise ValueError(f"{entry.module}.{entry.name}: cannot check an argument declared {text!r}")
+        specs.append((match.group(1), text.count(",") + 1 if match.group(2) else 0))
+
+    def checked(*args):
+        if len(args) != len(specs):
+            raise TypeError(f"{entry.module}.{entry.name}: {len(args)} arguments, declared {len(specs)}")
+        for i, (value, (kind, ndim)) in enumerate(zip(args, specs)):
+            if ndim:
+                ok = (isinstance(value, np.ndarray) and value.dtype == dtypes[kind] and value.ndim == ndim
+                      and value.flags.c_contiguous and value.flags.writeable)
+            else:
+                ok = isinstance(value, scalars[kind])
+            if not ok:
+                got = (f"{value.dtype}[{value.ndim}d, {'C' if value.flags.c_contiguous else 'strided'}"
+                       f"{'' if value.flags.writeable else ', read-only'}]" if isinstance(value, np.ndarray)
+                       else type(value).__name__)
+                raise TypeError(f"{entry.module}.{entry.name}: argument {i + 1} is {got}, declared {declared[i]}")
+        return compiled(*args)
+
+    checked.__name__, checked.__doc__ = entry.name, compiled.__doc__
+    return checked
+
+
 def _define(function: Callable, signature: str | None, options: dict):
     resolved = _resolve()
     if resolved["mode"] == "aot":
         compiled = function
         if signature is not None:
-            compiled = getattr(resolved["module"], Entry(function.__module__, function.__name__, signature,
-                                                         function).symbol)
+            entry = Entry(function.__module__, function.__name__, signature, function)
+            compiled = getattr(resolved["module"], entry.symbol)
+            if os.environ.get("FCD_KERNELS_CHECK", "") not in ("", "0"):
+                compiled = _checked(compiled, entry)
     else:
         from numba import njit
 
