@@ -1,6 +1,7 @@
 # One entry point.  Every target builds the virtual environment it needs first, so each
 # works on a fresh clone of a machine that has only Python, pip and apt.  Three of them:
-# the vehicle's (fcd alone, `.venv/.installed-daemon`, what docs/daemon.md installs), the
+# the vehicle's (fcd alone and its kernels compiled ahead of time, `.venv/.installed-daemon`,
+# what docs/daemon.md installs), the
 # desk's (fcd with the ground station, figures and campaigns) and the tests'.  The versions
 # installed are the ones the suite was run against: constraints/daemon.txt (fcd and its
 # gcs, plot and campaign extras) and constraints/test.txt (the same, plus the test tools);

@@ -37,6 +37,7 @@ else the first of ``<sys.prefix>/share/fcd/kernels`` (an install's, written by
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.machinery
 import importlib.metadata
@@ -223,8 +224,7 @@ def _checked(compiled: Callable, entry: Entry) -> Callable:
                 raise TypeError(f"{entry.module}.{entry.name}: argument {i + 1} is {got}, declared {declared[i]}")
         return compiled(*args)
 
-    checked.__name__, checked.__doc__ = entry.name, compiled.__doc__
-    return checked
+    return functools.update_wrapper(checked, entry.function)  # the kernel's name, docstring and parameters
 
 
 def _define(function: Callable, signature: str | None, options: dict):
