@@ -1,6 +1,7 @@
 # One entry point.  Every target builds the virtual environment it needs first, so each
 # works on a fresh clone of a machine that has only Python, pip and apt.  Three of them:
-# the vehicle's (fcd alone, `.venv/.installed-daemon`, what docs/daemon.md installs), the
+# the vehicle's (fcd alone and its kernels compiled ahead of time, `.venv/.installed-daemon`,
+# what docs/daemon.md installs), the
 # desk's (fcd with the ground station, figures and campaigns) and the tests'.  The versions
 # installed are the ones the suite was run against: constraints/daemon.txt (fcd and its
 # gcs, plot and campaign extras) and constraints/test.txt (the same, plus the test tools);
@@ -19,6 +20,7 @@ $(DAEMON_ENV): pyproject.toml constraints/daemon.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet --constraint constraints/daemon.txt -e .
+	$(BIN)/python -m fcd.kernels build || echo "fcd: kernels not built ahead of time (gcc, python3-dev): numba's JIT flies"
 	touch $@
 
 $(DESK_ENV): pyproject.toml constraints/daemon.txt
@@ -47,11 +49,13 @@ square: $(DESK_ENV)
 TEST_WORKERS ?= 4
 test: $(TEST_ENV) toolchain
 	$(MAKE) firmware
+	$(BIN)/python -m fcd.kernels build
 	$(BIN)/python -m pytest -q -n auto --maxprocesses $(TEST_WORKERS) --dist loadfile
 
 ## bench: every benchmark, as a table
 bench: $(TEST_ENV) toolchain
 	$(MAKE) firmware
+	$(BIN)/python -m fcd.kernels build
 	$(BIN)/fcd bench --all
 
 ## thesis-comparison: regenerate docs/thesis-comparison.md and its plots
@@ -87,8 +91,9 @@ clean:
 	rm -rf $(VENV) $(TOOLS_VENV) out build *.egg-info
 
 # Debian packages the tests need besides the AVR toolchain: gpsd and gpsfake
-# (tests/test_gnss_gpsd.py runs a real gpsd through gpsfake).
-TEST_PACKAGES := gpsd gpsd-clients
+# (tests/test_gnss_gpsd.py runs a real gpsd through gpsfake), a C compiler and Python's
+# headers (the ahead-of-time kernels, python -m fcd.kernels build).
+TEST_PACKAGES := gpsd gpsd-clients gcc python3-dev
 
 # toolchain (apt-get, only what is missing) and firmware (the sketch, the simavr
 # harness and the host C tests, into build/)

@@ -136,10 +136,21 @@ def _fail(message: str) -> int:
 def run(args: argparse.Namespace) -> int:
     """``fcd run``: load the config, then serve until stopped; returns the exit status (module docstring)."""
     from fcd.daemon.config import ConfigError, format_config, load_config, state_paths
+    from fcd.daemon.notify import Notifier
+    from fcd.kernels import BUILD_TIMEOUT_S, KernelsUnavailable, ensure_built
 
     overrides, refusal = _command_line_config(args)
     if refusal:
         return _fail(refusal)
+
+    def building() -> None:  # under systemd, a build on a slow board may outlast the start timeout
+        Notifier().notify(f"EXTEND_TIMEOUT_USEC={int(BUILD_TIMEOUT_S * 1e6)}
+STATUS=building the kernels")
+
+    try:  # before the config's checks import the flight core, whose modules define the kernels
+        kernels_note = None if args.print_config else ensure_built(building)
+    except KernelsUnavailable as error:
+        return _fail(str(error))
     try:
         config = load_config(args.config, sitl=args.sitl, overrides=overrides, instance=args.instance or 0,
                              extra_links=args.out)
@@ -167,6 +178,8 @@ def run(args: argparse.Namespace) -> int:
         return _fail(f"sitl.gateway = {config['sitl']['gateway']!r} runs in real time: "
                      "no --lockstep or --speedup with it")
     _setup_logging(config["logs"]["level"])
+    if kernels_note:
+        log.log(*kernels_note)
     return asyncio.run(_serve(config, args))
 
 
