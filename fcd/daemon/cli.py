@@ -144,8 +144,7 @@ def run(args: argparse.Namespace) -> int:
         return _fail(refusal)
 
     def building() -> None:  # under systemd, a build on a slow board may outlast the start timeout
-        Notifier().notify(f"EXTEND_TIMEOUT_USEC={int(BUILD_TIMEOUT_S * 1e6)}
-STATUS=building the kernels")
+        Notifier().notify(f"EXTEND_TIMEOUT_USEC={int(BUILD_TIMEOUT_S * 1e6)}\nSTATUS=building the kernels")
 
     try:  # before the config's checks import the flight core, whose modules define the kernels
         kernels_note = None if args.print_config else ensure_built(building)
