@@ -191,8 +191,10 @@ def _install_and_fly(tmp_path: Path) -> None:
                                 "--inh-caps=-all", "--", *argv], env=env, cwd="/", stdout=subprocess.DEVNULL,
                                stderr=open(tmp_path / "journal.log", "w"))
     try:
-        sock.settimeout(120.0)
-        assert b"READY=1" in sock.recv(4096), "no READY=1"
+        sock.settimeout(300.0)  # a first start may build the kernels (EXTEND_TIMEOUT_USEC, as systemd allows)
+        notices = []
+        while not any(b"READY=1" in notice for notice in notices):
+            notices.append(sock.recv(4096))
         assert client.wait_heartbeat(timeout=30) is not None  # and the ground station knows where to answer
 
         def command(number, *params):
