@@ -10,7 +10,7 @@ import pytest
 from fcd.mavlink.mission_protocol import (ITEM_RETRIES, ITEM_RETRY_S, MAX_ITEMS, Failed, Finished, MissionRefusal,
                                           MissionResult, RequestItem, UploadSession, WireItem, check_mission,
                                           item_from_wire, item_to_wire)
-from fcd.mission.items import MissionItem
+from fcd.mission.items import MissionCommand, MissionItem
 from fcd.mission.store import load_mission, save_mission
 from mavlink_helpers import VehicleProcess, mavutil
 
@@ -258,3 +258,60 @@ def test_a_mission_flies_with_current_and_reached_reports(tmp_path):
         done = vehicle.recv("MISSION_CURRENT", lambda m: m.mission_state == mavutil.mavlink.MISSION_STATE_COMPLETE,
                             60.0)
         assert done is not None and done.seq == 4 and done.total == 5
+
+
+def _every_command(home):
+    """Home and one item of each command fcd accepts, every field non-zero, as MISSION_ITEM_INT fields.
+
+    Each row: (frame, command, p1, p2, p3, p4, x, y, z, autocontinue), x and y as sent on the wire.
+    """
+    lat, lon = (int(round(v * 1e7)) for v in home)
+    MISSION = mavutil.mavlink.MAV_FRAME_MISSION
+    rows = [(0, 16, 0.0, 0.0, 0.0, 0.0, lat, lon, 0.0, 1),
+            (REL, 22, 1.5, 2.5, 3.5, 4.5, lat + 11, lon + 12, 5.0, 1),  # take-off: its lat and lon come back
+            (3, 16, 2.0, 1.5, 0.5, 90.0, lat + 300, lon - 200, 6.0, 1),
+            (REL, 19, 3.0, 0.25, 0.75, 45.0, lat + 350, lon - 250, 7.0, 0),
+            (MISSION, 115, 30.0, 10.0, 1.0, 1.0, 7, 8, 9.0, 1),
+            (3, 178, 1.0, 2.0, -1.0, 1.0, lat + 5, lon + 6, 4.0, 1),  # a do command in a global frame
+            (MISSION, 177, 2.0, 1.0, 3.0, 4.0, 5, 6, 7.0, 1),
+            (REL, 17, 1.0, 2.0, 3.0, 4.0, lat + 400, lon + 100, 8.0, 1),
+            (REL, 21, 1.0, 2.0, 3.0, 4.0, lat + 10, lon + 20, 1.0, 1),
+            (MISSION, 20, 1.0, 2.0, 3.0, 4.0, 1, 2, 3.0, 1)]
+    assert {row[1] for row in rows[1:]} == {int(c) for c in MissionCommand}
+    return rows
+
+
+def _upload_rows(vehicle, rows):
+    vehicle.drain()
+    vehicle.mav.mission_count_send(1, 1, len(rows), 0)
+    while (m := vehicle.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], timeout=REPLY_S)).get_type() != "MISSION_ACK":
+        frame, command, p1, p2, p3, p4, x, y, z, autocontinue = rows[m.seq]
+        vehicle.mav.mission_item_int_send(1, 1, m.seq, frame, command, 0, autocontinue, p1, p2, p3, p4, x, y, z, 0)
+    return m
+
+
+def _fields(m):
+    return (m.frame, m.command, m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z, m.autocontinue)
+
+
+def test_every_item_downloads_as_it_was_uploaded_also_after_a_restart(tmp_path):
+    with VehicleProcess(tmp_path) as vehicle:
+        here = vehicle.recv("GLOBAL_POSITION_INT", timeout=REPLY_S)
+        rows = _every_command((here.lat * 1e-7, here.lon * 1e-7))
+        assert _upload_rows(vehicle, rows).type == 0
+        got = _download(vehicle)
+        assert [(m.mission_type, *_fields(m)) for m in got[1:]] == [(0, *row) for row in rows[1:]]
+        assert (got[0].x, got[0].y) == rows[0][6:8]  # seq 0 is the vehicle's home, as ArduPilot sends it
+    with VehicleProcess(tmp_path) as vehicle:  # the mission store keeps every field
+        assert [_fields(m) for m in _download(vehicle)[1:]] == rows[1:]
+
+
+def test_a_store_of_the_first_format_is_still_read(tmp_path):
+    store = tmp_path / "mission.json"
+    store.write_text(json.dumps({"format": "fcd-mission/1", "items": [
+        {"command": 16, "lat_deg": 0.0, "lon_deg": 0.0, "alt_rel_m": 0.0, "p1": 0.0, "p2": 0.0, "p3": 0.0, "p4": 0.0},
+        {"command": 22, "lat_deg": 0.0, "lon_deg": 0.0, "alt_rel_m": 5.0, "p1": 0.0, "p2": 0.0, "p3": 0.0,
+         "p4": 0.0}]}))
+    items, problems = load_mission(store)
+    assert problems == [] and items[1] == MissionItem(22, alt_rel_m=5.0)
+    assert item_to_wire(1, items[1]).frame == 3 and item_to_wire(1, items[1]).autocontinue == 1

@@ -8,8 +8,12 @@ the time in, and sends what comes out.  Conventions, as ArduCopter's:
 * positions are WGS84 with altitudes relative to home: frames
   GLOBAL_RELATIVE_ALT (3) and GLOBAL_RELATIVE_ALT_INT (6); absolute or terrain
   altitudes are refused with MAV_MISSION_UNSUPPORTED_FRAME;
-* NaN in param1..param4 means "default" (QGroundControl sends a NaN yaw) and is
-  stored as 0; NaN in x, y or z of a position item is refused;
+* an item goes back out of a download as it came in, field by field (frame,
+  command, param1..4, x, y, z, autocontinue), as PX4 stores it; ArduPilot's
+  own exceptions are kept: seq 0 comes back as the vehicle's home, and NaN in
+  param1..param4 means "default" (QGroundControl sends a NaN yaw) and is
+  stored as 0, as are NaN x, y, z of an item without a position; NaN in x, y
+  or z of a position item is refused;
 * the vehicle asks for items in order (MISSION_REQUEST_INT, or legacy
   MISSION_REQUEST once the ground station has answered with a legacy
   MISSION_ITEM), re-asks after :data:`ITEM_RETRY_S` of silence, and gives up
@@ -143,17 +147,29 @@ def item_from_wire(wire: WireItem) -> MissionItem:
                                     (wire.z_m, MissionResult.INVALID_PARAM7, "altitude")):
             if not math.isfinite(value):
                 raise MissionRefusal(result, f"item {wire.seq}: {name} is NaN or infinite", wire.seq)
-        lat, lon = (0.0, 0.0) if command == MissionCommand.NAV_TAKEOFF else (wire.x_deg, wire.y_deg)
-        return MissionItem(command, lat, lon, float(wire.z_m), *p)
-    return MissionItem(command, 0.0, 0.0, 0.0, *p)
+        position = (float(wire.x_deg), float(wire.y_deg), float(wire.z_m))
+    else:
+        position = tuple(_finite_or_default(v) for v in (wire.x_deg, wire.y_deg, wire.z_m))
+    return MissionItem(command, *position, *p, frame=int(wire.frame), autocontinue=int(wire.autocontinue))
 
 
 def item_to_wire(seq: int, item: MissionItem, current: bool = False) -> WireItem:
-    """The wire form of a stored item (as ArduCopter sends it: relative frame for positions, else MISSION)."""
+    """The wire form of a stored item: every field as it was uploaded.
+
+    An item that never came over the wire (``frame`` None) goes out as ArduCopter
+    sends one: relative frame for a position, else MAV_FRAME_MISSION.
+
+    Examples
+    --------
+    >>> wire = WireItem(1, 6, 22, 1.0, 2.0, 3.0, 4.0, 47.4, 8.5, 10.0, 0, 0)
+    >>> item_to_wire(1, item_from_wire(wire)) == wire
+    True
+    """
     command = MissionCommand(item.command)
-    frame = Frame.GLOBAL_RELATIVE_ALT if command in _POSITIONED else Frame.MISSION
+    frame = item.frame if item.frame is not None else \
+        Frame.GLOBAL_RELATIVE_ALT if command in _POSITIONED else Frame.MISSION
     return WireItem(seq, int(frame), int(command), item.p1, item.p2, item.p3, item.p4, item.lat_deg, item.lon_deg,
-                    item.alt_rel_m, int(current), 1)
+                    item.alt_rel_m, int(current), int(item.autocontinue))
 
 
 def home_to_wire(lat_deg: float, lon_deg: float, alt_amsl_m: float, current: bool = False) -> WireItem:

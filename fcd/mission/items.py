@@ -3,7 +3,10 @@
 The mission is held by the runtime as a list of :class:`MissionItem` with
 positions in WGS84 and altitudes relative to home (MAVLink's
 MAV_FRAME_GLOBAL_RELATIVE_ALT), the frame QGroundControl plans in.  Item 0 is
-home, as ArduPilot stores it, and is never flown.
+home, as ArduPilot stores it, and is never flown.  An item keeps every field
+it was given, those the executor does not read included (a take-off's
+latitude and longitude, the frame, x, y, z of an item without a position,
+autocontinue), so that a download returns what was uploaded.
 """
 
 from __future__ import annotations
@@ -55,11 +58,17 @@ class MissionItem:
     ----------
     command : MissionCommand
     lat_deg, lon_deg : float
-        WGS84 (for position items).
+        WGS84 (for position items; a take-off's are kept, not flown).  An item
+        without a position keeps here the x and y it was given, unread.
     alt_rel_m : float
-        Above home [m].
+        Above home [m] (an item without a position: its z, unread).
     p1, p2, p3, p4 : float
         The command's parameters (:class:`MissionCommand`).
+    frame : int or None
+        The MAV_FRAME it was given in, kept for the round trip (None: the natural
+        one, relative altitude for a position item, else MAV_FRAME_MISSION).
+    autocontinue : int
+        MAVLink's autocontinue flag as given, kept for the round trip (fcd always continues).
     """
 
     command: MissionCommand
@@ -70,6 +79,8 @@ class MissionItem:
     p2: float = 0.0
     p3: float = 0.0
     p4: float = 0.0
+    frame: int | None = None
+    autocontinue: int = 1
 
 
 #: Largest altitude above home a mission may ask for [m].

@@ -21,8 +21,12 @@ from fcd.atomic_file import atomic_write_text, stale_temporaries
 
 __all__ = ["MISSION_FORMAT", "save_mission", "load_mission"]
 
-MISSION_FORMAT = "fcd-mission/1"
+MISSION_FORMAT = "fcd-mission/2"
+#: The first format, before items kept their frame and autocontinue: still read, with their defaults.
+_FORMAT_1 = "fcd-mission/1"
 _FIELDS = tuple(f.name for f in fields(MissionItem))
+_FIELDS_1 = tuple(name for name in _FIELDS if name not in ("frame", "autocontinue"))
+_INTEGERS = {"command", "frame", "autocontinue"}
 
 
 def save_mission(items: list[MissionItem], path: Path | str) -> None:
@@ -55,21 +59,26 @@ def load_mission(path: Path | str) -> tuple[list[MissionItem], list[str]]:
         return [], [f"mission store {path} cannot be read ({error.strerror or error}); starting empty"]
     try:
         document = json.loads(text)
-        if not isinstance(document, dict) or document.get("format") != MISSION_FORMAT \
+        if not isinstance(document, dict) or document.get("format") not in (MISSION_FORMAT, _FORMAT_1) \
                 or not isinstance(document.get("items"), list):
             raise ValueError(f"not an {MISSION_FORMAT} document")
+        names = _FIELDS if document["format"] == MISSION_FORMAT else _FIELDS_1
         items = []
         for entry in document["items"]:
-            if not isinstance(entry, dict) or set(entry) != set(_FIELDS):
-                raise ValueError("an item does not have the fields " + ", ".join(_FIELDS))
-            if not all(isinstance(entry[name], (int, float)) and not isinstance(entry[name], bool)
-                       for name in _FIELDS):
+            if not isinstance(entry, dict) or set(entry) != set(names):
+                raise ValueError("an item does not have the fields " + ", ".join(names))
+            if not all(_is_number(entry[name]) or (name == "frame" and entry[name] is None) for name in names):
                 raise ValueError("an item has a field that is not a number")
-            items.append(MissionItem(**{name: (int(entry[name]) if name == "command" else float(entry[name]))
-                                        for name in _FIELDS}))
+            items.append(MissionItem(**{name: (entry[name] if entry[name] is None else
+                                               int(entry[name]) if name in _INTEGERS else
+                                               float(entry[name])) for name in names}))
         validate_mission(items)
     except (ValueError, MissionError) as error:  # json.JSONDecodeError is a ValueError
         aside = path.with_name(f"{path.name}.corrupt-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}")
         os.replace(path, aside)
         return [], [f"mission store {path.name} is unreadable ({error}); moved to {aside.name}, starting empty"]
     return items, []
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
