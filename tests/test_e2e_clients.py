@@ -153,10 +153,12 @@ def test_mavsdk_flies_takeoff_goto_mission_and_rtl(tmp_path):
 class _MavProxy:
     """MAVProxy as a user types into it: commands on stdin, its console on stdout."""
 
-    def __init__(self, port: int, state_dir: Path) -> None:
+    def __init__(self, port: int, state_dir: Path,
+                 modules: str | None = "mode,wp,param,arm,cmdlong,signing,misc") -> None:
+        """``modules``: MAVProxy's ``--default-modules`` (None: its own default set, fence and battery included)."""
         self.process = subprocess.Popen(
             [sys.executable, str(BIN / "mavproxy.py"), f"--master=udpin:127.0.0.1:{port}", "--nowait",
-             "--state-basedir", str(state_dir), "--default-modules=mode,wp,param,arm,cmdlong,signing,misc"],
+             "--state-basedir", str(state_dir), *([f"--default-modules={modules}"] if modules else [])],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=state_dir)
         self.lines: list[str] = []
         threading.Thread(target=self._read, daemon=True).start()
@@ -245,6 +247,70 @@ def test_mavproxy_scripted_session_with_signing(tmp_path):
             proxy.close()
     assert (tmp_path / "signing.key").stat().st_mode & 0o777 == 0o600
     assert "dropped unsigned" in vehicle.log_tail()
+
+
+#: What MAVProxy says about a vehicle that is not healthy (its fence, arm, link, battery and wp modules).
+FALSE_ALARMS = ("fence breach", "Arming checks disabled", " fail", "unhealthy", "GPS fix lost", "battery warning",
+                "Cell warning", "link 1 down", "no link")
+
+
+def _write_waypoints(path: Path, rows) -> None:
+    """A QGC WPL 110 file of (seq, current, frame, command, x, y, z) rows, as MAVProxy's ``wp load`` reads."""
+    path.write_text("QGC WPL 110\n" + "".join(
+        f"{seq}\t{current}\t{frame}\t{command}\t0\t0\t0\t0\t{x:.8f}\t{y:.8f}\t{z:.2f}\t1\n"
+        for seq, current, frame, command, x, y, z in rows))
+
+
+def test_mavproxy_announces_no_false_alarm_on_the_ground_or_in_a_mission(tmp_path):
+    port = free_udp_port()
+    (tmp_path / "mavproxy").mkdir()
+    waypoints = tmp_path / "mission.txt"
+    params = {"FS_GCS_TIMEOUT": 60.0, "DISARM_DELAY": DISARM_DELAY_S}
+    with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"], pacing=("--speedup", "3"),
+                        params=params) as vehicle:
+        here = vehicle.recv("GLOBAL_POSITION_INT", timeout=ANSWER_S)
+        lat, lon = here.lat * 1e-7, here.lon * 1e-7
+        _write_waypoints(waypoints, [(0, 1, 0, 16, lat, lon, 0.0), (1, 0, 3, 22, 0.0, 0.0, 5.0),
+                                     (2, 0, 3, 16, lat + 0.0001, lon, 5.0), (3, 0, 3, 16, lat + 0.0001, lon + 0.0001, 5.0),
+                                     (4, 0, 3, 21, 0.0, 0.0, 0.0)])
+        proxy = _MavProxy(port, tmp_path / "mavproxy", modules=None)
+        statuses = []
+        try:
+            at = proxy.expect("Received 1", 60)  # every parameter, ARMING_CHECK among them
+            ready = vehicle.recv("SYS_STATUS", lambda m: m.onboard_control_sensors_health
+                                 & M.MAV_SYS_STATUS_PREARM_CHECK, ANSWER_S)
+            assert ready is not None
+            time.sleep(3.0)  # on the ground, healthy: MAVProxy has had time to read a few SYS_STATUS
+            proxy.type(f"wp load {waypoints}")
+            at = proxy.expect("Sent all 5 waypoints", since=at)
+            proxy.type("mode GUIDED")
+            at = proxy.expect("Mode GUIDED", since=at)
+            proxy.type("arm throttle")
+            at = proxy.expect("ARMED", since=at)
+            proxy.type("takeoff 5")
+            at = proxy.expect("NAV_TAKEOFF: ACCEPTED", since=at)
+            assert vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 4000, 60.0) is not None
+            proxy.type("mode AUTO")
+            at = proxy.expect("Mode AUTO", since=at)
+            deadline = time.monotonic() + 180.0
+            while not any("DISARMED" in line for line in proxy.lines[at:]):
+                assert time.monotonic() < deadline, "the mission never landed:\n" + "".join(proxy.lines[-40:])
+                m = vehicle.recv("SYS_STATUS", timeout=1.0)
+                if m is not None and not any("DISARMED" in line for line in proxy.lines[at:]):
+                    statuses.append(m)  # armed, in flight
+        finally:
+            proxy.close()
+    console = "".join(proxy.lines)
+    alarms = [line for line in proxy.lines if any(alarm in line for alarm in FALSE_ALARMS)]
+    assert not alarms, console
+    assert "waypoint 3" in console  # the mission was flown
+    # What MAVProxy's console colours red: an enabled subsystem that is not healthy, in flight.
+    assert statuses and all(m.onboard_control_sensors_enabled & ~m.onboard_control_sensors_health == 0
+                            for m in statuses), [(i, hex(m.onboard_control_sensors_enabled
+                                                         & ~m.onboard_control_sensors_health))
+                                                     for i, m in enumerate(statuses)
+                                                     if m.onboard_control_sensors_enabled
+                                                     & ~m.onboard_control_sensors_health]
 
 
 #: The build of issue 15's end-to-end flight: 20 % heavier than the configured thesis vehicle, its

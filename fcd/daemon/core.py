@@ -115,6 +115,8 @@ class VehicleStatus:
         Why arming would be refused now (empty: armable).
     position_ok : bool
         The horizontal position is trustworthy.
+    arming_checks : bool
+        The pre-arm checks run before arming (``ARMING_CHECK`` is not 0).
     """
 
     home_lat_deg: float
@@ -124,6 +126,7 @@ class VehicleStatus:
     ground_alt_amsl_m: float
     prearm_failures: tuple[str, ...]
     position_ok: bool
+    arming_checks: bool = True
 
 
 ControllerBank = dict[tuple[str, str], LinearController]
@@ -463,7 +466,7 @@ class FlightCore:
         lat, lon, alt = self.home_geodetic()
         ground = self.kalman.ground_altitude_amsl_m or self.kalman.config.home.alt_amsl_m
         return VehicleStatus(lat, lon, alt, tuple(float(v) for v in self.home_enu_m), float(ground),
-                             tuple(self.prearm_failures()), self.position_ok)
+                             tuple(self.prearm_failures()), self.position_ok, bool(self.params["ARMING_CHECK"]))
 
     def set_current_item(self, seq: int) -> Outcome:
         """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: fly item ``seq`` next (at once when in Auto)."""

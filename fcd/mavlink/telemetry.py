@@ -94,23 +94,34 @@ def landed_state(out) -> int:
 
 
 def sys_status(out, status, projection):
+    """SYS_STATUS with ArduPilot's conventions (``GCS::update_sensor_status_flags``).
+
+    Present: what fcd has (:data:`SENSORS`; no fence, no RC receiver: the pilot's
+    input comes over MAVLink).  Enabled: all of it, but the pre-arm check only
+    while ``ARMING_CHECK`` runs it.  Health: set for every subsystem that has not
+    failed, the fence's included, as ArduCopter's fence sets it whenever it is not
+    breached (MAVProxy announces "fence breach" when it goes from set to clear);
+    the pre-arm check is healthy while armed or when the checks pass.
+    """
     health = out.health
+    failed = 0
     # A sensor's bit is its own health (fcd.sensors.plausibility); the AHRS bit is the estimate's.
-    healthy = _CONTROL | _SENSORS_OWN
-    if health.estimate_aligned and not health.estimator_failed:
-        healthy |= _S.MAV_SYS_STATUS_AHRS
-    if health.gnss_fix_age_s <= GNSS_FIX_FRESH_S:
-        healthy |= _S.MAV_SYS_STATUS_SENSOR_GPS
-    if health.battery_v is not None:
-        healthy |= _S.MAV_SYS_STATUS_SENSOR_BATTERY
-    if not health.logging_fault:
-        healthy |= _S.MAV_SYS_STATUS_LOGGING
+    if not health.estimate_aligned or health.estimator_failed:
+        failed |= _S.MAV_SYS_STATUS_AHRS
+    if health.gnss_fix_age_s > GNSS_FIX_FRESH_S:
+        failed |= _S.MAV_SYS_STATUS_SENSOR_GPS
+    if health.battery_v is None:
+        failed |= _S.MAV_SYS_STATUS_SENSOR_BATTERY
+    if health.logging_fault:
+        failed |= _S.MAV_SYS_STATUS_LOGGING
     for kind, _ in health.sensor_faults:  # stale, stuck, implausible or vanished: present, enabled, unhealthy
-        healthy &= ~SENSOR_BITS.get(kind, 0)
-    if status is not None and not status.prearm_failures:
-        healthy |= _S.MAV_SYS_STATUS_PREARM_CHECK
+        failed |= SENSOR_BITS.get(kind, 0)
+    if status is None or (status.prearm_failures and not out.armed):
+        failed |= _S.MAV_SYS_STATUS_PREARM_CHECK
+    enabled = SENSORS if status is None or status.arming_checks else SENSORS & ~_S.MAV_SYS_STATUS_PREARM_CHECK
+    healthy = (SENSORS | _S.MAV_SYS_STATUS_GEOFENCE) & ~failed
     volts = health.battery_v
-    return mavlink.MAVLink_sys_status_message(SENSORS, SENSORS, healthy, 0, int(volts * 1000) if volts else _UNUSED_U16,
+    return mavlink.MAVLink_sys_status_message(SENSORS, enabled, healthy, 0, int(volts * 1000) if volts else _UNUSED_U16,
                                               -1, -1, 0, 0, 0, 0, 0, 0)
 
 
