@@ -187,6 +187,20 @@ class _MavProxy:
             self.process.wait()
 
 
+def _mavproxy_takeoff(proxy: _MavProxy, vehicle: VehicleProcess, at: int) -> int:
+    """Guided, armed once ready, 5 m up, typed into MAVProxy; returns the console index after it."""
+    proxy.type("mode GUIDED")
+    at = proxy.expect("Mode GUIDED", since=at)
+    assert vehicle.recv("SYS_STATUS", lambda m: m.onboard_control_sensors_health
+                        & M.MAV_SYS_STATUS_PREARM_CHECK, ANSWER_S) is not None  # ready to arm
+    proxy.type("arm throttle")
+    at = proxy.expect("ARMED", since=at)
+    proxy.type("takeoff 5")
+    at = proxy.expect("NAV_TAKEOFF: ACCEPTED", since=at)
+    assert vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 4000, 60.0) is not None
+    return at
+
+
 def test_mavproxy_scripted_session_with_signing(tmp_path):
     port = free_udp_port()
     signing = f'[signing]\nkey_path = "{tmp_path / "signing.key"}"\nrequire = true\n'
@@ -206,15 +220,7 @@ def test_mavproxy_scripted_session_with_signing(tmp_path):
         proxy = _MavProxy(port, tmp_path / "mavproxy")
         try:
             at = proxy.expect("Received 1", 60)  # the parameter download (after its FTP attempt is refused)
-            proxy.type("mode GUIDED")
-            at = proxy.expect("Mode GUIDED", since=at)
-            assert vehicle.recv("SYS_STATUS", lambda m: m.onboard_control_sensors_health
-                                & M.MAV_SYS_STATUS_PREARM_CHECK, ANSWER_S) is not None  # ready to arm
-            proxy.type("arm throttle")
-            at = proxy.expect("ARMED", since=at)
-            proxy.type("takeoff 5")
-            at = proxy.expect("NAV_TAKEOFF: ACCEPTED", since=at)
-            assert vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 4000, 60.0) is not None
+            at = _mavproxy_takeoff(proxy, vehicle, at)
             proxy.type("mode LOITER")
             at = proxy.expect("Mode LOITER", since=at)
             proxy.type(f"wp load {waypoints}")
@@ -277,19 +283,10 @@ def test_mavproxy_announces_no_false_alarm_on_the_ground_or_in_a_mission(tmp_pat
         statuses = []
         try:
             at = proxy.expect("Received 1", 60)  # every parameter, ARMING_CHECK among them
-            ready = vehicle.recv("SYS_STATUS", lambda m: m.onboard_control_sensors_health
-                                 & M.MAV_SYS_STATUS_PREARM_CHECK, ANSWER_S)
-            assert ready is not None
-            time.sleep(3.0)  # on the ground, healthy: MAVProxy has had time to read a few SYS_STATUS
             proxy.type(f"wp load {waypoints}")
             at = proxy.expect("Sent all 5 waypoints", since=at)
-            proxy.type("mode GUIDED")
-            at = proxy.expect("Mode GUIDED", since=at)
-            proxy.type("arm throttle")
-            at = proxy.expect("ARMED", since=at)
-            proxy.type("takeoff 5")
-            at = proxy.expect("NAV_TAKEOFF: ACCEPTED", since=at)
-            assert vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 4000, 60.0) is not None
+            time.sleep(3.0)  # on the ground, healthy: MAVProxy has had time to read a few SYS_STATUS
+            at = _mavproxy_takeoff(proxy, vehicle, at)
             proxy.type("mode AUTO")
             at = proxy.expect("Mode AUTO", since=at)
             deadline = time.monotonic() + 180.0
