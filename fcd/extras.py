@@ -2,7 +2,8 @@
 
 ``pip install fcd`` is the flight controller alone; the ground station
 (``gcs``, checked by ``gcs-tui`` itself, which imports nothing of fcd), the
-figures and the campaign engine are extras.  A command that needs one says
+figures (``plot``: python-control installs matplotlib anyway, so nothing here checks
+it) and the campaign engine are extras.  A command that needs one says
 which, in one line, instead of failing with an ImportError.
 """
 
@@ -14,7 +15,6 @@ __all__ = ["EXTRAS", "MissingExtra", "require"]
 
 #: Extra -> the modules it installs (pyproject.toml names the packages).
 EXTRAS: dict[str, tuple[str, ...]] = {
-    "plot": ("matplotlib",),
     "campaign": ("dask", "distributed"),
 }
 
@@ -28,7 +28,7 @@ def require(extra: str, what: str) -> None:
 
     Examples
     --------
-    >>> require("plot", "fcd sim --plot")
+    >>> require("campaign", "fcd campaign")  # dask and distributed are installed here
     """
     missing = [name for name in EXTRAS[extra] if importlib.util.find_spec(name) is None]
     if missing:
