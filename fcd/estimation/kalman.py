@@ -117,6 +117,17 @@ Robustness
     (:class:`ResetReason`).  Variances are capped (``variance_cap``) so that
     states no sensor observes (x, y without GNSS) cannot grow until the
     covariance is too ill-conditioned to factor.
+Zero-velocity update
+    While the caller says the vehicle stands at rest (``step(..., at_rest=True)``:
+    the daemon does from power-up to a take-off, and after each landing), the
+    velocity is measured as zero with ``rest_velocity_sigma_mps`` = 0.05 m/s per
+    axis after every step, as PX4's EKF2 does when landed and still.  The filter
+    has no GNSS velocity; without this the accelerometer's bias and the attitude
+    error's leak of gravity drift the velocity estimate on the ground (measured:
+    0.5 m/s after 3 s standing, ``gnss-module`` noise), and the take-off starts
+    from that error.  Through the covariance it also trims the accelerometer's
+    bias states.  It runs in Python, not in the compiled step: a vehicle at rest
+    is not flying.
 Alignment
     The first valid sample of a sensor sets its states directly (no gate):
     attitude -> psi, theta, phi; GNSS -> x, y; barometer -> z (after the ground
@@ -172,6 +183,9 @@ from fcd.estimation.measurements import (
     DPHI,
     DPSI,
     DTHETA,
+    DX,
+    DY,
+    DZ,
     PHI,
     PSI,
     THETA,
@@ -295,6 +309,9 @@ class KalmanConfig:
     gate_inflation_after_s : float
         A sensor rejected by the gate for longer than this has the covariance of its states
         doubled at each further rejection [s], > 0 ("Innovation gate").
+    rest_velocity_sigma_mps : float
+        1-sigma of the zero-velocity update applied while the vehicle stands at rest
+        (``step(..., at_rest=True)``) [m/s], > 0 ("Zero-velocity update").
     baro_calibration_samples : int
         Valid barometer samples averaged into the ground reference, >= 1.
     sea_level_pressure_hpa : float
@@ -333,6 +350,7 @@ class KalmanConfig:
     gyro_sigma_rads: float = 0.005
     gate_probability: float = 0.9999
     realign_after_s: float = 3.0
+    rest_velocity_sigma_mps: float = 0.05
     gate_inflation_after_s: float = 0.5
     baro_calibration_samples: int = 10
     sea_level_pressure_hpa: float = STANDARD_SEA_LEVEL_PRESSURE_HPA
@@ -1053,6 +1071,7 @@ class KalmanFilter:
         self._gate = gate_thresholds(cfg.gate_probability)
         self._att_var = tuple(s * s for s in cfg.attitude_sigma_rad)
         self._baro_var = cfg.baro_sigma_m ** 2
+        self._rest_var = cfg.rest_velocity_sigma_mps ** 2
 
         # Preallocated kernel arrays: a step allocates only its Estimate.
         n = self._n
@@ -1216,7 +1235,7 @@ class KalmanFilter:
             baro_calibration_remaining=calib_left,
         )
 
-    def step(self, t_s: float, du, samples: Iterable[SensorSample] = ()) -> Estimate:
+    def step(self, t_s: float, du, samples: Iterable[SensorSample] = (), at_rest: bool = False) -> Estimate:
         """Advance to ``t_s``: predict with ``du``, update with the fresh samples.
 
         Parameters
@@ -1229,6 +1248,9 @@ class KalmanFilter:
         samples : iterable of SensorSample
             Every sample received since the last step, any order; magnetometer
             samples are ignored (the attitude sensor already fused them).
+        at_rest : bool
+            The vehicle stands still (on the ground, not taking off): the velocity is
+            also measured as zero ("Zero-velocity update").
 
         Returns
         -------
@@ -1474,6 +1496,10 @@ class KalmanFilter:
             self._reset(_REASON_OF_CODE[code], t_s, fresh)
             flags |= _F_RESET
             changed = True
+        elif at_rest:
+            self._zero_velocity_update()
+            self._x_good[:] = self._x
+            changed = True
         elif changed:
             self._x_good[:] = self._x
         if changed:
@@ -1503,6 +1529,17 @@ class KalmanFilter:
         k.used += 1
         k.last_t_s = t_s
         k.last_accepted_t_s = t_s
+
+    def _zero_velocity_update(self) -> None:
+        """Measure the velocity as zero ("Zero-velocity update"), Joseph form."""
+        x, p = self._x, self._p
+        rows = [DX, DY, DZ]
+        s_mat = p[np.ix_(rows, rows)] + self._rest_var * np.eye(3)
+        gain = np.linalg.solve(s_mat, p[rows, :]).T
+        x -= gain @ x[rows]
+        i_kh = np.eye(x.shape[0])
+        i_kh[:, rows] -= gain
+        p[:] = i_kh @ p @ i_kh.T + self._rest_var * gain @ gain.T
 
     def _align(self, rows, values, variances) -> None:
         """Set states to measured values; their covariance rows become the measurement's R."""
