@@ -14,8 +14,7 @@ from fcd.modes.base import PilotInput
 from fcd.params.registry import ParameterSet
 
 #: One motor (the third) gives 85 % of the thrust its curve says; every motor lags by 30 ms.  Numbered as
-#: the thesis numbers them (the third is the rear-right, counter-clockwise), as the figures here were measured:
-#: with ArduCopter's numbering the third is the front-left, clockwise, and the H-infinity on gnss-module flies it.
+#: the thesis numbers them (the third is the rear-right, counter-clockwise), as the figures here were measured.
 WEAK_MOTOR = dataclasses.replace(VehicleParameters(), motor_order="thesis", motor_thrust_scale=(1.0, 1.0, 0.85, 1.0),
                                  motor_time_constant_s=0.03)
 
@@ -31,16 +30,8 @@ def _centred(core, hw, seconds):
     return out, max(tilts)
 
 
-GROUND_WINDUP = pytest.mark.xfail(strict=True, reason=(
-    "measured: never leaves the ground: standing, the H-infinity GNSS loop's states wind up within a second on "
-    "the estimate's errors (motors 28, 36, 255, 250: the torque takes what the thrust needed), thrust 1.07 of "
-    "hover; holding its states on the ground stops the windup but then its thrust stays at 1.00 of hover, since "
-    "its answer to the altitude error is in those states. A take-off that spools up the thrust open-loop with "
-    "the states held (as ArduCopter's) is not done yet"))
-
-
 @pytest.mark.parametrize("controller, noise", [("lqi", "ideal"), ("hinf", "ideal"), ("lqi", "gnss-module"),
-                                               pytest.param("hinf", "gnss-module", marks=GROUND_WINDUP)])
+                                               ("hinf", "gnss-module")])
 def test_a_vehicle_with_one_motor_at_85_percent_holds_alt_hold_and_lands(controller, noise):
     params = ParameterSet({"CTL_TYPE": CONTROLLER_KINDS.index(controller), "MOT_ORDER": 1})
     core, hw = ready_vehicle(noise=noise, plant_vehicle=WEAK_MOTOR, params=params)

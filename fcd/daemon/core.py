@@ -595,7 +595,8 @@ class FlightCore:
         samples = self.sensors.process(t_s, samples, self.armed)
         dt = self.period_s if previous is None else min(max(t_s - previous, 0.0), DT_CLAMP_PERIODS * self.period_s)
         self.links.gateway_heard_s = t_s if gateway_heard_s is None else gateway_heard_s
-        estimate = self.kalman.step(t_s, self._du_applied, self._intake(samples))
+        estimate = self.kalman.step(t_s, self._du_applied, self._intake(samples),
+                                    at_rest=self.land_detector.landed)
         self._estimate = np.array(estimate.state)
         self._estimate_flags = estimate.flags
         self._apply_failsafes()
@@ -618,7 +619,7 @@ class FlightCore:
                 if landed:
                     self.land_detector.take_off(ground_z_m=self._estimate[Z])
                     self._reset_controller()
-                commands, u = self._control(setpoint)
+                commands, u = self._control(setpoint, self.land_detector.on_skids(self._estimate[Z], self.params))
                 self.hover.update(inputs.dt_s, self._achieved_thrust_n, self._estimate[THETA], self._estimate[PHI],
                                   self._estimate[DZ], reference[DZ], learning=setpoint.thrust_n is None)
                 landed = self.land_detector.update(t_s, reference[Z], self._estimate[Z], self._estimate[DZ],
@@ -676,11 +677,24 @@ class FlightCore:
     def motor_test_active(self) -> bool:
         return self._motor_test is not None
 
-    def _control(self, setpoint) -> tuple[np.ndarray, np.ndarray]:
+    def _control(self, setpoint, on_skids: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Motor commands and u for ``setpoint``; ``on_skids``: a take-off that has not lifted off yet.
+
+        On the skids the horizontal controller is relaxed, as ArduCopter's take-off relaxes
+        it: the controller is shown the vehicle standing still where the estimate puts it, and
+        a target there.  The ground holds the vehicle, while the estimate wanders with the
+        GNSS noise (measured: 0.5 m/s of estimated velocity standing, ``gnss-module`` noise);
+        shown that, an H-infinity controller's states wound up within a second (its gain from
+        a steady velocity to torque is about 20 N m per m/s) and saturated the motors in torque
+        before the vehicle left the ground.
+        """
         kind = controller_kind(self.params)
         controller = self.bank[(setpoint.model, kind)]
         index = self._indices[setpoint.model]
         estimate, reference = self._estimate.copy(), setpoint.reference.copy()
+        if on_skids:
+            estimate[[DX, DY]] = 0.0
+            reference[[X, Y, DX, DY]] = estimate[[X, Y, DX, DY]]
         if setpoint.model == "gnss":
             _to_heading_frame(estimate, self._estimate[PSI])
             _to_heading_frame(reference, self._estimate[PSI])

@@ -48,6 +48,8 @@ declare("LAND_DETECT_VZ", float, 0.15, "m/s", 0.02, 1.0, "Largest vertical speed
 declare("LAND_DETECT_THR", float, 0.95, "", 0.3, 1.0,
         "Commanded thrust below this fraction of the learned hover thrust counts as cut.")
 declare("LAND_DETECT_LAG", float, 0.5, "m", 0.1, 2.0, "How far the altitude reference must run below the estimate.")
+declare("TKOFF_LIFT_M", float, 0.3, "m", 0.05, 2.0,
+        "Climb above the take-off altitude estimate after which a take-off counts as lifted off.")
 
 
 class LandDetector:
@@ -58,11 +60,23 @@ class LandDetector:
         self._since_s: float | None = None
         self._altitudes: deque[tuple[float, float]] = deque()  # (t [s], z_hat [m]) over 2 LAND_DETECT_S
         self._ground_z_m = 0.0
+        self.lifting_off = False
 
     def take_off(self, ground_z_m: float = 0.0) -> None:
         """Airborne from ``ground_z_m`` [m], the altitude estimate on the ground."""
         self.landed, self._since_s, self._ground_z_m = False, None, ground_z_m
+        self.lifting_off = True
         self._altitudes.clear()
+
+    def on_skids(self, z_hat_m: float, params: ParameterSet) -> bool:
+        """Whether a take-off is still on the ground: ``TKOFF_LIFT_M`` not yet climbed since :meth:`take_off`.
+
+        Once the altitude estimate has risen that far the vehicle has lifted off for the rest of
+        the flight (until it lands again).
+        """
+        if self.lifting_off and z_hat_m - self._ground_z_m >= params["TKOFF_LIFT_M"]:
+            self.lifting_off = False
+        return self.lifting_off and not self.landed
 
     def update(self, t_s: float, z_ref_m: float, z_hat_m: float, dz_hat_mps: float, thrust_fraction: float,
                params: ParameterSet, velocity_trusted: bool = True) -> bool:
