@@ -290,10 +290,15 @@ def test_mavproxy_announces_no_false_alarm_on_the_ground_or_in_a_mission(tmp_pat
             proxy.type("mode AUTO")
             at = proxy.expect("Mode AUTO", since=at)
             deadline = time.monotonic() + 180.0
+            armed = True
             while not any("DISARMED" in line for line in proxy.lines[at:]):
                 assert time.monotonic() < deadline, "the mission never landed:\n" + "".join(proxy.lines[-40:])
-                m = vehicle.recv("SYS_STATUS", timeout=1.0)
-                if m is not None and not any("DISARMED" in line for line in proxy.lines[at:]):
+                m = vehicle.recv(["SYS_STATUS", "HEARTBEAT"], timeout=1.0)
+                if m is not None and m.get_type() == "HEARTBEAT":
+                    # The vehicle's own word: MAVProxy prints DISARMED a little later, and a disarmed
+                    # vehicle's pre-arm bit rightly says whether it could arm again.
+                    armed = bool(m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                elif m is not None and armed:
                     statuses.append(m)  # armed, in flight
         finally:
             proxy.close()
