@@ -65,6 +65,10 @@ class GnssSample:
     ``v_acc_m`` the vertical 1-sigma.  ``time_utc_s`` is the receiver's time of the
     fix, seconds since the UNIX epoch in UTC, NaN where the source does not know
     it (SITL); ``t_s`` is when the sample arrived, on the monotonic clock.
+    ``ground_speed_mps`` and ``course_deg`` are the receiver's horizontal speed and
+    its direction, degrees clockwise from true north in [0, 360) (NMEA RMC, UBX
+    NAV-PVT gSpeed and headMot, gpsd TPV speed and track), NaN where the source
+    gives none.
     """
 
     t_s: float
@@ -76,6 +80,8 @@ class GnssSample:
     fix_type: int  # MAVLink GPS_FIX_TYPE: 0 no receiver, 1 no fix, 2 2D, 3 3D, 4..8 DGPS / RTK
     satellites: int
     time_utc_s: float = float("nan")
+    ground_speed_mps: float = float("nan")
+    course_deg: float = float("nan")
 
 
 @dataclass(frozen=True, slots=True)

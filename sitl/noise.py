@@ -184,6 +184,8 @@ class GnssNoise:
         Reported vertical accuracy = this ratio times the reported horizontal one.
     satellites : int
         Satellites used in the fix (constant).
+    speed_sigma_mps : float
+        White error of the reported ground velocity, 1-sigma per horizontal axis [m/s].
     """
 
     horizontal_sigma_m: float
@@ -196,6 +198,7 @@ class GnssNoise:
     h_acc_max_m: float
     v_acc_per_h_acc: float
     satellites: int
+    speed_sigma_mps: float = 0.0
 
     def __post_init__(self) -> None:
         _check_fields(self, "gnss", positive=("error_time_constant_s", "h_acc_time_constant_s"))
@@ -327,6 +330,9 @@ THESIS_PHONE = NoiseProfile(
         # 4.4.2: "visibility of more than six satellites of the GPS and GLONASS
         # constellations"; 9 used is an assumption.
         satellites=9,
+        # Assumption: Android's speed accuracy (getSpeedAccuracyMetersPerSecond) of a
+        # phone's receiver, about 0.5 m/s.
+        speed_sigma_mps=0.5,
     ),
     attitude=AttitudeNoise(
         # Fig. 4.18b: drift of about psi 0.04, theta -0.02 rad and an initial phi
@@ -390,6 +396,9 @@ GNSS_MODULE = NoiseProfile(
         v_acc_per_h_acc=1.5,
         # Assumption: GPS+GLONASS under open sky.
         satellites=14,
+        # u-blox NEO-M8 datasheet: velocity accuracy 0.05 m/s; NAV-PVT's sAcc of a
+        # moving hobby vehicle is nearer 0.1 m/s.
+        speed_sigma_mps=0.1,
     ),
     attitude=AttitudeNoise(
         # Assumption: an AHRS fused from the MPU-9250 (DMP or a Madgwick/Mahony

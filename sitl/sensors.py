@@ -87,6 +87,7 @@ from sitl.plant import (
     TRUTH_IMU_RATE_RADS,
     TRUTH_IMU_SPECIFIC_FORCE_MPS2,
     TRUTH_POSITION_ENU_M,
+    TRUTH_VELOCITY_ENU_MPS,
     truth_row,
 )
 
@@ -119,7 +120,7 @@ EARTH_FIELD_DECLINATION_DEG = -5.31
 SENSOR_ORDER = ("accel", "gyro", "mag", "baro", "gnss", "attitude")
 
 #: Names of the random streams, in SeedSequence.spawn order (append, never reorder).
-STREAMS = ("bias", "accel", "gyro", "mag", "baro", "baro-jumps", "gnss", "attitude")
+STREAMS = ("bias", "accel", "gyro", "mag", "baro", "baro-jumps", "gnss", "attitude", "gnss-velocity")
 
 _BLOCK = 1024
 
@@ -429,6 +430,7 @@ class SensorSuite:
                           _GaussMarkov(g.vertical_sigma_m, g.error_time_constant_s, z()))
         self._gnss_hacc = _GaussMarkov(g.h_acc_sigma_m, g.h_acc_time_constant_s, z())
         self._gnss_noisy = g.horizontal_sigma_m > 0.0 or g.vertical_sigma_m > 0.0
+        self._gnss_velocity_z = _normals(rngs["gnss-velocity"]).__next__  # its own stream: the others stay as seeded
 
         a = p.attitude
         self._att_z = _normals(rngs["attitude"]).__next__
@@ -580,8 +582,14 @@ class SensorSuite:
         else:
             h_acc = g.h_acc_mean_m
         lat, lon, alt = self.projection.to_geodetic(x, y, z_up)
+        v_east, v_north = row[TRUTH_VELOCITY_ENU_MPS:TRUTH_VELOCITY_ENU_MPS + 2]
+        if g.speed_sigma_mps > 0.0:
+            v_east += g.speed_sigma_mps * self._gnss_velocity_z()
+            v_north += g.speed_sigma_mps * self._gnss_velocity_z()
         return GnssSample(t_s=t, lat_deg=lat, lon_deg=lon, alt_amsl_m=alt, h_acc_m=h_acc,
-                          v_acc_m=h_acc * g.v_acc_per_h_acc, fix_type=3, satellites=g.satellites)
+                          v_acc_m=h_acc * g.v_acc_per_h_acc, fix_type=3, satellites=g.satellites,
+                          ground_speed_mps=math.hypot(v_east, v_north),
+                          course_deg=math.degrees(math.atan2(v_east, v_north)) % 360.0)
 
     def _attitude(self, row, t: float) -> AttitudeSample:
         psi, theta, phi = row[TRUTH_EULER_RAD:TRUTH_EULER_RAD + 3]

@@ -6,7 +6,7 @@ estimate's frame, and returns a pymavlink message.  Conventions: the estimate
 is ENU in the thesis's state order (eq. 2.30); MAVLink wants NED and
 FRD, heading clockwise from North; altitudes in mm, speeds in cm/s where the
 message says so.  GPS_RAW_INT reports the receiver's last fix as it came (its
-position, altitude, accuracy and satellites; a fix older than
+position, altitude, accuracy, ground speed, course and satellites; a fix older than
 :data:`GNSS_FIX_FRESH_S` is reported as no fix), not the filter's estimate.
 """
 
@@ -156,10 +156,12 @@ def gps_raw_int(out, status, projection):
                                                    _UNUSED_U16, _UNUSED_U16, _UNUSED_U16, _UNUSED_U16, 255)
     fresh = out.t_s - fix.t_s <= GNSS_FIX_FRESH_S
     h_acc_cm = min(int(fix.h_acc_m * 100), 65534) if math.isfinite(fix.h_acc_m) else _UNUSED_U16
+    speed_cms = min(int(round(fix.ground_speed_mps * 100)), 65534) if fix.ground_speed_mps >= 0.0 else _UNUSED_U16
+    course_cdeg = int(round(fix.course_deg * 100)) % 36000 if math.isfinite(fix.course_deg) else _UNUSED_U16
     return mavlink.MAVLink_gps_raw_int_message(
         int(time.time() * 1e6), fix.fix_type if fresh else mavlink.GPS_FIX_TYPE_NO_FIX,
         int(round(fix.lat_deg * 1e7)), int(round(fix.lon_deg * 1e7)), int(round(fix.alt_amsl_m * 1000)),
-        h_acc_cm, _UNUSED_U16, _UNUSED_U16, _UNUSED_U16, min(max(fix.satellites, 0), 254))
+        h_acc_cm, _UNUSED_U16, speed_cms, course_cdeg, min(max(fix.satellites, 0), 254))
 
 
 def vfr_hud(out, status, projection):

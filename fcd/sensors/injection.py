@@ -73,7 +73,7 @@ INJECTION_LOSS_TIMEOUT_S = 1.5
 # HIL_SENSOR_UPDATED_FLAGS and GPS_INPUT_IGNORE_FLAGS of common.xml.
 _ACC, _GYRO, _MAG, _ABS_PRESSURE = 0x007, 0x038, 0x1C0, 0x200
 _IGNORE_ALT, _IGNORE_HDOP, _IGNORE_VDOP = 1, 2, 4
-_IGNORE_H_ACC, _IGNORE_V_ACC = 64, 128
+_IGNORE_VEL_HORIZ, _IGNORE_H_ACC, _IGNORE_V_ACC = 8, 64, 128
 _GPS_EPOCH = datetime(1980, 1, 6, tzinfo=timezone.utc)
 _UNIX_2000_US = 946_684_800_000_000
 _QUATERNION_NORM_TOLERANCE = 0.1
@@ -186,7 +186,7 @@ class InjectionDecoder:
         return out, ""
 
     def _fix(self, t_s: float, fix_type: int, lat_deg: float, lon_deg: float, alt_m: float, h_acc_m: float,
-             v_acc_m: float, satellites: int, utc_s: float):
+             v_acc_m: float, satellites: int, utc_s: float, speed_mps: float = _NAN, course_deg: float = _NAN):
         """The GnssSample, or the refusal, of a HIL_GPS or GPS_INPUT."""
         if not 0 <= satellites <= 255:
             return [], "satellites out of range"
@@ -196,7 +196,10 @@ class InjectionDecoder:
             return [], "position out of range"
         if math.isinf(alt_m) or math.isinf(h_acc_m) or math.isinf(v_acc_m) or h_acc_m < 0.0 or v_acc_m < 0.0:
             return [], "altitude or accuracy impossible"
-        return [GnssSample(t_s, lat_deg, lon_deg, alt_m, h_acc_m, v_acc_m, fix_type, satellites, utc_s)], ""
+        if not (speed_mps >= 0.0 or math.isnan(speed_mps)) or math.isinf(course_deg):
+            return [], "ground speed or course impossible"
+        return [GnssSample(t_s, lat_deg, lon_deg, alt_m, h_acc_m, v_acc_m, fix_type, satellites, utc_s, speed_mps,
+                           course_deg % 360.0)], ""
 
     def _hil_gps(self, m, t_s: float):
         eph, epv = int(m.eph), int(m.epv)
@@ -204,8 +207,10 @@ class InjectionDecoder:
         v_acc = _NAN if epv == 0xFFFF else epv / 100.0 * self.uere_m
         satellites = int(m.satellites_visible)
         utc_s = m.time_usec * 1e-6 if m.time_usec > _UNIX_2000_US else _NAN
+        speed = _NAN if int(m.vel) == 0xFFFF else m.vel / 100.0
+        course = _NAN if int(m.cog) == 0xFFFF else m.cog / 100.0
         return self._fix(t_s, int(m.fix_type), m.lat * 1e-7, m.lon * 1e-7, m.alt / 1000.0, h_acc, v_acc,
-                         0 if satellites == 255 else satellites, utc_s)
+                         0 if satellites == 255 else satellites, utc_s, speed, course)
 
     def _gps_input(self, m, t_s: float):
         ignore = int(m.ignore_flags)
@@ -229,8 +234,13 @@ class InjectionDecoder:
             utc = _GPS_EPOCH + timedelta(weeks=int(m.time_week), milliseconds=int(m.time_week_ms),
                                          seconds=-GPS_UTC_LEAP_S)
             utc_s = utc.timestamp()
+        speed = course = _NAN
+        if not ignore & _IGNORE_VEL_HORIZ:
+            if not _finite(m.vn, m.ve):
+                return [], "velocity not finite"
+            speed, course = math.hypot(m.vn, m.ve), math.degrees(math.atan2(m.ve, m.vn))
         return self._fix(t_s, fix_type, m.lat * 1e-7, m.lon * 1e-7, alt, h_acc, v_acc, int(m.satellites_visible),
-                         utc_s)
+                         utc_s, speed, course)
 
     @staticmethod
     def _position(m, t_s: float, source: str, euler_ned, covariance, reset_counter: int = 0):

@@ -176,17 +176,20 @@ class GpsdDecoder(LineDecoder):
             alt = _number(report, "altHAE") - _number(report, "geoidSep")
         if math.isnan(alt):
             alt = _number(report, "alt")
+        speed, course = _number(report, "speed"), _number(report, "track") % 360.0
+        if speed < 0.0:
+            speed = _NAN
         gst = self._gst
         if gst is not None and t_s - gst[0] <= GST_MAX_AGE_S:
             return GnssSample(t_s, lat, lon, alt, horizontal_accuracy_m(gst[1], gst[2]), gst[3], mode,
-                              self._satellites, utc_s)
+                              self._satellites, utc_s, speed, course)
         epx, epy = _number(report, "epx"), _number(report, "epy")
         if not (math.isnan(epx) or math.isnan(epy)):
             h_acc = horizontal_accuracy_m(epy / Z95, epx / Z95)
         else:
             h_acc = _number(report, "eph") * math.sqrt(2.0) / _R95
         v_acc = _number(report, "epv") / Z95
-        return GnssSample(t_s, lat, lon, alt, h_acc, v_acc, mode, self._satellites, utc_s)
+        return GnssSample(t_s, lat, lon, alt, h_acc, v_acc, mode, self._satellites, utc_s, speed, course)
 
 
 class GpsdSource(StreamGnssSource):

@@ -17,9 +17,11 @@ GST (the receiver's error statistics)
     GST, ``h_acc_m`` = HDOP * ``uere_m`` and ``v_acc_m`` = VDOP * ``uere_m`` (the DOP
     definition with an assumed 1-sigma user range error, default
     :data:`DEFAULT_UERE_M`), NaN where the DOP is missing.
-RMC (date)
+RMC (date, speed and course)
     Its date, with GGA's time of day, gives ``time_utc_s`` (GGA has no date);
-    NaN until an RMC arrived.
+    NaN until an RMC arrived.  Its speed over ground (knots) and true course give
+    ``ground_speed_mps`` and ``course_deg`` (NaN without a recent RMC, or where it
+    leaves them empty).
 
 "Recent" means received at most :data:`CONTEXT_MAX_AGE_S` before the GGA.  Within
 one epoch receivers send RMC and GGA before GSA and GST, so a GGA takes the
@@ -28,7 +30,7 @@ previous epoch's mode and accuracy: the position is never held back for them.
 Refused and counted in ``errors`` (never raised): a line that is not ASCII, does
 not start with ``$``, is longer than :data:`MAX_SENTENCE_CHARS`, has no checksum
 or a wrong one (pynmea2's ``check=True``), or a GGA/GSA/GST whose fields do not
-parse or are impossible (latitude beyond 90 deg, a negative DOP).  Well-formed
+parse or are impossible (latitude beyond 90 deg, a negative DOP, a negative speed).  Well-formed
 sentences of other types (GSV, VTG, GLL, proprietary $PUBX, ...) are ignored and
 counted in ``ignored``.
 
@@ -64,6 +66,8 @@ __all__ = ["NmeaDecoder", "NmeaSource", "DEFAULT_UERE_M", "CONTEXT_MAX_AGE_S", "
 
 #: A GSA, GST or RMC older than this [s] no longer applies to a GGA.
 CONTEXT_MAX_AGE_S = 2.0
+#: One knot [m/s].
+KNOT_MPS = 1852.0 / 3600.0
 #: NMEA 0183 allows 82 characters; receivers' high-precision modes go a little beyond.
 MAX_SENTENCE_CHARS = 120
 _NAN = float("nan")
@@ -99,6 +103,7 @@ class NmeaDecoder(LineDecoder):
         self._gsa: tuple[float, int, float, float] | None = None  # t_s, mode, hdop, vdop
         self._gst: tuple[float, float, float] | None = None       # t_s, h_acc, v_acc
         self._date: tuple[float, date, datetime] | None = None    # t_s, date, the RMC's UTC
+        self._motion: tuple[float, float, float] | None = None    # t_s, the RMC's ground speed [m/s] and course [deg]
 
     def _line(self, line: bytes, t_s: float) -> GnssSample | None:
         if len(line) > MAX_SENTENCE_CHARS or not line.startswith(b"$"):
@@ -122,6 +127,7 @@ class NmeaDecoder(LineDecoder):
             elif isinstance(message, pynmea2.RMC):
                 if message.datestamp is not None and message.timestamp is not None:
                     self._date = (t_s, message.datestamp, datetime.combine(message.datestamp, message.timestamp))
+                self._rmc_motion_in(message, t_s)
             else:
                 self.ignored += 1
         except (ValueError, TypeError, AttributeError):
@@ -141,6 +147,12 @@ class NmeaDecoder(LineDecoder):
             raise ValueError("negative GST sigma")
         if not (math.isnan(s_lat) or math.isnan(s_lon)):
             self._gst = (t_s, horizontal_accuracy_m(s_lat, s_lon), s_alt)
+
+    def _rmc_motion_in(self, m, t_s: float) -> None:
+        speed_kn, course = _float(m.spd_over_grnd), _float(m.true_course)
+        if speed_kn < 0.0 or (math.isfinite(course) and not 0.0 <= course <= 360.0):
+            raise ValueError("impossible RMC speed or course")
+        self._motion = (t_s, speed_kn * KNOT_MPS, course % 360.0)
 
     def _utc_s(self, m, t_s: float) -> float:
         if self._date is None or m.timestamp is None or t_s - self._date[0] > CONTEXT_MAX_AGE_S:
@@ -181,7 +193,11 @@ class NmeaDecoder(LineDecoder):
             h_acc, v_acc = gst[1], gst[2]
         else:
             h_acc, v_acc = hdop * self.uere_m, vdop * self.uere_m
-        return GnssSample(t_s, lat, lon, alt, h_acc, v_acc, fix_type, satellites, utc_s)
+        speed, course = _NAN, _NAN
+        motion = self._motion
+        if motion is not None and t_s - motion[0] <= CONTEXT_MAX_AGE_S:
+            speed, course = motion[1], motion[2]
+        return GnssSample(t_s, lat, lon, alt, h_acc, v_acc, fix_type, satellites, utc_s, speed, course)
 
 
 class NmeaSource(StreamGnssSource):

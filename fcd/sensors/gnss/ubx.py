@@ -192,7 +192,9 @@ class UbxDecoder:
         h_acc_m, v_acc_m = m.hAcc / 1000.0, m.vAcc / 1000.0
         if not all(math.isfinite(v) for v in (alt_m, h_acc_m, v_acc_m)):
             return None
-        return GnssSample(t_s, lat, lon, alt_m, h_acc_m, v_acc_m, 2 if m.fixType == 2 else 3, satellites, utc_s)
+        speed_mps, course_deg = m.gSpeed / 1000.0, float(m.headMot) % 360.0
+        return GnssSample(t_s, lat, lon, alt_m, h_acc_m, v_acc_m, 2 if m.fixType == 2 else 3, satellites, utc_s,
+                          speed_mps if speed_mps >= 0.0 else _NAN, course_deg)
 
 
 class UbxSource(StreamGnssSource):
