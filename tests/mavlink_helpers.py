@@ -138,6 +138,15 @@ class VehicleProcess:
             time.sleep(0.2)
         raise AssertionError("never ready to arm")
 
+    def upload_mission(self, rows, timeout: float = 10.0):
+        """Upload ``rows`` of (frame, command, p1, p2, p3, p4, x, y, z, autocontinue), x and y as sent; the MISSION_ACK."""
+        self.drain()
+        self.mav.mission_count_send(1, 1, len(rows), 0)
+        while (m := self.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], timeout=timeout)).get_type() != "MISSION_ACK":
+            frame, command, p1, p2, p3, p4, x, y, z, autocontinue = rows[m.seq]
+            self.mav.mission_item_int_send(1, 1, m.seq, frame, command, 0, autocontinue, p1, p2, p3, p4, x, y, z, 0)
+        return m
+
     def statustexts(self, timeout: float = 2.0) -> list[str]:
         texts, deadline = [], time.monotonic() + timeout
         while (left := deadline - time.monotonic()) > 0:

@@ -281,15 +281,6 @@ def _every_command(home):
     return rows
 
 
-def _upload_rows(vehicle, rows):
-    vehicle.drain()
-    vehicle.mav.mission_count_send(1, 1, len(rows), 0)
-    while (m := vehicle.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], timeout=REPLY_S)).get_type() != "MISSION_ACK":
-        frame, command, p1, p2, p3, p4, x, y, z, autocontinue = rows[m.seq]
-        vehicle.mav.mission_item_int_send(1, 1, m.seq, frame, command, 0, autocontinue, p1, p2, p3, p4, x, y, z, 0)
-    return m
-
-
 def _fields(m):
     return (m.frame, m.command, m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z, m.autocontinue)
 
@@ -298,7 +289,7 @@ def test_every_item_downloads_as_it_was_uploaded_also_after_a_restart(tmp_path):
     with VehicleProcess(tmp_path) as vehicle:
         here = vehicle.recv("GLOBAL_POSITION_INT", timeout=REPLY_S)
         rows = _every_command((here.lat * 1e-7, here.lon * 1e-7))
-        assert _upload_rows(vehicle, rows).type == 0
+        assert vehicle.upload_mission(rows).type == 0
         got = _download(vehicle)
         assert [(m.mission_type, *_fields(m)) for m in got[1:]] == [(0, *row) for row in rows[1:]]
         assert (got[0].x, got[0].y) == rows[0][6:8]  # seq 0 is the vehicle's home, as ArduPilot sends it

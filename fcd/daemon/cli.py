@@ -343,6 +343,7 @@ async def _fly(config: dict, args, core, hardware, store, mission_store, links, 
                                Path(config["signing"]["key_path"]), config["signing"]["require"],
                                sensor_injection=injection_source(hub.sources) if hub is not None else None)
     endpoint.adopt_links(links)
+    endpoint.recorder = flight_log
     core.sensors.on_stored = core.on_params_changed = daemon.parameters.store_soon
     log.info("fcd running: %s, %s, system %d, links %s", "SITL" if args.sitl else "hardware",
              "lockstep" if args.lockstep else f"{args.speedup:g}x real time", config["links"]["sysid"],

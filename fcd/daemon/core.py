@@ -97,6 +97,8 @@ class CoreOutput:
     gnss: GnssSample | None = None
     #: In SITL, the plant's truth at the end of the period (the flight log's SIM_STATE); None on a vehicle.
     sim_truth: object = None
+    #: The filter's innovation test ratios of GNSS, barometer and attitude (ESTIMATOR_STATUS; below 1: accepted).
+    estimator_test_ratios: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -645,7 +647,8 @@ class FlightCore:
         self._reached_total = self._reached_before + len(reached)
         self.last = CoreOutput(t_s, self.armed, self.modes.name, commands, self._estimate, reference, u,
                                self._saturated, landed, self.health(), auto.current_item, self._reached_total,
-                               tuple(reached[-8:]), self.links.gnss)
+                               tuple(reached[-8:]), self.links.gnss,
+                               estimator_test_ratios=self.kalman.test_ratios())
         return self.last
 
     _landed_at_s: float | None = None

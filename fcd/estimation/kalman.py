@@ -1222,6 +1222,17 @@ class KalmanFilter:
         """Reset now, as after a failure (reason ``REQUESTED``); counted like any reset."""
         self._reset(ResetReason.REQUESTED, self._t_model_s if t_s is None else t_s, ())
 
+    def test_ratios(self) -> tuple[float, float, float]:
+        """The innovation test ratios of the last GNSS, barometer and attitude samples (0: none yet).
+
+        A ratio is the sample's normalized innovation squared over its gate's threshold
+        ("Innovation gate"): below 1 the gate accepts, as the test ratios of ArduPilot's
+        EKF and of MAVLink's ESTIMATOR_STATUS mean.
+        """
+        c, gate = self._counters, self._gate
+        return tuple(0.0 if math.isnan(c[g].last_nis) else c[g].last_nis / gate[dof]
+                     for g, dof in ((_GNSS, 2), (_BARO, 1), (_ATT, 3)))
+
     def status(self) -> KalmanStatus:
         """A snapshot of the counters and health."""
         c = self._counters

@@ -48,6 +48,15 @@ log = logging.getLogger(__name__)
 
 #: A STATUSTEXT is cut after this many 50-byte chunks.
 STATUSTEXT_MAX_CHUNKS = 4
+#: What the flight log records of the messages received (the commands and pilot input a ground station sent) ...
+RECORDED_RECEIVED = frozenset({
+    "COMMAND_LONG", "COMMAND_INT", "MANUAL_CONTROL", "SET_MODE", "PARAM_SET", "MISSION_COUNT", "MISSION_ITEM_INT",
+    "MISSION_ITEM", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT", "SET_POSITION_TARGET_LOCAL_NED",
+    "SET_POSITION_TARGET_GLOBAL_INT", "SET_ATTITUDE_TARGET"})
+#: ... and of those sent (the vehicle's answers; PARAM_VALUE also for each change, RECORD_CHANGES_PERIOD_S).
+RECORDED_SENT = frozenset({"COMMAND_ACK", "PARAM_VALUE", "MISSION_ACK", "MISSION_ITEM_REACHED"})
+#: How often parameter changes are looked for while a flight log is open [s].
+RECORD_CHANGES_PERIOD_S = 1.0
 #: How often the vehicle status (home, pre-arm checks) is fetched from the control thread [s].
 STATUS_PERIOD_S = 0.5
 #: The endpoint's loop period [s].
@@ -102,6 +111,10 @@ class VehicleEndpoint:
         self.foreign_messages = 0
         self.handler_errors = 0
         self._failed_kinds: set[str] = set()
+        #: The flight log (:class:`fcd.mavlink.tlog.FlightLog`) that records what crosses the links, or None.
+        self.recorder = None
+        self._recorded_log = None  # the log the parameters and mission were last written into
+        self._changes_due_s = 0.0
         self.commands = CommandServer(self)
         self.params = ParamServer(self)
         self.mission = MissionServer(self, mission_path)
@@ -192,6 +205,8 @@ class VehicleEndpoint:
         if not self._for_us(message):
             self.foreign_messages += 1
             return
+        if self.recorder is not None and kind in RECORDED_RECEIVED:
+            self.recorder.packet(message.get_msgbuf())
         if kind in CommandServer.MESSAGES:
             self.commands.on_message(link, message)
         elif kind in ParamServer.MESSAGES:
@@ -208,6 +223,8 @@ class VehicleEndpoint:
         packet = message.pack(self.mav)
         for out in (link,) if link is not None else self.links:
             out.send(packet)
+        if self.recorder is not None and message.get_type() in RECORDED_SENT:
+            self.recorder.packet(packet)
 
     def statustext(self, severity: int, text: str) -> None:
         """STATUSTEXT; a text longer than 50 bytes goes as MAVLink 2 chunks (one id, chunk_seq 0, 1, ...)."""
@@ -261,6 +278,8 @@ class VehicleEndpoint:
     async def fresh_status(self) -> VehicleStatus:
         """The vehicle status taken now on the control thread (also kept as :attr:`status`)."""
         self.status = await asyncio.wrap_future(self.daemon.call(self.daemon.core.status))
+        if self.recorder is not None:
+            self.recorder.status = self.status
         return self.status
 
     async def _refresh_status(self) -> None:
@@ -319,6 +338,34 @@ class VehicleEndpoint:
         self.mission.tick(now)
         if out is not None:
             self._telemetry(out, now)
+        self._feed_recorder(now)
+
+    def _feed_recorder(self, now: float) -> None:
+        """Into a flight log just begun, every parameter and the mission; after, each second, what changed."""
+        recorder = self.recorder
+        if recorder is None or not recorder.open:
+            return
+        if recorder.path != self._recorded_log:
+            self._recorded_log, self._changes_due_s = recorder.path, now + RECORD_CHANGES_PERIOD_S
+            asyncio.ensure_future(self._record_snapshot(recorder))
+        elif now >= self._changes_due_s:
+            self._changes_due_s = now + RECORD_CHANGES_PERIOD_S
+            asyncio.ensure_future(self._record_task(self.params.record(recorder, changes_only=True)))
+
+    async def _record_snapshot(self, recorder) -> None:
+        await self._record_task(self.params.record(recorder, changes_only=False))
+        await self._record_task(self._record_mission(recorder))
+
+    async def _record_mission(self, recorder) -> None:
+        for message in await self.mission.log_messages():
+            recorder.message(message)
+
+    async def _record_task(self, task) -> None:
+        """Await a recording task; its failure is contained (the log misses it, the links do not)."""
+        try:
+            await task
+        except Exception as error:
+            self._contain("flight log", error)
 
     def _contain(self, kind: str, error: Exception) -> None:
         """A handler's or builder's failure: counted in :attr:`handler_errors`, logged once per kind."""

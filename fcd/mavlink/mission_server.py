@@ -222,18 +222,30 @@ class MissionServer:
             self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission: no item {seq} (0..{count - 1})")
             self._ack(link, peer, MissionResult.INVALID_SEQUENCE)
             return
+        if seq == 0 and self._home is None:
+            await self._fetch_home()
+        self.endpoint.send(self._item_message(seq, peer), link)
+
+    def _item_message(self, seq: int, peer: tuple[int, int]):
+        """MISSION_ITEM_INT ``seq`` for ``peer`` (system, component); seq 0 is home (fetched already)."""
         current = self._current[0]
         if seq == 0:
-            home = self._home or await self._fetch_home()
-            wire = home_to_wire(*home, current=current == 0)
+            wire = home_to_wire(*self._home, current=current == 0)
         else:
             wire = item_to_wire(seq, self.items[seq], current=seq == current)
         global_frame = wire.frame != mavlink.MAV_FRAME_MISSION
         x = int(round(wire.x_deg * 1e7)) if global_frame else int(wire.x_deg)
         y = int(round(wire.y_deg * 1e7)) if global_frame else int(wire.y_deg)
-        self.endpoint.send(mavlink.MAVLink_mission_item_int_message(
+        return mavlink.MAVLink_mission_item_int_message(
             peer[0], peer[1], seq, wire.frame, wire.command, wire.current, wire.autocontinue, wire.p1, wire.p2,
-            wire.p3, wire.p4, x, y, wire.z_m, _MISSION_TYPE), link)
+            wire.p3, wire.p4, x, y, wire.z_m, _MISSION_TYPE)
+
+    async def log_messages(self) -> list:
+        """The mission in force as a download would give it (MISSION_COUNT, then every MISSION_ITEM_INT), for the log."""
+        await self._fetch_home()
+        count = max(len(self.items), 1)
+        return [mavlink.MAVLink_mission_count_message(0, 0, count, _MISSION_TYPE),
+                *(self._item_message(seq, (0, 0)) for seq in range(count))]
 
     # -- current item and progress ---------------------------------------------------------
 

@@ -50,6 +50,7 @@ class ParamServer:
         self.wire = ParamTable(daemon.core.params.table, endpoint.system_id)
         self.refused_sets = 0
         self._tasks: set[asyncio.Task] = set()
+        self._logged: dict[str, float] = {}  # the wire values the flight log holds
 
     def on_message(self, link, message) -> None:
         kind = message.get_type()
@@ -75,9 +76,23 @@ class ParamServer:
         params = self.daemon.core.params
         return await asyncio.wrap_future(self.daemon.call(params.values))
 
+    @staticmethod
+    def _message(value: ParamValue):
+        return mavlink.MAVLink_param_value_message(value.name.encode(), value.value, value.param_type, value.count,
+                                                   value.index)
+
     def _send(self, value: ParamValue, link=None) -> None:
-        self.endpoint.send(mavlink.MAVLink_param_value_message(value.name.encode(), value.value, value.param_type,
-                                                               value.count, value.index), link)
+        self.endpoint.send(self._message(value), link)
+
+    async def record(self, recorder, changes_only: bool) -> None:
+        """Every PARAM_VALUE into ``recorder`` (the flight log), or with ``changes_only`` those changed since."""
+        values = self.wire.values(await self._values())
+        if not changes_only:
+            self._logged = {}
+        for value in values:
+            if self._logged.get(value.name) != value.value:
+                self._logged[value.name] = value.value
+                recorder.message(self._message(value))
 
     async def _list(self, link) -> None:
         values = await self._values()

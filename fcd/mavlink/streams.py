@@ -60,8 +60,10 @@ class StreamSchedule:
     False
     """
 
-    def __init__(self) -> None:
-        self.interval_s = {name: 1.0 / rate for name, rate in DEFAULT_RATES_HZ.items()}
+    def __init__(self, rates_hz: dict[str, float] | None = None) -> None:
+        """``rates_hz``: each message's rate when nobody asked [Hz] (default :data:`DEFAULT_RATES_HZ`)."""
+        self.defaults_hz = dict(DEFAULT_RATES_HZ if rates_hz is None else rates_hz)
+        self.interval_s = {name: 1.0 / rate for name, rate in self.defaults_hz.items()}
         self._last: dict[str, float] = {}
 
     def due(self, name: str, now_s: float) -> bool:
@@ -96,10 +98,10 @@ class StreamSchedule:
     def set_interval(self, message_id: int, interval_us: float) -> bool:
         """SET_MESSAGE_INTERVAL: 0 default, -1 stop, else the interval [us]; False if not streamable."""
         name = _NAMES.get(int(message_id)) if math.isfinite(message_id) else None
-        if name is None or name not in DEFAULT_RATES_HZ or not math.isfinite(interval_us):
+        if name is None or name not in self.defaults_hz or not math.isfinite(interval_us):
             return False
         if interval_us == 0:
-            self.interval_s[name] = 1.0 / DEFAULT_RATES_HZ[name]
+            self.interval_s[name] = 1.0 / self.defaults_hz[name]
         elif interval_us < 0:
             self.interval_s[name] = math.inf
         else:

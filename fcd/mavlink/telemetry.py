@@ -206,6 +206,32 @@ def battery_status(out, status, projection):
                                                   32767, cells, -1, -1, -1, -1)
 
 
+#: ESTIMATOR_STATUS flags of an aligned estimate: attitude, velocity and position, relative and vertical.
+_ESTIMATE_ALIGNED = (_S.ESTIMATOR_ATTITUDE | _S.ESTIMATOR_VELOCITY_HORIZ | _S.ESTIMATOR_VELOCITY_VERT
+                     | _S.ESTIMATOR_POS_HORIZ_REL | _S.ESTIMATOR_POS_VERT_ABS)
+
+
+def estimator_status(out, status, projection):
+    """ESTIMATOR_STATUS: the filter's solution flags, innovation test ratios and horizontal accuracy.
+
+    The ratios are :meth:`fcd.estimation.kalman.KalmanFilter.test_ratios` (below 1: the gate
+    accepted the last sample): GNSS as ``pos_horiz_ratio``, barometer as ``pos_vert_ratio``, the
+    attitude sensor (which carries the magnetometer's heading) as ``mag_ratio``; fcd measures no
+    velocity, height above ground or airspeed, so those ratios and the vertical accuracy are 0.
+    """
+    health = out.health
+    flags = 0
+    if health.estimate_aligned and not health.estimator_failed:
+        flags = _ESTIMATE_ALIGNED
+        if status is not None and status.position_ok:
+            flags |= _S.ESTIMATOR_POS_HORIZ_ABS
+    gnss, baro, attitude_ratio = out.estimator_test_ratios
+    if gnss > 1.0:
+        flags |= _S.ESTIMATOR_GPS_GLITCH
+    return mavlink.MAVLink_estimator_status_message(int(out.t_s * 1e6), flags, 0.0, gnss, baro, attitude_ratio, 0.0,
+                                                    0.0, health.position_sigma_m, 0.0)
+
+
 def home_position(out, status, projection):
     """HOME_POSITION from ``status`` (None before the first status)."""
     if status is None:
@@ -217,13 +243,13 @@ def home_position(out, status, projection):
         int(time.time() * 1e6))
 
 
-#: Streamed message name -> builder.
+#: Message name -> builder: what the links stream (:mod:`fcd.mavlink.streams`) and the flight log records.
 BUILDERS = {
     "SYS_STATUS": sys_status, "ATTITUDE": attitude, "GLOBAL_POSITION_INT": global_position_int,
     "LOCAL_POSITION_NED": local_position_ned, "GPS_RAW_INT": gps_raw_int, "VFR_HUD": vfr_hud,
     "EXTENDED_SYS_STATE": extended_sys_state, "NAV_CONTROLLER_OUTPUT": nav_controller_output,
     "SERVO_OUTPUT_RAW": servo_output_raw, "RC_CHANNELS": rc_channels, "SYSTEM_TIME": system_time,
-    "BATTERY_STATUS": battery_status, "HOME_POSITION": home_position,
+    "BATTERY_STATUS": battery_status, "HOME_POSITION": home_position, "ESTIMATOR_STATUS": estimator_status,
 }
 
 

@@ -2,15 +2,29 @@
 
 A .tlog is a sequence of records, each an 8-byte big-endian timestamp in
 microseconds since the Unix epoch followed by one MAVLink packet: the format
-QGroundControl and MAVProxy write and pymavlink's ``mavlogdump.py`` reads.  Per
-control period it holds the estimate (ATTITUDE, LOCAL_POSITION_NED), the mode's
+QGroundControl and MAVProxy write and pymavlink's tools (``mavlogdump.py``,
+``mavtogpx.py``, ``mavflighttime.py``, ``mavparms.py``, ``mavflightmodes.py``) read.
+
+Per control period it holds the estimate (ATTITUDE, LOCAL_POSITION_NED), the mode's
 reference (POSITION_TARGET_LOCAL_NED), the control signals u = [T, tau_psi,
 tau_theta, tau_phi] [N, N m] (ACTUATOR_CONTROL_TARGET, controls 0..3) and the four
 motor commands (SERVO_OUTPUT_RAW as pulse widths, 1000 + 1000 c / 255 us for the
 0..255 command c, and ACTUATOR_CONTROL_TARGET controls 4..7 as c itself), so the
-thesis's Appendix C plots can be redrawn from it; a HEARTBEAT each second and
-every STATUSTEXT; in SITL, the plant's truth as SIM_STATE after each ATTITUDE.  Logs rotate by size (``max_bytes``) and the newest
-``max_files`` are kept.
+thesis's Appendix C plots can be redrawn from it; in SITL, the plant's truth as
+SIM_STATE after each ATTITUDE.  Beside them, what a ground station's log holds,
+built as the links build it (:data:`fcd.mavlink.telemetry.BUILDERS`): a HEARTBEAT
+each second and at every change of mode or arming, GPS_RAW_INT at every fix, and
+:data:`LOG_RATES_HZ` of the rest (GLOBAL_POSITION_INT, VFR_HUD, SYS_STATUS,
+BATTERY_STATUS, the estimator's ESTIMATOR_STATUS ...); every STATUSTEXT; and what the
+MAVLink endpoint hands it (:meth:`FlightLog.packet`): every PARAM_VALUE at arming and
+every change after, the mission items in force at arming, and the commands, pilot
+input and acknowledgements that cross the links (``fcd.mavlink.endpoint``).
+
+Timestamps are the vehicle's clock: the wall clock at arming (to the second below, so
+that whole seconds of the periods' time fall on whole seconds of the log: the tools
+read whole seconds) plus the periods' time since, so a SITL flight faster or slower
+than real time still reads as flown.
+Logs rotate by size (``max_bytes``) and the newest ``max_files`` are kept.
 
 Logging never stops a flight.  While disarmed the log directory is checked every
 :data:`CHECK_INTERVAL_S` (it can be made, written and has :data:`MIN_FREE_BYTES` free);
@@ -31,11 +45,13 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from fcd.daemon.core import CoreOutput
+from fcd.daemon.core import CoreOutput, VehicleStatus
 from fcd.frames import mavlink_attitude
 from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, NED_FROM_ENU, encoder, mavlink
+from fcd.mavlink.streams import StreamSchedule
+from fcd.mavlink.telemetry import BUILDERS
 
-__all__ = ["FlightLog", "pulse_us", "CHECK_INTERVAL_S", "MIN_FREE_BYTES"]
+__all__ = ["FlightLog", "pulse_us", "CHECK_INTERVAL_S", "MIN_FREE_BYTES", "LOG_RATES_HZ", "TAIL_S"]
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +59,13 @@ log = logging.getLogger(__name__)
 CHECK_INTERVAL_S = 1.0
 #: Free space the log directory needs for an arming [bytes] (a few seconds of log at 100 Hz).
 MIN_FREE_BYTES = 64 * 1024
+#: The telemetry that needs the estimate's projection (a log without one leaves it out).
+_GEODETIC = frozenset({"GLOBAL_POSITION_INT"})
+#: How long a log goes on after disarming [s of the vehicle's clock].
+TAIL_S = 3.0
+#: Telemetry the log records at a rate of its own [Hz of the vehicle's clock] (GPS_RAW_INT: every fix).
+LOG_RATES_HZ = {"GLOBAL_POSITION_INT": 10.0, "VFR_HUD": 10.0, "ESTIMATOR_STATUS": 10.0, "NAV_CONTROLLER_OUTPUT": 2.0,
+                "SYS_STATUS": 1.0, "BATTERY_STATUS": 1.0, "EXTENDED_SYS_STATE": 1.0, "HOME_POSITION": 0.2}
 
 
 def pulse_us(command: float) -> int:
@@ -85,6 +108,14 @@ class FlightLog:
         self._part = 0
         #: The estimate's projection: with it, a SITL period's plant truth is logged as SIM_STATE.
         self.projection = None
+        #: The latest vehicle status (the endpoint's), for the telemetry that needs it (home, pre-arm).
+        self.status: VehicleStatus | None = None
+        self._streams = StreamSchedule(LOG_RATES_HZ)
+        self._state: tuple | None = None  # (mode, armed) of the last HEARTBEAT
+        self._fix_s: float | None = None  # the last fix logged
+        self._clock_offset_s = 0.0  # the vehicle's clock: wall clock at arming - the period's t_s
+        self._t_s = 0.0
+        self._close_at_s: float | None = None  # when the log of a disarmed vehicle ends [s of the periods' clock]
 
     @property
     def open(self) -> bool:
@@ -115,26 +146,33 @@ class FlightLog:
         return fault
 
     def period(self, out: CoreOutput, now_s: float | None = None) -> None:
-        """One period's output: a log begins at arming, ends at disarming; the directory is checked while disarmed.
+        """One period's output: a log begins at arming and ends :data:`TAIL_S` after disarming (so that it holds
+        what the disarm changed: the learned hover thrust, the landed state); the directory is checked while
+        disarmed and no log is open.
 
         ``now_s``: wall clock of the checks [s] (default ``time.monotonic()``).
         """
         now_s = time.monotonic() if now_s is None else now_s
         if out.armed and not self._armed:
-            if (path := self.start()) is not None:
+            if (path := self.start(out.t_s)) is not None:
                 log.info("flight log %s", path)
         elif not out.armed and self._armed:
+            self._close_at_s = out.t_s + TAIL_S
+        self._armed = out.armed
+        if self._close_at_s is not None and not out.armed and out.t_s >= self._close_at_s:
             self.close()
             self._next_check_s = -math.inf
-        self._armed = out.armed
-        if not out.armed and now_s >= self._next_check_s:
+        if not out.armed and self._file is None and now_s >= self._next_check_s:
             self._next_check_s = now_s + CHECK_INTERVAL_S
             self.check()
         self.record(out)
 
-    def start(self) -> Path | None:
-        """Begin a new log (at arming); None when it cannot be opened (then :attr:`fault` says why)."""
+    def start(self, t_s: float = 0.0) -> Path | None:
+        """Begin a new log (at arming, period time ``t_s``); None when it cannot be opened (:attr:`fault` says why)."""
         self.close()
+        self._clock_offset_s, self._t_s = float(math.floor(time.time() - t_s)), t_s
+        self._streams, self._state, self._fix_s = StreamSchedule(LOG_RATES_HZ), None, None
+        self._close_at_s = None
         self._part, self.path = 0, None
         self._stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
         try:
@@ -184,9 +222,29 @@ class FlightLog:
                 self._failed(error)
 
     def _write(self, message, wall_s: float) -> None:
-        packet = message.pack(self.mav)
+        self._write_packet(message.pack(self.mav), wall_s)
+
+    def _write_packet(self, packet: bytes, wall_s: float) -> None:
         self._file.write(struct.pack(">Q", int(wall_s * 1e6)) + packet)
         self._bytes += 8 + len(packet)
+
+    def packet(self, packet: bytes) -> None:
+        """One MAVLink packet as it crossed a link (or would have), stamped with the latest period's time."""
+        if self._file is not None:
+            try:
+                self._write_packet(bytes(packet), self._clock_offset_s + self._t_s)
+            except OSError as error:
+                self._failed(error)
+
+    def message(self, message) -> None:
+        """One MAVLink message of the vehicle's (a snapshot for the log: parameters, mission), packed here."""
+        if self._file is not None:
+            try:
+                self._write(message, self._clock_offset_s + self._t_s)
+            except OSError as error:
+                self._failed(error)
+            except (ValueError, OverflowError, struct.error):
+                self.dropped_records += 1
 
     def record(self, out: CoreOutput, wall_s: float | None = None) -> None:
         """One control period; a failed write stops logging (:meth:`_failed`), a record that does not encode
@@ -197,18 +255,20 @@ class FlightLog:
             self._record(out, wall_s)
         except OSError as error:
             self._failed(error)
-        except (ValueError, OverflowError, struct.error) as error:  # a non-finite value where an integer goes
+        except Exception as error:  # a non-finite value where an integer goes, a builder's bug: never the flight's
             self.dropped_records += 1
             if self.dropped_records == 1:
                 log.error("flight log: a period's record dropped (%s); counting the others", error)
 
     def _record(self, out: CoreOutput, wall_s: float | None) -> None:
-        wall_s = time.time() if wall_s is None else wall_s
+        self._t_s = out.t_s
+        wall_s = self._clock_offset_s + out.t_s if wall_s is None else wall_s
         boot_ms = int(out.t_s * 1000) & 0xFFFFFFFF
         usec = int(out.t_s * 1e6)
         m = mavlink
-        if out.t_s - self._last_heartbeat_s >= 1.0:
-            self._last_heartbeat_s = out.t_s
+        state = (out.mode, out.armed)
+        if out.t_s - self._last_heartbeat_s >= 1.0 or state != self._state:
+            self._last_heartbeat_s, self._state = out.t_s, state
             base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (m.MAV_MODE_FLAG_SAFETY_ARMED if out.armed else 0)
             self._write(m.MAVLink_heartbeat_message(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_ARDUPILOTMEGA, base,
                                                     COPTER_MODE_NUMBERS[out.mode],
@@ -231,6 +291,14 @@ class FlightLog:
         truth = out.sim_truth
         if truth is not None and self.projection is not None:  # SITL: the truth beside the estimate (SIM_STATE)
             self._write(_sim_state(truth, self.projection), wall_s)
+        if out.gnss is not None and out.gnss.t_s != self._fix_s:
+            self._fix_s = out.gnss.t_s
+            self._write(BUILDERS["GPS_RAW_INT"](out, self.status, self.projection), wall_s)
+        for name in LOG_RATES_HZ:
+            if name in _GEODETIC and self.projection is None:
+                continue
+            if self._streams.due(name, out.t_s) and (message := BUILDERS[name](out, self.status, self.projection)):
+                self._write(message, wall_s)
         if self._bytes >= self.max_bytes:
             self.close()
             self._part += 1
@@ -241,7 +309,7 @@ class FlightLog:
         if self._file is not None:
             try:
                 self._write(mavlink.MAVLink_statustext_message(severity, text.encode()[:50]),
-                            time.time() if wall_s is None else wall_s)
+                            self._clock_offset_s + self._t_s if wall_s is None else wall_s)
             except OSError as error:
                 self._failed(error)
 
