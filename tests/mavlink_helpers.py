@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
 import sys
+import threading
 import time
+from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
-from sitl.loopback import free_tcp_port, free_udp_port, stop_process
+from sitl.loopback import free_tcp_port, free_udp_port, patient_mavsdk, stop_process
 
-__all__ = ["free_udp_port", "free_tcp_port", "VehicleProcess", "mavutil"]
+__all__ = ["free_udp_port", "free_tcp_port", "VehicleProcess", "MavProxy", "mavsdk_autopilot", "mavutil", "BIN"]
+
+#: The interpreter's scripts: the test clients' programs (mavproxy.py, pymavlink's tools).
+BIN = Path(sys.executable).parent
 
 
 class VehicleProcess:
@@ -154,3 +160,54 @@ class VehicleProcess:
             if m is not None:
                 texts.append(m.text)
         return texts
+
+
+class MavProxy:
+    """MAVProxy as a user types into it: commands on stdin, its console on stdout."""
+
+    def __init__(self, port: int, state_dir: Path,
+                 modules: str | None = "mode,wp,param,arm,cmdlong,signing,misc") -> None:
+        """``modules``: MAVProxy's ``--default-modules`` (None: its own default set, fence and battery included)."""
+        self.process = subprocess.Popen(
+            [sys.executable, str(BIN / "mavproxy.py"), f"--master=udpin:127.0.0.1:{port}", "--nowait",
+             "--state-basedir", str(state_dir), *([f"--default-modules={modules}"] if modules else [])],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=state_dir)
+        self.lines: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.process.stdout:
+            self.lines.append(line)
+
+    def type(self, command: str) -> None:
+        self.process.stdin.write(command + "\n")
+        self.process.stdin.flush()
+
+    def expect(self, text: str, timeout_s: float = 30.0, since: int = 0) -> int:
+        """Wait for a console line containing ``text``; returns the index after it."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for i in range(since, len(self.lines)):
+                if text in self.lines[i]:
+                    return i + 1
+            time.sleep(0.1)
+        raise AssertionError(f"MAVProxy never printed {text!r}:\n" + "".join(self.lines[-60:]))
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+
+
+@contextlib.asynccontextmanager
+async def mavsdk_autopilot(port: int):
+    """MAVSDK as a ground station listening on UDP ``port``: the first autopilot it hears (its ``System``)."""
+    import mavsdk.asyncio as mavsdk  # a test dependency: missing, the test fails, never skips
+
+    config = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
+    async with mavsdk.Mavsdk(config) as sdk:
+        patient_mavsdk(sdk)
+        await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
+        system = await sdk.first_autopilot(timeout_s=20.0)
+        assert system is not None
+        yield system

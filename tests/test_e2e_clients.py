@@ -25,10 +25,9 @@ from pathlib import Path
 
 import pytest
 
-from mavlink_helpers import VehicleProcess, free_udp_port, mavutil
-from sitl.loopback import patient_mavsdk
+from mavlink_helpers import BIN, MavProxy, VehicleProcess, free_udp_port, mavsdk_autopilot, mavutil
 
-import mavsdk.asyncio as mavsdk  # noqa: E402  (a test dependency: missing, the test fails, never skips)
+# MAVSDK is a test dependency: missing, the test fails, never skips.
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync  # noqa: E402
 from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
@@ -36,7 +35,6 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 from mavsdk.plugins.mission_raw import MissionItem  # noqa: E402
 
 M = mavutil.mavlink
-BIN = Path(sys.executable).parent
 #: How long an answer is waited for [s]: only a hang takes this long, a loaded machine does not.
 ANSWER_S = 30.0
 #: An armed vehicle left on the ground disarms after DISARM_DELAY simulated seconds, in lockstep a second or two of
@@ -71,12 +69,7 @@ async def _fly_mission(mission, items) -> list[int]:
 @contextlib.asynccontextmanager
 async def _armable_autopilot(port: int):
     """MAVSDK on ``port`` as a ground station: (telemetry, action, mission_raw, param, home) once armable."""
-    config = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
-    async with mavsdk.Mavsdk(config) as sdk:
-        patient_mavsdk(sdk)
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
-        system = await sdk.first_autopilot(timeout_s=20.0)
-        assert system is not None
+    async with mavsdk_autopilot(port) as system:
         telemetry = TelemetryAsync(system)
         await _until(telemetry.subscribe_health(),
                      lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable, 60)
@@ -150,44 +143,7 @@ def test_mavsdk_flies_takeoff_goto_mission_and_rtl(tmp_path):
     assert dump.returncode == 0 and "ATTITUDE" in dump.stdout and "HEARTBEAT" in dump.stdout
 
 
-class _MavProxy:
-    """MAVProxy as a user types into it: commands on stdin, its console on stdout."""
-
-    def __init__(self, port: int, state_dir: Path,
-                 modules: str | None = "mode,wp,param,arm,cmdlong,signing,misc") -> None:
-        """``modules``: MAVProxy's ``--default-modules`` (None: its own default set, fence and battery included)."""
-        self.process = subprocess.Popen(
-            [sys.executable, str(BIN / "mavproxy.py"), f"--master=udpin:127.0.0.1:{port}", "--nowait",
-             "--state-basedir", str(state_dir), *([f"--default-modules={modules}"] if modules else [])],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=state_dir)
-        self.lines: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self.process.stdout:
-            self.lines.append(line)
-
-    def type(self, command: str) -> None:
-        self.process.stdin.write(command + "\n")
-        self.process.stdin.flush()
-
-    def expect(self, text: str, timeout_s: float = 30.0, since: int = 0) -> int:
-        """Wait for a console line containing ``text``; returns the index after it."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            for i in range(since, len(self.lines)):
-                if text in self.lines[i]:
-                    return i + 1
-            time.sleep(0.1)
-        raise AssertionError(f"MAVProxy never printed {text!r}:\n" + "".join(self.lines[-60:]))
-
-    def close(self) -> None:
-        if self.process.poll() is None:
-            self.process.kill()
-            self.process.wait()
-
-
-def _mavproxy_takeoff(proxy: _MavProxy, vehicle: VehicleProcess, at: int) -> int:
+def _mavproxy_takeoff(proxy: MavProxy, vehicle: VehicleProcess, at: int) -> int:
     """Guided, armed once ready, 5 m up, typed into MAVProxy; returns the console index after it."""
     proxy.type("mode GUIDED")
     at = proxy.expect("Mode GUIDED", since=at)
@@ -217,7 +173,7 @@ def test_mavproxy_scripted_session_with_signing(tmp_path):
         waypoints.write_text("QGC WPL 110\n" + "".join(
             f"{seq}\t{current}\t{frame}\t{command}\t0\t0\t0\t0\t{x:.8f}\t{y:.8f}\t{z:.2f}\t1\n"
             for seq, current, frame, command, x, y, z in rows))
-        proxy = _MavProxy(port, tmp_path / "mavproxy")
+        proxy = MavProxy(port, tmp_path / "mavproxy")
         try:
             at = proxy.expect("Received 1", 60)  # the parameter download (after its FTP attempt is refused)
             at = _mavproxy_takeoff(proxy, vehicle, at)
@@ -279,7 +235,7 @@ def test_mavproxy_announces_no_false_alarm_on_the_ground_or_in_a_mission(tmp_pat
         _write_waypoints(waypoints, [(0, 1, 0, 16, lat, lon, 0.0), (1, 0, 3, 22, 0.0, 0.0, 5.0),
                                      (2, 0, 3, 16, lat + 0.0001, lon, 5.0), (3, 0, 3, 16, lat + 0.0001, lon + 0.0001, 5.0),
                                      (4, 0, 3, 21, 0.0, 0.0, 0.0)])
-        proxy = _MavProxy(port, tmp_path / "mavproxy", modules=None)
+        proxy = MavProxy(port, tmp_path / "mavproxy", modules=None)
         statuses = []
         try:
             at = proxy.expect("Received 1", 60)  # every parameter, ARMING_CHECK among them

@@ -16,11 +16,10 @@ from pathlib import Path
 
 import pytest
 
-from mavlink_helpers import VehicleProcess, mavutil
+from mavlink_helpers import BIN, VehicleProcess, mavutil
 from pymavlink.mavextra import distance_two
 
 M = mavutil.mavlink
-BIN = Path(sys.executable).parent
 #: mavflighttime.py's "in the air" threshold for this flight [m/s] (its default, 3, is above WP_SPEED).
 GROUNDSPEED_MPS = 1.0
 LEG_NORTH_M = 40.0

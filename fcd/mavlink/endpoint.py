@@ -34,6 +34,7 @@ from fcd.daemon.core import CoreOutput, VehicleStatus
 from fcd.mavlink.command_server import FORCE_MAGIC, CommandServer
 from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, encoder, mavlink
 from fcd.mavlink.links import Link, open_links
+from fcd.mavlink.log_server import LogServer
 from fcd.mavlink.mission_server import MissionServer
 from fcd.mavlink.params_server import ParamServer
 from fcd.mavlink.signing import (UNSIGNED_ALLOWED, SignatureChecker, SigningCounters, Verdict, load_key,
@@ -118,6 +119,7 @@ class VehicleEndpoint:
         self.commands = CommandServer(self)
         self.params = ParamServer(self)
         self.mission = MissionServer(self, mission_path)
+        self.logs = LogServer(self)
         self.signing_key_path = signing_key_path
         self.signing_require = signing_require
         self.signing_counters = SigningCounters()
@@ -213,6 +215,8 @@ class VehicleEndpoint:
             self.params.on_message(link, message)
         elif kind in MissionServer.MESSAGES:
             self.mission.on_message(link, message)
+        elif kind in LogServer.MESSAGES:
+            self.logs.on_message(link, message)
         elif kind in INJECTED_MESSAGES and self.sensor_injection is not None:
             self.sensor_injection.offer(message)
 
@@ -317,6 +321,7 @@ class VehicleEndpoint:
             self.commands.close()
             self.params.close()
             self.mission.close()
+            self.logs.close()
             for link in self.links:
                 link.close()
 
@@ -336,6 +341,7 @@ class VehicleEndpoint:
             self.schedule.sent("HEARTBEAT", now)
             self.send(self._heartbeat_message(out))
         self.mission.tick(now)
+        self.logs.tick()
         if out is not None:
             self._telemetry(out, now)
         self._feed_recorder(now)

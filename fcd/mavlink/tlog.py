@@ -204,12 +204,37 @@ class FlightLog:
         self._prune()
         return self.path
 
+    def logs(self) -> list[Path]:
+        """The logs in the directory, the oldest first (by the time each was last written); [] if unreadable."""
+        stamped = []
+        try:
+            for path in self.directory.glob("flight-*.tlog"):
+                with contextlib.suppress(FileNotFoundError):  # removed meanwhile
+                    stamped.append((path.stat().st_mtime, path.name, path))
+        except OSError as error:
+            log.warning("flight logs not listed: %s", error)
+        return [path for _, _, path in sorted(stamped)]
+
+    def erase(self) -> int:
+        """Delete every log but the one being written; returns how many went (LOG_ERASE)."""
+        removed = 0
+        for path in self.logs():
+            if self._file is not None and path == self.path:
+                continue
+            try:
+                path.unlink()
+                removed += 1
+            except FileNotFoundError:
+                pass
+            except OSError as error:
+                log.warning("flight log %s not erased: %s", path.name, error)
+        return removed
+
     def _prune(self) -> None:
         try:
-            logs = sorted(self.directory.glob("flight-*.tlog"), key=lambda p: p.stat().st_mtime)
-            for old in logs[:-self.max_files]:
+            for old in self.logs()[:-self.max_files]:
                 old.unlink(missing_ok=True)
-        except OSError as error:  # a log removed meanwhile, a read-only entry: the new log goes on
+        except OSError as error:  # a read-only entry: the new log goes on
             log.warning("old flight logs not pruned: %s", error)
 
     def close(self) -> None:
