@@ -53,7 +53,8 @@ from fcd.mixing.mixer import Mixer, compensate_thrust
 from fcd.models.linearization import STATE_NAMES, hover_input
 from fcd.models.motors import motor_for_test
 from fcd.models.reduced import MODES
-from fcd.modes import AltHold, Auto, Brake, Guided, Land, Loiter, ReturnToLaunch, Stabilize
+from fcd.modes import AltHold, Auto, Brake, Circle, Guided, Land, Loiter, ReturnToLaunch, Stabilize
+from fcd.modes.circle import YAW_BEHAVIOURS, Orbit
 from fcd.modes.base import DX, DY, DZ, PHI, PSI, THETA, X, Y, Z, ModeInputs, PilotInput
 from fcd.modes.manager import ModeManager
 from fcd.params.registry import ParameterSet, declare
@@ -214,7 +215,7 @@ class FlightCore:
         #: Called (on the control thread) when the core changed a parameter that is to be stored.
         self.on_params_changed: Callable[[], None] | None = None
         self.modes = ModeManager([Stabilize(), AltHold(), Loiter(), Auto(), Guided(),
-                                  ReturnToLaunch(), Land(), Brake()])
+                                  ReturnToLaunch(), Land(), Brake(), Circle()])
         self.failsafes = FailsafeMonitor()
         self.land_detector = LandDetector()
         self._accel_lost = False  # the vertical speed estimate is the model's alone (LandDetector)
@@ -405,6 +406,45 @@ class FlightCore:
         east, north = self._to_local(lat_deg, lon_deg)
         self.modes.current.go_to((east, north, self.home_enu_m[2] + alt_rel_m))
         return Outcome.accepted()
+
+    def orbit(self, lat_deg: float, lon_deg: float, alt_amsl_m: float, radius_m: float, speed_mps: float,
+              yaw_behaviour: int) -> Outcome:
+        """MAV_CMD_DO_ORBIT: circle a WGS84 centre in Circle mode (as PX4 flies it).
+
+        NaN picks a default, as the command says: the centre the vehicle's position (or the
+        circle's, when circling), the altitude the vehicle's, the radius ``CIRCLE_RADIUS`` and
+        the speed ``CIRCLE_RATE``'s.  ``radius_m`` > 0 circles clockwise, < 0 counter-clockwise.
+        """
+        if not self.armed or self.land_detector.landed:
+            return Outcome.denied("Orbit: not flying: take off first")
+        if yaw_behaviour not in YAW_BEHAVIOURS:
+            return Outcome.denied(f"Orbit: yaw behaviour {yaw_behaviour} not flown: one of "
+                                  + ", ".join(f"{k} ({v})" for k, v in YAW_BEHAVIOURS.items()))
+        circling = self.modes.modes["circle"].orbit_now if self.modes.name == "circle" else None
+        x = self._estimate
+        if math.isfinite(lat_deg) and math.isfinite(lon_deg):
+            try:
+                validate_mission([MissionItem(16), MissionItem(16, lat_deg, lon_deg, 10.0)],
+                                 home=self.home_geodetic()[:2])
+            except MissionError as error:
+                return Outcome.denied(f"Orbit: {error.reason}")
+            east, north = self._to_local(lat_deg, lon_deg)
+        elif circling is not None:
+            east, north = circling.center_enu_m[:2]
+        else:
+            east, north = float(x[X]), float(x[Y])
+        z = alt_amsl_m - self.status().ground_alt_amsl_m if math.isfinite(alt_amsl_m) else float(x[Z])
+        radius = abs(radius_m) if math.isfinite(radius_m) else self.params["CIRCLE_RADIUS"]
+        clockwise = radius_m >= 0.0 if math.isfinite(radius_m) else self.params["CIRCLE_RATE"] >= 0.0
+        if math.isfinite(speed_mps) and radius > 0.0:
+            rate = abs(speed_mps) / radius
+        else:
+            rate = abs(math.radians(self.params["CIRCLE_RATE"]))
+        self.modes.modes["circle"].orbit(Orbit((east, north, z), radius, rate if clockwise else -rate,
+                                               yaw_behaviour))
+        if self.modes.name == "circle":
+            return Outcome.accepted()
+        return self.set_mode("circle", "orbit")
 
     def go_to_local(self, position_enu_m) -> Outcome:
         """Guided: fly to a position in the estimate's frame [m]."""

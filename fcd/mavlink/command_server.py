@@ -6,7 +6,8 @@ STATUSTEXT giving the reason, UNSUPPORTED for a command this vehicle does not
 implement (quickly, so that QGroundControl's connect sequence moves on).  The
 flight core is reached only through :meth:`Daemon.call`.  Conventions, as
 ArduCopter's: NAV_LOITER_UNLIM switches to Loiter and MISSION_START to Auto
-(pymavlink's set_mode_loiter / set_mode_auto send them); DO_REPOSITION and the
+(pymavlink's set_mode_loiter / set_mode_auto send them); DO_ORBIT flies Circle round
+its centre (as PX4 answers it: NaN or, in COMMAND_INT, INT32_MAX picks the default); DO_REPOSITION and the
 SET_POSITION_TARGET messages fly to a position in Guided only; DO_MOTOR_TEST
 spins motors by ArduCopter's test sequence (param1 = 1 for A, param5 motors in
 turn, param6 not read), disarmed on the ground, each for at most ``MOT_TEST_MAX_S``,
@@ -47,6 +48,7 @@ MAVPROXY_FORCE_MAGIC = 2989
 #: How long a command may wait for the control loop [s].
 COMMAND_TIMEOUT_S = 2.0
 _MODE_OF_NUMBER = {number: name for name, number in COPTER_MODE_NUMBERS.items()}
+_INT32_MAX = 0x7FFFFFFF
 _C = mavlink
 #: Messages a REQUEST_MESSAGE may ask for that are not streams: answered UNSUPPORTED at once.
 _NOT_PROVIDED = {435: "AVAILABLE_MODES", 395: "COMPONENT_INFORMATION", 397: "COMPONENT_METADATA"}
@@ -155,9 +157,11 @@ class CommandServer:
         core, call = self.daemon.core, self.daemon.call
         is_int = m.get_type() == "COMMAND_INT"
         p1, p2, p3, p4 = m.param1, m.param2, m.param3, m.param4
-        if is_int:
+        if is_int:  # INT32_MAX in x or y: the default, as NaN in COMMAND_LONG
             scale = 1e-7 if m.frame not in (_C.MAV_FRAME_MISSION,) else 1.0
-            p5, p6, p7 = m.x * scale, m.y * scale, m.z
+            p5 = math.nan if m.x == _INT32_MAX else m.x * scale
+            p6 = math.nan if m.y == _INT32_MAX else m.y * scale
+            p7 = m.z
         else:
             p5, p6, p7 = m.param5, m.param6, m.param7
         if command == _C.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -193,6 +197,9 @@ class CommandServer:
             return await self._await(call(core.set_home, float(p5), float(p6)))
         if command == _C.MAV_CMD_DO_REPOSITION:
             return await self._reposition(p4, p5, p6, p7, m.frame if is_int else _C.MAV_FRAME_GLOBAL_RELATIVE_ALT)
+        if command == _C.MAV_CMD_DO_ORBIT:
+            return await self._await(call(core.orbit, float(p5), float(p6), float(p7), float(p1), float(p2),
+                                          int(p3) if math.isfinite(p3) else 0))
         if command == _C.MAV_CMD_DO_CHANGE_SPEED:
             return await self._await(call(core.change_speed, float(p2)))
         if command == _C.MAV_CMD_CONDITION_YAW:

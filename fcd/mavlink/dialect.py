@@ -15,8 +15,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 __all__ = ["mavlink", "encoder", "NED_FROM_ENU", "COPTER_MODE_NUMBERS"]
 
 #: ArduCopter's custom mode numbers for our modes.
-COPTER_MODE_NUMBERS = {"stabilize": 0, "althold": 2, "auto": 3, "guided": 4, "loiter": 5, "rtl": 6, "land": 9,
-                       "brake": 17}
+COPTER_MODE_NUMBERS = {"stabilize": 0, "althold": 2, "auto": 3, "guided": 4, "loiter": 5, "rtl": 6, "circle": 7,
+                       "land": 9, "brake": 17}
 
 
 def encoder(system_id: int = 1, component_id: int = 1) -> "mavlink.MAVLink":

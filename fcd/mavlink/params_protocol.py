@@ -144,6 +144,7 @@ def _aliases() -> dict[str, tuple]:
         "FS_GCS_ENABLE": ("FS_GCS_ENABLE", *_mapped("FS_GCS_ENABLE", {0: 0, 1: 1, 2: 5}), "", ""),
         "WPNAV_SPEED": ("WP_SPEED", *_scaled(100.0), "", "cm/s"),
         "PILOT_TKOFF_ALT": ("TKOFF_ALT", *_scaled(100.0), "", "cm"),
+        "CIRCLE_RADIUS": ("CIRCLE_RADIUS", *_scaled(100.0), "", "cm"),
         # ArduCopter's FRAME_TYPE: 0 plus, 1 X; our FRAME: 0 X, 1 plus.
         "FRAME_TYPE": ("FRAME", lambda v: 1 - int(v), lambda w: 1 - int(w),
                        "the frame is set by vehicle.frame in the config", ""),

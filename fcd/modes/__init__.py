@@ -3,10 +3,11 @@
 from fcd.modes.althold import AltHold
 from fcd.modes.auto import Auto
 from fcd.modes.brake import Brake
+from fcd.modes.circle import Circle
 from fcd.modes.guided import Guided
 from fcd.modes.land import Land
 from fcd.modes.loiter import Loiter
 from fcd.modes.rtl import ReturnToLaunch
 from fcd.modes.stabilize import Stabilize
 
-__all__ = ["Stabilize", "AltHold", "Loiter", "Auto", "Guided", "ReturnToLaunch", "Land", "Brake"]
+__all__ = ["Stabilize", "AltHold", "Loiter", "Auto", "Guided", "ReturnToLaunch", "Land", "Brake", "Circle"]
