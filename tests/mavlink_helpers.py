@@ -144,6 +144,18 @@ class VehicleProcess:
             time.sleep(0.2)
         raise AssertionError("never ready to arm")
 
+    def finished_flight_log(self, timeout: float = 30.0) -> Path:
+        """The one flight log in the logs directory, once it has ended (its size still for a second)."""
+        deadline, size, log = time.monotonic() + timeout, -1, None
+        while True:
+            assert time.monotonic() < deadline, "no finished flight log"
+            logs = list((self.state_dir / "logs").glob("flight-*.tlog"))
+            if len(logs) == 1:
+                if logs[0] == log and logs[0].stat().st_size == size:
+                    return log
+                log, size = logs[0], logs[0].stat().st_size
+            time.sleep(1.0)
+
     def upload_mission(self, rows, timeout: float = 10.0):
         """Upload ``rows`` of (frame, command, p1, p2, p3, p4, x, y, z, autocontinue), x and y as sent; the MISSION_ACK."""
         self.drain()

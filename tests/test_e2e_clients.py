@@ -175,7 +175,7 @@ def test_mavproxy_scripted_session_with_signing(tmp_path):
             for seq, current, frame, command, x, y, z in rows))
         proxy = MavProxy(port, tmp_path / "mavproxy")
         try:
-            at = proxy.expect("Received 1", 60)  # the parameter download (after its FTP attempt is refused)
+            at = proxy.expect("Received 1", 60)  # the parameter download (over FTP: @PARAM/param.pck)
             at = _mavproxy_takeoff(proxy, vehicle, at)
             proxy.type("mode LOITER")
             at = proxy.expect("Mode LOITER", since=at)

@@ -27,13 +27,7 @@ def _short_flight(vehicle: VehicleProcess) -> Path:
     assert vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 2500, timeout=60) is not None
     assert vehicle.command(M.MAV_CMD_NAV_LAND) == 0
     assert vehicle.recv("HEARTBEAT", lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, timeout=120)
-    (log,) = (vehicle.state_dir / "logs").glob("flight-*.tlog")
-    size, deadline = -1, time.monotonic() + 30.0
-    while size != log.stat().st_size:  # the log's 3 s after the disarm
-        assert time.monotonic() < deadline
-        size = log.stat().st_size
-        time.sleep(1.0)
-    return log
+    return vehicle.finished_flight_log()
 
 
 def _entries(vehicle: VehicleProcess) -> list:

@@ -33,6 +33,7 @@ import time
 from fcd.daemon.core import CoreOutput, VehicleStatus
 from fcd.mavlink.command_server import FORCE_MAGIC, CommandServer
 from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, encoder, mavlink
+from fcd.mavlink.ftp_server import FtpServer
 from fcd.mavlink.links import Link, open_links
 from fcd.mavlink.log_server import LogServer
 from fcd.mavlink.mission_server import MissionServer
@@ -120,6 +121,7 @@ class VehicleEndpoint:
         self.params = ParamServer(self)
         self.mission = MissionServer(self, mission_path)
         self.logs = LogServer(self)
+        self.ftp = FtpServer(self)
         self.signing_key_path = signing_key_path
         self.signing_require = signing_require
         self.signing_counters = SigningCounters()
@@ -217,6 +219,8 @@ class VehicleEndpoint:
             self.mission.on_message(link, message)
         elif kind in LogServer.MESSAGES:
             self.logs.on_message(link, message)
+        elif kind in FtpServer.MESSAGES:
+            self.ftp.on_message(link, message)
         elif kind in INJECTED_MESSAGES and self.sensor_injection is not None:
             self.sensor_injection.offer(message)
 
@@ -322,6 +326,7 @@ class VehicleEndpoint:
             self.params.close()
             self.mission.close()
             self.logs.close()
+            self.ftp.close()
             for link in self.links:
                 link.close()
 

@@ -69,6 +69,11 @@ class ParamValue:
     index: int
 
 
+#: MAV_PARAM_TYPE -> (the packed format's type, its struct format).
+_PACKED_TYPES = {ParamType.INT8: (1, "b"), ParamType.INT16: (2, "h"), ParamType.INT32: (3, "i"),
+                 ParamType.REAL32: (4, "f")}
+
+
 class ParamRefusal(ValueError):
     """A PARAM_SET that cannot be applied: the one-line reason for the STATUSTEXT."""
 
@@ -226,6 +231,48 @@ class ParamTable:
     def values(self, values: dict) -> list[ParamValue]:
         """Every PARAM_VALUE, in index order."""
         return [self.value(i, values) for i in range(len(self.entries))]
+
+    def packed(self, values: dict, with_defaults: bool = False) -> bytes:
+        """Every parameter in ArduPilot's packed format, the file ``@PARAM/param.pck`` it serves over FTP.
+
+        A header (magic 0x671b, or 0x671c ``with_defaults``; the count twice), then per
+        parameter: its type (1 int8, 2 int16, 3 int32, 4 float) with, in the upper
+        nibble, flag 1 when a default follows; the length of its name's new part - 1 and
+        the length it shares with the previous name, a nibble each; the new part; the
+        value (little-endian); the default, where it differs from the value.
+
+        Examples
+        --------
+        >>> from fcd.params.registry import ParameterSet, declared
+        >>> wire = ParamTable(declared())
+        >>> data = wire.packed(ParameterSet().values())
+        >>> struct.unpack("<HHH", data[:6]) == (0x671b, len(wire), len(wire))
+        True
+        """
+        entries = sorted(self.values(values), key=lambda v: v.name)
+        defaults = self.defaults() if with_defaults else {}
+        out = bytearray(struct.pack("<HHH", 0x671C if with_defaults else 0x671B, len(entries), len(entries)))
+        previous = b""
+        for entry in entries:
+            name = entry.name.encode()
+            common = 0
+            while common < min(len(name) - 1, len(previous), 15) and name[common] == previous[common]:
+                common += 1
+            kind, fmt = _PACKED_TYPES[entry.param_type]
+            value = int(entry.value) if fmt != "f" else entry.value
+            default = defaults.get(entry.name)
+            has_default = with_defaults and default is not None and default != entry.value
+            out += bytes([kind | (0x10 if has_default else 0), (len(name) - common - 1) << 4 | common])
+            out += name[common:] + struct.pack("<" + fmt, value)
+            if has_default:
+                out += struct.pack("<" + fmt, int(default) if fmt != "f" else default)
+            previous = name
+        return bytes(out)
+
+    def defaults(self) -> dict[str, float]:
+        """Each wire parameter's default, as the wire carries it."""
+        return {e.name: float32(float(e.constant if e.internal is None else e.to_wire(self.table[e.internal].default)))
+                for e in self.entries}
 
     def metadata(self) -> dict:
         """The table as ArduPilot's ``apm.pdef.json`` lays out parameter metadata, in wire names and units.

@@ -1,13 +1,12 @@
-"""The parameter protocol's shell on the I/O loop: PARAM_REQUEST_LIST / _READ, PARAM_SET, and FTP's NAK.
+"""The parameter protocol's shell on the I/O loop: PARAM_REQUEST_LIST / _READ, PARAM_SET.
 
 The wire table and its encodings are :mod:`fcd.mavlink.params_protocol`; values
 are read as one snapshot taken on the control thread (:meth:`Daemon.call`), and
 sets go through :class:`fcd.daemon.parameters.ParameterService` (checked,
 re-designed off the control path when needed, stored atomically).  Every set is
 answered by a PARAM_VALUE broadcast on every link: the new value, or the old one
-with a STATUSTEXT saying why the set was refused.  MAVLink FTP is not served:
-each request gets a NAK at once, which makes MAVProxy fall back to the
-parameter protocol without waiting for its timeout.
+with a STATUSTEXT saying why the set was refused.  The same parameters as one
+file, ``@PARAM/param.pck`` over MAVLink FTP, are :mod:`fcd.mavlink.ftp_server`'s.
 """
 
 from __future__ import annotations
@@ -19,13 +18,10 @@ from fcd.daemon.parameters import ParameterService
 from fcd.mavlink.dialect import mavlink
 from fcd.mavlink.params_protocol import ParamRefusal, ParamTable, ParamValue
 
-__all__ = ["ParamServer", "FTP_NAK", "FTP_ERR_UNKNOWN_COMMAND", "FTP_ERR_FILE_NOT_FOUND", "LIST_BURST"]
+__all__ = ["ParamServer", "LIST_BURST"]
 
 log = logging.getLogger(__name__)
 
-#: MAVLink FTP opcodes and error codes (the MAVLink FTP service page).
-FTP_OPEN_FILE_RO, FTP_NAK = 4, 129
-FTP_ERR_UNKNOWN_COMMAND, FTP_ERR_FILE_NOT_FOUND = 7, 10
 #: PARAM_VALUEs sent back to back during a list before yielding the loop for a moment.
 LIST_BURST = 20
 #: The pause between bursts [s]: keeps a radio's buffer and the other links' telemetry going.
@@ -40,7 +36,7 @@ class ParamServer:
     endpoint : VehicleEndpoint
     """
 
-    MESSAGES = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET", "FILE_TRANSFER_PROTOCOL"})
+    MESSAGES = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"})
 
     def __init__(self, endpoint) -> None:
         self.endpoint = endpoint
@@ -54,9 +50,6 @@ class ParamServer:
 
     def on_message(self, link, message) -> None:
         kind = message.get_type()
-        if kind == "FILE_TRANSFER_PROTOCOL":
-            self._ftp_nak(link, message)
-            return
         if kind == "PARAM_REQUEST_LIST":
             task = self._list(link)
         elif kind == "PARAM_REQUEST_READ":
@@ -72,7 +65,8 @@ class ParamServer:
         if not future.cancelled() and future.exception() is not None:  # a bug: say so, keep serving
             log.error("parameter protocol task failed", exc_info=future.exception())
 
-    async def _values(self) -> dict:
+    async def current_values(self) -> dict:
+        """The declared parameters' values, taken on the control thread."""
         params = self.daemon.core.params
         return await asyncio.wrap_future(self.daemon.call(params.values))
 
@@ -86,7 +80,7 @@ class ParamServer:
 
     async def record(self, recorder, changes_only: bool) -> None:
         """Every PARAM_VALUE into ``recorder`` (the flight log), or with ``changes_only`` those changed since."""
-        values = self.wire.values(await self._values())
+        values = self.wire.values(await self.current_values())
         if not changes_only:
             self._logged = {}
         for value in values:
@@ -95,7 +89,7 @@ class ParamServer:
                 recorder.message(self._message(value))
 
     async def _list(self, link) -> None:
-        values = await self._values()
+        values = await self.current_values()
         for i, value in enumerate(self.wire.values(values)):
             self._send(value, link)
             if i % LIST_BURST == LIST_BURST - 1:
@@ -113,7 +107,7 @@ class ParamServer:
             self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING,
                                      f"parameter index {index} outside 0..{len(self.wire) - 1}")
             return
-        self._send(self.wire.value(index, await self._values()), link)
+        self._send(self.wire.value(index, await self.current_values()), link)
 
     async def _set(self, m) -> None:
         name = _text(m.param_id)
@@ -126,7 +120,7 @@ class ParamServer:
         else:
             outcome = await self.service.set(internal, value)
             reason = outcome.reason if not outcome.ok else ""
-        values = await self._values()
+        values = await self.current_values()
         entry = self.wire.entries[index] if index is not None else None
         if reason and entry is not None and entry.read_only \
                 and self.wire.value(index, values).value == float(m.param_value):
@@ -137,19 +131,6 @@ class ParamServer:
             self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, reason)
         if index is not None:
             self._send(self.wire.value(index, values))
-
-    def _ftp_nak(self, link, m) -> None:
-        request = bytes(m.payload)
-        if len(request) < 12:
-            return
-        seq = int.from_bytes(request[0:2], "little")
-        session, opcode = request[2], request[3]
-        error = FTP_ERR_FILE_NOT_FOUND if opcode == FTP_OPEN_FILE_RO else FTP_ERR_UNKNOWN_COMMAND
-        # seq+1, session, NAK, size 1, the request's opcode, burst_complete 0, padding, offset 0, data[0] = error
-        reply = ((seq + 1) & 0xFFFF).to_bytes(2, "little") + bytes([session, FTP_NAK, 1, opcode, 0, 0]) \
-            + bytes(4) + bytes([error])
-        self.endpoint.send(mavlink.MAVLink_file_transfer_protocol_message(
-            0, m.get_srcSystem(), m.get_srcComponent(), list(reply.ljust(251, b"\0"))), link)
 
     def close(self) -> None:
         for task in list(self._tasks):

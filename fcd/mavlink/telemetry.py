@@ -23,8 +23,9 @@ from fcd.mavlink.dialect import NED_FROM_ENU, mavlink
 __all__ = ["BUILDERS", "autopilot_version", "home_position", "host_battery", "CAPABILITIES", "SENSORS", "SENSOR_BITS",
            "landed_state", "flight_sw_version"]
 
-#: What the vehicle implements (MAV_PROTOCOL_CAPABILITY); never bytewise parameters, FTP, fence or rally.
+#: What the vehicle implements (MAV_PROTOCOL_CAPABILITY): never bytewise parameters, fence or rally; FTP read-only.
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_FTP
                 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
