@@ -166,9 +166,9 @@ def test_a_ground_station_lists_reads_and_sets_parameters(tmp_path):
         assert _read(vehicle, "WPNAV_SPEED").param_value == 250.0
 
 
-def test_mavlink_ftp_gets_a_nak_at_once(tmp_path):
+def test_mavlink_ftp_opens_the_parameter_file_at_once(tmp_path):
     with VehicleProcess(tmp_path) as vehicle:
-        # OpenFileRO "@PARAM/param.pck", as MAVProxy asks first
+        # OpenFileRO "@PARAM/param.pck", as MAVProxy asks first (tests/test_ftp.py reads it through)
         path = b"@PARAM/param.pck"
         payload = (5).to_bytes(2, "little") + bytes([0, 4, len(path), 0, 0, 0]) + bytes(4) + path
         vehicle.mav.file_transfer_protocol_send(0, 1, 1, list(payload.ljust(251, b"\0")))
@@ -176,8 +176,8 @@ def test_mavlink_ftp_gets_a_nak_at_once(tmp_path):
         assert reply is not None
         data = bytes(reply.payload)
         assert int.from_bytes(data[0:2], "little") == 6  # seq + 1
-        assert data[3] == 129 and data[5] == 4  # NAK of OpenFileRO
-        assert data[12] == 10  # file not found
+        assert data[3] == 128 and data[4] == 4 and data[5] == 4  # ACK of OpenFileRO, 4 bytes
+        assert int.from_bytes(data[12:16], "little") > 6  # the file's size: more than its header
 
 
 def test_every_declaring_module_is_in_the_table_whoever_imports_first():
