@@ -144,6 +144,17 @@ class VehicleProcess:
             time.sleep(0.2)
         raise AssertionError("never ready to arm")
 
+    def short_flight(self) -> Path:
+        """Arm in Guided, take off to 3 m, land; the flight log, once it has ended."""
+        m = mavutil.mavlink
+        assert self.command(m.MAV_CMD_DO_SET_MODE, 1, 4) == 0
+        self.arm_when_ready()
+        assert self.command(m.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0) == 0
+        assert self.recv("GLOBAL_POSITION_INT", lambda p: p.relative_alt > 2500, timeout=60) is not None
+        assert self.command(m.MAV_CMD_NAV_LAND) == 0
+        assert self.recv("HEARTBEAT", lambda h: not h.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED, timeout=120)
+        return self.finished_flight_log()
+
     def finished_flight_log(self, timeout: float = 30.0) -> Path:
         """The one flight log in the logs directory, once it has ended (its size still for a second)."""
         deadline, size, log = time.monotonic() + timeout, -1, None

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import asyncio
 import struct
-import sys
 import zlib
 from pathlib import Path
 
@@ -99,17 +98,10 @@ def test_the_parameter_file_and_every_refusal(responder):
         FtpOp.unpack(b"\0" * 11)
 
 
-def _short_flight_log(vehicle: VehicleProcess) -> Path:
-    assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
-    vehicle.arm_when_ready()
-    assert vehicle.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == 0
-    return vehicle.finished_flight_log()
-
-
 def test_mavproxy_downloads_the_parameters_and_a_log_over_ftp(tmp_path):
     port = free_udp_port()
     with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"]) as vehicle:
-        log = _short_flight_log(vehicle)
+        log = vehicle.short_flight()
         vehicle.drain()
         vehicle.mav.param_request_list_send(1, 1)
         count = vehicle.recv("PARAM_VALUE", timeout=10).param_count
@@ -139,7 +131,7 @@ async def _mavsdk_ftp(port: int, local: Path, log_name: str) -> tuple:
 def test_mavsdk_lists_downloads_and_compares_a_log(tmp_path):
     port = free_udp_port()
     with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"]) as vehicle:
-        log = _short_flight_log(vehicle)
+        log = vehicle.short_flight()
         (tmp_path / "fetched").mkdir()
         listing, identical = asyncio.run(asyncio.wait_for(_mavsdk_ftp(port, tmp_path / "fetched", log.name), 120))
     assert listing == [(log.name, log.stat().st_size)]

@@ -19,17 +19,6 @@ from mavsdk.asyncio.plugins.log_files import LogFilesAsync  # noqa: E402  (a tes
 M = mavutil.mavlink
 
 
-def _short_flight(vehicle: VehicleProcess) -> Path:
-    """Arm in Guided, take off to 3 m, land; the flight log, once it has ended."""
-    assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
-    vehicle.arm_when_ready()
-    assert vehicle.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0) == 0
-    assert vehicle.recv("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 2500, timeout=60) is not None
-    assert vehicle.command(M.MAV_CMD_NAV_LAND) == 0
-    assert vehicle.recv("HEARTBEAT", lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, timeout=120)
-    return vehicle.finished_flight_log()
-
-
 def _entries(vehicle: VehicleProcess) -> list:
     vehicle.drain()
     vehicle.mav.log_request_list_send(1, 1, 0, 0xFFFF)
@@ -43,7 +32,7 @@ def test_pymavlink_lists_refuses_while_armed_ranges_and_erases(tmp_path):
     with VehicleProcess(tmp_path) as vehicle:
         [none] = _entries(vehicle)
         assert (none.id, none.num_logs) == (0, 0)  # no logs yet: one entry of id 0
-        log = _short_flight(vehicle)
+        log = vehicle.short_flight()
         [entry] = _entries(vehicle)
         assert (entry.id, entry.num_logs, entry.last_log_num, entry.size) == (1, 1, 1, log.stat().st_size)
         assert abs(entry.time_utc - log.stat().st_mtime) < 600  # the flight's start, UTC
@@ -78,7 +67,7 @@ def test_pymavlink_lists_refuses_while_armed_ranges_and_erases(tmp_path):
 def test_mavproxy_lists_and_downloads_the_log_byte_for_byte(tmp_path):
     port = free_udp_port()
     with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"]) as vehicle:
-        log = _short_flight(vehicle)
+        log = vehicle.short_flight()
         (tmp_path / "mavproxy").mkdir()
         proxy = MavProxy(port, tmp_path / "mavproxy", modules="log,param")
         try:
@@ -105,7 +94,7 @@ async def _mavsdk_download(port: int, path: Path) -> list:
 def test_mavsdk_lists_and_downloads_the_log_byte_for_byte(tmp_path):
     port = free_udp_port()
     with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"]) as vehicle:
-        log = _short_flight(vehicle)
+        log = vehicle.short_flight()
         entries = asyncio.run(asyncio.wait_for(_mavsdk_download(port, tmp_path / "fetched.tlog"), 300))
     assert [(e.id, e.size_bytes) for e in entries] == [(1, log.stat().st_size)]
     assert re.match(r"\d{4}-\d\d-\d\dT", entries[0].date)
