@@ -16,6 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from fcd.mavlink.mission_protocol import ITEM_RETRY_S
 from mavlink_helpers import VehicleProcess, free_udp_port, mavutil
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -134,16 +135,19 @@ def test_after_the_fuzz_it_still_flies_a_mission(vehicle):
     here = vehicle.recv("GLOBAL_POSITION_INT", timeout=REPLY_S)
     lat, lon = here.lat, here.lon
     items = [(0, 16, lat, lon, 0.0), (6, 22, 0, 0, 5.0), (6, 16, lat + 300, lon, 5.0), (6, 16, lat + 300, lon + 300, 5.0)]
-    vehicle.drain()
-    vehicle.mav.mission_count_send(1, 1, len(items), 0)
+    # A stray MISSION_COUNT of the fuzz from another system id holds the one upload at a time until it
+    # times out (ITEM_RETRY_S x ITEM_RETRIES of silence): until then ours is DENIED, as it should be.
+    deadline = time.monotonic() + REPLY_S
     while True:
-        m = vehicle.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], timeout=REPLY_S)
-        assert m is not None
-        if m.get_type() == "MISSION_ACK":
-            assert m.type == 0, m
+        vehicle.drain()
+        vehicle.mav.mission_count_send(1, 1, len(items), 0)
+        while (m := vehicle.recv(["MISSION_REQUEST_INT", "MISSION_ACK"], timeout=REPLY_S)).get_type() != "MISSION_ACK":
+            frame, command, x, y, z = items[m.seq]
+            vehicle.mav.mission_item_int_send(1, 1, m.seq, frame, command, 0, 1, 0, 0, 0, 0, x, y, z, 0)
+        if m.type != M.MAV_MISSION_DENIED or time.monotonic() > deadline:
             break
-        frame, command, x, y, z = items[m.seq]
-        vehicle.mav.mission_item_int_send(1, 1, m.seq, frame, command, 0, 1, 0, 0, 0, 0, x, y, z, 0)
+        time.sleep(ITEM_RETRY_S)
+    assert m.type == M.MAV_MISSION_ACCEPTED, m
     assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
     vehicle.arm_when_ready()
     assert vehicle.command(M.MAV_CMD_MISSION_START, 1) == 0
