@@ -110,12 +110,17 @@ def test_the_documented_install_flies_as_the_units_user_with_its_state_and_logs_
     tmp_path = Path(tempfile.mkdtemp(prefix="fcd-install-"))
     tmp_path.chmod(0o755)
     try:
-        _install_and_fly(tmp_path)
+        root, uid, journal = _install_and_fly(tmp_path)
+        logs = list((root / "var/log/fcd").glob("flight-*.tlog"))
+        assert len(logs) == 1 and logs[0].stat().st_uid == uid and logs[0].stat().st_size > 10_000, journal[-3000:]
+        assert not (root / "var/lib/fcd/logs").exists() and not (root / "root/.local").exists()
+        assert "Traceback" not in journal
     finally:
         shutil.rmtree(tmp_path, ignore_errors=True)
 
 
-def _install_and_fly(tmp_path: Path) -> None:
+def _install_and_fly(tmp_path: Path) -> tuple[Path, int, str]:
+    """Install as documented under ``tmp_path/R``, fly, stop; (the root, the unit user's uid, its journal)."""
     root = tmp_path / "R"
     for directory in ("etc/default", "etc/systemd/system"):  # as on any Debian
         (root / directory).mkdir(parents=True)
@@ -228,8 +233,4 @@ def _install_and_fly(tmp_path: Path) -> None:
             process.wait()
         client.close()
         sock.close()
-    journal = (tmp_path / "journal.log").read_text()
-    logs = list((root / "var/log/fcd").glob("flight-*.tlog"))
-    assert len(logs) == 1 and logs[0].stat().st_uid == uid and logs[0].stat().st_size > 10_000, journal[-3000:]
-    assert not (root / "var/lib/fcd/logs").exists() and not (root / "root/.local").exists()
-    assert "Traceback" not in journal
+    return root, uid, (tmp_path / "journal.log").read_text()
