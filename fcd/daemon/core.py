@@ -433,7 +433,7 @@ class FlightCore:
             east, north = circling.center_enu_m[:2]
         else:
             east, north = float(x[X]), float(x[Y])
-        z = alt_amsl_m - self.status().ground_alt_amsl_m if math.isfinite(alt_amsl_m) else float(x[Z])
+        z = alt_amsl_m - self._ground_alt_amsl_m() if math.isfinite(alt_amsl_m) else float(x[Z])
         radius = abs(radius_m) if math.isfinite(radius_m) else self.params["CIRCLE_RADIUS"]
         clockwise = radius_m >= 0.0 if math.isfinite(radius_m) else self.params["CIRCLE_RATE"] >= 0.0
         if math.isfinite(speed_mps) and radius > 0.0:
@@ -506,9 +506,12 @@ class FlightCore:
     def status(self) -> VehicleStatus:
         """The links' :class:`VehicleStatus`, now."""
         lat, lon, alt = self.home_geodetic()
-        ground = self.kalman.ground_altitude_amsl_m or self.kalman.config.home.alt_amsl_m
-        return VehicleStatus(lat, lon, alt, tuple(float(v) for v in self.home_enu_m), float(ground),
+        return VehicleStatus(lat, lon, alt, tuple(float(v) for v in self.home_enu_m), self._ground_alt_amsl_m(),
                              tuple(self.prearm_failures()), self.position_ok, bool(self.params["ARMING_CHECK"]))
+
+    def _ground_alt_amsl_m(self) -> float:
+        """Altitude of the estimate's zero above mean sea level [m]: the barometer's ground, else home's."""
+        return float(self.kalman.ground_altitude_amsl_m or self.kalman.config.home.alt_amsl_m)
 
     def set_current_item(self, seq: int) -> Outcome:
         """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: fly item ``seq`` next (at once when in Auto)."""

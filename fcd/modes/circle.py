@@ -56,6 +56,7 @@ class Circle(FlightMode):
         self.orbit_now: Orbit | None = None
         self.altitude = AltitudeReference()
         self._approach = PositionTarget()
+        self._on_circle_target = PositionTarget()  # the reference on the circle, moved each period
         self._angle_rad = 0.0       # where the reference is on the circle, counter-clockwise from east
         self._rate_rads = 0.0       # the reference's angular rate now, counter-clockwise
         self._psi0_rad = 0.0
@@ -113,7 +114,7 @@ class Circle(FlightMode):
             step = math.radians(90.0) * dt  # on the spot: the heading's own ramp
         self._rate_rads += min(max(wanted - self._rate_rads, -step), step)
         self._angle_rad += self._rate_rads * dt
-        target = PositionTarget()
+        target = self._on_circle_target
         east, north = self._point(orbit, self._angle_rad)
         target.position_m = np.array([east, north, z])
         r, w = orbit.radius_m, self._rate_rads
@@ -124,7 +125,7 @@ class Circle(FlightMode):
 
     def _heading(self, orbit: Orbit, dt_s: float) -> float:
         """psi of the yaw behaviour (thesis psi: counter-clockwise from east), reached at the heading's rate."""
-        if orbit.yaw_behaviour == 1 or orbit.radius_m <= 0.0 and orbit.yaw_behaviour != 0:
+        if orbit.yaw_behaviour == 1 or (orbit.radius_m <= 0.0 and orbit.yaw_behaviour != 0):
             wanted = self._psi0_rad
         elif orbit.radius_m <= 0.0:
             wanted = self._angle_rad  # on the spot: the angle is the heading, turning at the rate
