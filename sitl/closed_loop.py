@@ -29,7 +29,7 @@ from fcd.models.vehicle import VehicleParameters
 from sitl.pilot import ThrottlePilot
 from sitl.simulation import Simulation
 
-__all__ = ["Estimator", "TruthEstimator", "KalmanEstimator", "kalman_config_for", "ClosedLoopLog",
+__all__ = ["Estimator", "TruthEstimator", "KalmanEstimator", "kalman_config_for", "ClosedLoopLog", "ClosedLoop",
            "run_closed_loop"]
 
 
@@ -117,12 +117,8 @@ class ClosedLoopLog:
         return float(self.saturated.sum() * (self.t_s[1] - self.t_s[0]))
 
 
-def run_closed_loop(simulation: Simulation, controller: LinearController, estimator: Estimator,
-                    vehicle: VehicleParameters, reference: Callable[[float], np.ndarray],
-                    duration_s: float, mixer: Mixer | None = None,
-                    position_leash_m: float = POSITION_LEASH_M, learn_hover: bool = False,
-                    pilot: ThrottlePilot | None = None) -> ClosedLoopLog:
-    """Fly ``duration_s`` of simulated time.
+class ClosedLoop:
+    """One flight in progress: fly it a stretch at a time, copy it to fly on differently.
 
     Parameters
     ----------
@@ -136,6 +132,7 @@ def run_closed_loop(simulation: Simulation, controller: LinearController, estima
     reference : callable
         t [s] -> the eq. 2.30 reference state (the mode's states are used).
     duration_s : float
+        The whole flight [s]; :attr:`log` has a row per control period of it.
     mixer : Mixer, optional
         Default: ``Mixer(vehicle)`` with the thesis's fitted inverse (eq. 3.6).
     position_leash_m : float
@@ -150,52 +147,99 @@ def run_closed_loop(simulation: Simulation, controller: LinearController, estima
         Holds the throttle stick, watching the true altitude and climb rate; the
         stick's thrust replaces the controller's (Stabilize, whose controller has
         no thrust channel), its centre the hover thrust.  None: the controller's thrust.
+
+    Notes
+    -----
+    The whole loop (plant, sensors and their random streams, estimator, controller,
+    learner, pilot and the log so far) is one object graph, so ``copy.deepcopy`` of a
+    flight part-way is a second flight that goes on exactly as the first would: a
+    scenario's calm twin is the disturbed flight copied where its first disturbance
+    starts (:func:`sitl.scenarios.run_scenario`), not flown again from the start.
     """
-    period = controller.design.sample_time_s
-    mixer = mixer or Mixer(vehicle)
-    u_bar = hover_input(vehicle)
-    hover = HoverThrustLearner(vehicle.hover_thrust_n, 4.0 * vehicle.thrust.max_force_n, vehicle.gravity_mps2)
-    hover.start(stored_fraction=0.0, learn=1 if learn_hover and "z" in controller.design.state_names else 0)
-    index = np.array([STATE_NAMES.index(name) for name in controller.design.state_names])
-    n = int(round(duration_s / period))
-    log = ClosedLoopLog(np.empty(n), np.empty((n, 12)), np.empty((n, 12)), np.empty((n, 12)),
-                        np.empty((n, 4)), np.empty((n, 4)), np.zeros(n, dtype=bool))
-    du_applied = np.zeros(4)
-    saturated = False
-    plant = simulation.plant
-    samples = simulation.advance(0.0)
-    for k in range(n):
-        t = simulation.time_s
-        x_hat = estimator.estimate(du_applied, samples)
-        r = reference(t)
-        x_mode = x_hat[index]
-        seen = leash_reference(r, x_hat, position_leash_m)[index]
-        if k == 0:
-            # Entering the mode in a hover where the estimate says it is: start from the input
-            # that holds it there, not from a kick.
-            controller.transfer(du_applied, x_mode, x_mode)
-        du = controller.step(seen, x_mode, saturated)
-        u = u_bar + du
-        u[0] += hover.thrust_n - u_bar[0]
-        if pilot is not None:
-            truth = plant.thesis_state()
-            stick = pilot.update(t, alt_m=float(truth[4]), climb_mps=float(truth[5]))
-            u[0] = pilot_thrust_n(PilotInput(t, throttle=stick), hover.thrust_n)
-        u[0] = compensate_thrust(u[0], x_hat[8], x_hat[10])
-        mix = mixer.mix(u)
-        saturated = mix.saturated
-        hover.update(period, mix.achieved_u[0], x_hat[8], x_hat[10], x_hat[5], r[5], learning=True)
-        # The estimator predicts with what the motors will deliver, not with what was asked:
-        # the mixer's achieved inputs, the thrust taken back to its vertical part (eq. 2.48).
-        du_applied = mix.achieved_u - u_bar
-        du_applied[0] = mix.achieved_u[0] * np.cos(x_hat[8]) * np.cos(x_hat[10]) - u_bar[0]
-        plant.set_motor_commands(mix.motor_command)
-        log.t_s[k] = t
-        plant.thesis_state(out=log.state[k])
-        log.estimate[k] = x_hat
-        log.reference[k] = r
-        log.u[k] = u
-        log.motor_command[k] = mix.motor_command
-        log.saturated[k] = saturated
-        samples = simulation.advance(period)
-    return log
+
+    def __init__(self, simulation: Simulation, controller: LinearController, estimator: Estimator,
+                 vehicle: VehicleParameters, reference: Callable[[float], np.ndarray],
+                 duration_s: float, mixer: Mixer | None = None,
+                 position_leash_m: float = POSITION_LEASH_M, learn_hover: bool = False,
+                 pilot: ThrottlePilot | None = None) -> None:
+        self.simulation, self.controller, self.estimator = simulation, controller, estimator
+        self.reference, self.position_leash_m, self.pilot = reference, position_leash_m, pilot
+        self.period_s = controller.design.sample_time_s
+        self.mixer = mixer or Mixer(vehicle)
+        self.u_bar = hover_input(vehicle)
+        self.hover = HoverThrustLearner(vehicle.hover_thrust_n, 4.0 * vehicle.thrust.max_force_n,
+                                        vehicle.gravity_mps2)
+        self.hover.start(stored_fraction=0.0,
+                         learn=1 if learn_hover and "z" in controller.design.state_names else 0)
+        self.index = np.array([STATE_NAMES.index(name) for name in controller.design.state_names])
+        n = int(round(duration_s / self.period_s))
+        self.log = ClosedLoopLog(np.empty(n), np.empty((n, 12)), np.empty((n, 12)), np.empty((n, 12)),
+                                 np.empty((n, 4)), np.empty((n, 4)), np.zeros(n, dtype=bool))
+        #: Control periods flown so far.
+        self.periods = 0
+        self._du_applied = np.zeros(4)
+        self._saturated = False
+        self._samples = simulation.advance(0.0)
+
+    @property
+    def total_periods(self) -> int:
+        """Control periods of the whole flight."""
+        return len(self.log.t_s)
+
+    def fly(self, periods: int | None = None) -> ClosedLoopLog:
+        """Fly ``periods`` more control periods (default: to the flight's end); return the log.
+
+        Rows of periods not yet flown are unset.
+        """
+        end = self.total_periods if periods is None else min(self.total_periods, self.periods + periods)
+        simulation, controller, estimator, reference = self.simulation, self.controller, self.estimator, self.reference
+        plant, mixer, hover, pilot, log = simulation.plant, self.mixer, self.hover, self.pilot, self.log
+        u_bar, index, period, leash_m = self.u_bar, self.index, self.period_s, self.position_leash_m
+        du_applied, saturated, samples = self._du_applied, self._saturated, self._samples
+        for k in range(self.periods, end):
+            t = simulation.time_s
+            x_hat = estimator.estimate(du_applied, samples)
+            r = reference(t)
+            x_mode = x_hat[index]
+            seen = leash_reference(r, x_hat, leash_m)[index]
+            if k == 0:
+                # Entering the mode in a hover where the estimate says it is: start from the input
+                # that holds it there, not from a kick.
+                controller.transfer(du_applied, x_mode, x_mode)
+            du = controller.step(seen, x_mode, saturated)
+            u = u_bar + du
+            u[0] += hover.thrust_n - u_bar[0]
+            if pilot is not None:
+                truth = plant.thesis_state()
+                stick = pilot.update(t, alt_m=float(truth[4]), climb_mps=float(truth[5]))
+                u[0] = pilot_thrust_n(PilotInput(t, throttle=stick), hover.thrust_n)
+            u[0] = compensate_thrust(u[0], x_hat[8], x_hat[10])
+            mix = mixer.mix(u)
+            saturated = mix.saturated
+            hover.update(period, mix.achieved_u[0], x_hat[8], x_hat[10], x_hat[5], r[5], learning=True)
+            # The estimator predicts with what the motors will deliver, not with what was asked:
+            # the mixer's achieved inputs, the thrust taken back to its vertical part (eq. 2.48).
+            du_applied = mix.achieved_u - u_bar
+            du_applied[0] = mix.achieved_u[0] * np.cos(x_hat[8]) * np.cos(x_hat[10]) - u_bar[0]
+            plant.set_motor_commands(mix.motor_command)
+            log.t_s[k] = t
+            plant.thesis_state(out=log.state[k])
+            log.estimate[k] = x_hat
+            log.reference[k] = r
+            log.u[k] = u
+            log.motor_command[k] = mix.motor_command
+            log.saturated[k] = saturated
+            samples = simulation.advance(period)
+        self.periods = max(self.periods, end)
+        self._du_applied, self._saturated, self._samples = du_applied, saturated, samples
+        return log
+
+
+def run_closed_loop(simulation: Simulation, controller: LinearController, estimator: Estimator,
+                    vehicle: VehicleParameters, reference: Callable[[float], np.ndarray],
+                    duration_s: float, mixer: Mixer | None = None,
+                    position_leash_m: float = POSITION_LEASH_M, learn_hover: bool = False,
+                    pilot: ThrottlePilot | None = None) -> ClosedLoopLog:
+    """Fly ``duration_s`` of simulated time: a whole :class:`ClosedLoop` (same parameters)."""
+    return ClosedLoop(simulation, controller, estimator, vehicle, reference, duration_s, mixer,
+                      position_leash_m, learn_hover, pilot).fly()

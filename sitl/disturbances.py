@@ -90,6 +90,26 @@ class Disturbances:
     def __post_init__(self) -> None:
         _check_vector("steady_wind_force_enu_n", self.steady_wind_force_enu_n)
 
+    @property
+    def quiet_until_s(self) -> float:
+        """Until this time [s] nothing pushes: a flight with these disturbances and one with
+        none are the same flight until then (``inf``: never pushes, 0: from the start).
+
+        Examples
+        --------
+        >>> Disturbances(gusts=Gusts((1.0, 0.0, 0.0), start_s=8.0), pushes=(Push(20.0, 1.0, (0.0, 0.0, -2.0)),)).quiet_until_s
+        8.0
+        >>> Disturbances().quiet_until_s, Disturbances((0.5, 0.0, 0.0)).quiet_until_s
+        (inf, 0.0)
+        """
+        if any(self.steady_wind_force_enu_n):
+            return 0.0
+        # A gust's half-sine is 0 at its start; a push acts from its start.
+        starts = [p.start_s for p in self.pushes if any(p.force_enu_n) or any(p.torque_thesis_nm)]
+        if self.gusts is not None and any(self.gusts.peak_force_enu_n):
+            starts.append(self.gusts.start_s)
+        return min(starts, default=math.inf)
+
     def pack(self) -> tuple[np.ndarray, np.ndarray]:
         """Arrays for the kernel: wind [steady(3), gust peak(3), start, period, duration, end], pushes (k, 8)."""
         g = self.gusts

@@ -47,7 +47,7 @@ IMU mount
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -404,6 +404,11 @@ class Plant:
         # Saturated where they are used (_thrust_curve), not here: np.clip and np.nan_to_num
         # cost 15 us a call, a sixth of a SITL control period.
         self._commands[:] = c
+
+    def set_disturbances(self, disturbances: Disturbances) -> None:
+        """Fly on with ``disturbances`` instead of the configured ones (times stay absolute)."""
+        self.config = replace(self.config, disturbances=disturbances)
+        self._wind, self._pushes = disturbances.pack()
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` integration steps."""

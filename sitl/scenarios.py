@@ -8,6 +8,7 @@ Kalman filter, the mode's LQI or H-infinity controller, mixer
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -17,7 +18,7 @@ from fcd.control.runtime import LinearController
 from fcd.errors import ParameterError
 from fcd.models.linearization import STATE_NAMES
 from fcd.models.vehicle import VehicleParameters
-from sitl.closed_loop import ClosedLoopLog, KalmanEstimator, TruthEstimator, kalman_config_for, run_closed_loop
+from sitl.closed_loop import ClosedLoop, ClosedLoopLog, KalmanEstimator, TruthEstimator, kalman_config_for
 from sitl.disturbances import Disturbances
 from sitl.metrics import StepMetrics, step_metrics
 from sitl.pilot import ThrottlePilot
@@ -89,10 +90,10 @@ PILOTED_MODES = ("stabilize",)
 DEFAULT_ESTIMATOR = {"thesis": "kalman", "tuned": "kalman-ins"}
 
 
-def _fly(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, seed: int, filter_template,
-         disturbances: Disturbances, model: str, plant_vehicle: VehicleParameters,
-         sensor_biases: bool, learn_hover: bool) -> ClosedLoopLog:
-    """One flight; ``filter_template`` is the Kalman filter to start a copy of, None to fly on the truth."""
+def _flight(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, seed: int, filter_template,
+            disturbances: Disturbances, model: str, plant_vehicle: VehicleParameters,
+            sensor_biases: bool, learn_hover: bool) -> ClosedLoop:
+    """One flight, not yet flown; ``filter_template`` is the Kalman filter to start a copy of, None to fly on the truth."""
     x0 = np.zeros(12)
     x0[0], x0[2], x0[4] = spec.hover_m
     plant = Plant(plant_vehicle, PlantConfig(model=model, disturbances=disturbances), x0)
@@ -103,8 +104,30 @@ def _fly(spec: ScenarioSpec, design, vehicle: VehicleParameters, noise: str, see
     else:
         est = KalmanEstimator(vehicle, simulation, template=filter_template)
     pilot = ThrottlePilot(target_alt_m=spec.hover_m[2]) if spec.mode in PILOTED_MODES else None
-    return run_closed_loop(simulation, LinearController(design), est, vehicle, spec.reference, spec.duration_s,
-                           learn_hover=learn_hover, pilot=pilot)
+    return ClosedLoop(simulation, LinearController(design), est, vehicle, spec.reference, spec.duration_s,
+                      learn_hover=learn_hover, pilot=pilot)
+
+
+def fly_with_calm_twin(flight: Callable[[Disturbances], ClosedLoop],
+                       disturbances: Disturbances) -> tuple[ClosedLoopLog, ClosedLoopLog]:
+    """Fly ``flight(disturbances)`` and its twin ``flight(Disturbances())``; return both logs.
+
+    The two are the same flight until the disturbances first push
+    (:attr:`sitl.disturbances.Disturbances.quiet_until_s`), so the twin is the disturbed
+    flight copied a control period before that and flown on undisturbed: bit for bit the
+    calm flight flown from the start (``tests/test_closed_loop_twin.py``), at a fraction of
+    its cost (althold-step's pull comes at 40 of its 60 s).
+    """
+    import copy
+
+    disturbed = flight(disturbances)
+    shared = (disturbances.quiet_until_s - disturbed.simulation.time_s) / disturbed.period_s
+    if shared < 1.0:  # pushed from the first sample on (a steady wind): nothing to share
+        return disturbed.fly(), flight(Disturbances()).fly()
+    disturbed.fly(math.floor(shared) - 1 if math.isfinite(shared) else None)
+    calm = copy.deepcopy(disturbed)
+    calm.simulation.plant.set_disturbances(Disturbances())
+    return disturbed.fly(), calm.fly()
 
 
 def _recovery_s(spec: ScenarioSpec, disturbed: ClosedLoopLog, calm: ClosedLoopLog) -> float | None:
@@ -204,10 +227,8 @@ def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", nois
 
         template = KalmanFilter(vehicle, kalman_config_for(noise, _PREDICTION[estimator]))
     learn_hover = design == "tuned"  # as the daemon does; the thesis flew the configured m g
-    log = _fly(spec, ctl_design, vehicle, noise, seed, template, disturbances, model, plant_vehicle,
-               sensor_biases, learn_hover)
-    calm = _fly(spec, ctl_design, vehicle, noise, seed, template, Disturbances(), model, plant_vehicle,
-                sensor_biases, learn_hover)
+    log, calm = fly_with_calm_twin(lambda d: _flight(spec, ctl_design, vehicle, noise, seed, template, d, model,
+                                                     plant_vehicle, sensor_biases, learn_hover), disturbances)
     result = ScenarioResult(name, log.t_s, log.state, log.reference, log.motor_command, {}, log.saturation_s,
                             settings={"controller": controller, "design": design, "noise": noise, "seed": seed,
                                       "estimator": estimator, "model": model, "frame": vehicle.frame})
@@ -217,8 +238,8 @@ def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", nois
         result.steps[step.variable] = step_metrics(log.t_s, log.state[:, i], step.start_s,
                                                    step.judge_until_s or step.end_s, step.initial, step.final)
     result.recovery_s = _recovery_s(spec, log, calm)
-    if spec.track_from_s is not None:
-        window = log.t_s >= spec.track_from_s
+    window = log.t_s >= (math.inf if spec.track_from_s is None else spec.track_from_s)
+    if window.any():  # a flight cut before its tracking starts has no tracking figures
         pos = [0, 2, 4]
         err_truth = np.linalg.norm(log.state[window][:, pos] - log.reference[window][:, pos], axis=1)
         err_est = np.linalg.norm(log.estimate[window][:, pos] - log.reference[window][:, pos], axis=1)

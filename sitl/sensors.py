@@ -256,16 +256,36 @@ def _compile_kernels() -> None:
     _take_due_on_grid(0, 1e-3, 1, 0.0, 1e-9, *scratch)
 
 
-def _normals(rng: np.random.Generator):
-    """Endless standard normals drawn in blocks: a numpy call per value would dominate the cost."""
-    while True:
-        yield from rng.standard_normal(_BLOCK).tolist()
+class _Draws:
+    """Endless standard normals (or uniforms on [0, 1)) of one stream: call it for the next.
 
+    Drawn in blocks (a numpy call per value would dominate the cost).  Unlike a
+    generator it copies with its flight (``copy.deepcopy``), the stream's position too.
+    """
 
-def _uniforms(rng: np.random.Generator):
-    """Endless uniforms on [0, 1), in blocks."""
-    while True:
-        yield from rng.random(_BLOCK).tolist()
+    __slots__ = ("_rng", "_uniform", "_block", "_next")
+
+    def __init__(self, rng: np.random.Generator, uniform: bool = False) -> None:
+        self._rng, self._uniform = rng, uniform
+        self._block: list[float] = []
+        self._next = 0
+
+    def __call__(self) -> float:
+        i = self._next
+        if i == len(self._block):
+            rng = self._rng
+            self._block = (rng.random(_BLOCK) if self._uniform else rng.standard_normal(_BLOCK)).tolist()
+            i = 0
+        self._next = i + 1
+        return self._block[i]
+
+    def three(self) -> tuple[float, float, float]:
+        """The next three draws (as three calls would return them)."""
+        i, block = self._next, self._block
+        if i + 3 <= len(block):
+            self._next = i + 3
+            return block[i], block[i + 1], block[i + 2]
+        return self(), self(), self()
 
 
 class _GaussMarkov:
@@ -402,38 +422,38 @@ class SensorSuite:
         self._accel_sigma = p.imu.accel_noise_density_mps2_per_rthz * math.sqrt(accel_hz)
         self._accel_bias = tuple(p.imu.accel_bias_sigma_mps2 * z for z in bias[0:3])
         self._accel_noisy = self._accel_sigma > 0.0 or p.imu.accel_bias_sigma_mps2 > 0.0
-        self._accel_z = _normals(rngs["accel"]).__next__
+        self._accel_z = _Draws(rngs["accel"])
 
         self._gyro_sigma = p.imu.gyro_noise_density_rads_per_rthz * math.sqrt(gyro_hz)
         self._gyro_bias = tuple(p.imu.gyro_bias_sigma_rads * z for z in bias[3:6])
         self._gyro_noisy = self._gyro_sigma > 0.0 or p.imu.gyro_bias_sigma_rads > 0.0
-        self._gyro_z = _normals(rngs["gyro"]).__next__
+        self._gyro_z = _Draws(rngs["gyro"])
 
         self._mag_sigma = p.mag.white_sigma_ut
         self._mag_bias = tuple(p.mag.bias_sigma_ut * z for z in bias[6:9])
         self._mag_noisy = self._mag_sigma > 0.0 or p.mag.bias_sigma_ut > 0.0
-        self._mag_z = _normals(rngs["mag"]).__next__
+        self._mag_z = _Draws(rngs["mag"])
 
         b = p.baro
-        self._baro_z = _normals(rngs["baro"]).__next__
-        self._baro_u = _uniforms(rngs["baro-jumps"]).__next__
+        self._baro_z = _Draws(rngs["baro"])
+        self._baro_u = _Draws(rngs["baro-jumps"], uniform=True)
         self._baro_drift = _GaussMarkov(b.drift_sigma_m, b.drift_time_constant_s, self._baro_z())
         self._baro_level_m = b.jump_sigma_m * self._baro_z()  # the jump process starts stationary
         self._baro_last_t = None
         self._baro_noisy = b.white_sigma_m > 0.0 or b.drift_sigma_m > 0.0 or b.jump_sigma_m > 0.0
 
         g = p.gnss
-        z = _normals(rngs["gnss"]).__next__
+        z = _Draws(rngs["gnss"])
         self._gnss_z = z
         self._gnss_err = (_GaussMarkov(g.horizontal_sigma_m, g.error_time_constant_s, z()),
                           _GaussMarkov(g.horizontal_sigma_m, g.error_time_constant_s, z()),
                           _GaussMarkov(g.vertical_sigma_m, g.error_time_constant_s, z()))
         self._gnss_hacc = _GaussMarkov(g.h_acc_sigma_m, g.h_acc_time_constant_s, z())
         self._gnss_noisy = g.horizontal_sigma_m > 0.0 or g.vertical_sigma_m > 0.0
-        self._gnss_velocity_z = _normals(rngs["gnss-velocity"]).__next__  # its own stream: the others stay as seeded
+        self._gnss_velocity_z = _Draws(rngs["gnss-velocity"])  # its own stream: the others stay as seeded
 
         a = p.attitude
-        self._att_z = _normals(rngs["attitude"]).__next__
+        self._att_z = _Draws(rngs["attitude"])
         self._att_drift = a.drift_final_rad
         self._att_sigma = a.white_sigma_rad
         self._att_tau_s = a.drift_time_constant_s
@@ -526,17 +546,17 @@ class SensorSuite:
     def _accel(self, row, t: float) -> AccelSample:
         i = TRUTH_IMU_SPECIFIC_FORCE_MPS2
         if self._accel_noisy:
-            z, s, b = self._accel_z, self._accel_sigma, self._accel_bias
-            return AccelSample(t, (row[i] + b[0] + s * z(), row[i + 1] + b[1] + s * z(),
-                                   row[i + 2] + b[2] + s * z()))
+            s, b = self._accel_sigma, self._accel_bias
+            z0, z1, z2 = self._accel_z.three()
+            return AccelSample(t, (row[i] + b[0] + s * z0, row[i + 1] + b[1] + s * z1, row[i + 2] + b[2] + s * z2))
         return AccelSample(t, (row[i], row[i + 1], row[i + 2]))
 
     def _gyro(self, row, t: float) -> GyroSample:
         i = TRUTH_IMU_RATE_RADS
         if self._gyro_noisy:
-            z, s, b = self._gyro_z, self._gyro_sigma, self._gyro_bias
-            return GyroSample(t, (row[i] + b[0] + s * z(), row[i + 1] + b[1] + s * z(),
-                                  row[i + 2] + b[2] + s * z()))
+            s, b = self._gyro_sigma, self._gyro_bias
+            z0, z1, z2 = self._gyro_z.three()
+            return GyroSample(t, (row[i] + b[0] + s * z0, row[i + 1] + b[1] + s * z1, row[i + 2] + b[2] + s * z2))
         return GyroSample(t, (row[i], row[i + 1], row[i + 2]))
 
     def _mag(self, row, t: float) -> MagSample:
@@ -548,8 +568,9 @@ class SensorSuite:
         by = r[1] * ex + r[4] * ey + r[7] * ez
         bz = r[2] * ex + r[5] * ey + r[8] * ez
         if self._mag_noisy:
-            z, s, b = self._mag_z, self._mag_sigma, self._mag_bias
-            bx, by, bz = bx + b[0] + s * z(), by + b[1] + s * z(), bz + b[2] + s * z()
+            s, b = self._mag_sigma, self._mag_bias
+            z0, z1, z2 = self._mag_z.three()
+            bx, by, bz = bx + b[0] + s * z0, by + b[1] + s * z1, bz + b[2] + s * z2
         return MagSample(t, (bx, by, bz))
 
     def _baro(self, row, t: float) -> BaroSample:
@@ -594,9 +615,10 @@ class SensorSuite:
     def _attitude(self, row, t: float) -> AttitudeSample:
         psi, theta, phi = row[TRUTH_EULER_RAD:TRUTH_EULER_RAD + 3]
         if self._att_noisy:
-            z, s, d = self._att_z, self._att_sigma, self._att_drift
+            s, d = self._att_sigma, self._att_drift
             approach = -math.expm1(-max(0.0, t - self.start_s) / self._att_tau_s)
-            psi += d[0] * approach + s[0] * z()
-            theta += d[1] * approach + s[1] * z()
-            phi += d[2] * approach + s[2] * z()
+            z0, z1, z2 = self._att_z.three()
+            psi += d[0] * approach + s[0] * z0
+            theta += d[1] * approach + s[1] * z1
+            phi += d[2] * approach + s[2] * z2
         return AttitudeSample(t, quaternion_from_thesis_euler(psi, theta, phi))
