@@ -19,7 +19,8 @@ from fcd.params.registry import ParameterSet, declare
 __all__ = ["prearm_failures"]
 
 declare("ARMING_CHECK", int, 1, "", 0, 1, "ArduPilot's meaning: 1 runs all the pre-arm checks before arming, 0 none. "
-        "ArduPilot's per-check bits are refused (out of range): fcd does not skip single checks.")
+        "ArduPilot's per-check bits are refused (out of range): fcd does not skip single checks.",
+        display_name="Pre-arm checks", values={0: "None", 1: "All"})
 declare("ARMING_VOLT_MIN", float, 11.0, "V", 0.0, 60.0, "Lowest battery voltage that allows arming (0: no check).")
 declare("ARMING_POS_SIGMA", float, 3.0, "m", 0.1, 100.0, "Largest horizontal position sigma that allows arming.")
 declare("ARMING_TILT_MAX", float, 20.0, "deg", 1.0, 60.0, "Largest tilt that allows arming.")

@@ -29,15 +29,17 @@ DESIGN_NAMES = ("thesis", "tuned")
 MODEL_PREFIX = {"stabilize": "S", "althold": "A", "gnss": "G"}
 
 declare("LOOP_RATE_HZ", int, 100, "Hz", 50, 400, "Control loop rate; the designs are discretized for it.",
-        group="restart")
-declare("FRAME", int, 0, "", 0, 1, "Motor geometry: 0 'X' (eq. 2.12), 1 '+' (eq. 2.7).", group="design")
+        group="restart", user="Advanced")
+declare("FRAME", int, 0, "", 0, 1, "Motor geometry: 0 'X' (eq. 2.12), 1 '+' (eq. 2.7).", group="design",
+        values={0: "X", 1: "Plus"})
 declare("MOT_ORDER", int, 0, "", 0, len(MOTOR_ORDERS) - 1,
         "Motor numbering and spins: 0 ArduCopter's (X: M1 front-right, M2 rear-left, M3 front-left, "
         "M4 rear-right), 1 the thesis's (X: M1 front-left, M2 front-right, M3 rear-right, M4 rear-left); "
-        "docs/frames.md.", group="restart")
-declare("CTL_TYPE", int, 0, "", 0, 1, "Controller: 0 LQI, 1 H-infinity (bumpless switch in flight).")
+        "docs/frames.md.", group="restart", values={0: "ArduCopter", 1: "Thesis"}, user="Advanced")
+declare("CTL_TYPE", int, 0, "", 0, 1, "Controller: 0 LQI, 1 H-infinity (bumpless switch in flight).",
+        values={0: "LQI", 1: "H-infinity"})
 declare("CTL_DESIGN", int, 1, "", 0, 1, "Weights: 0 the thesis's unchanged, 1 ours (the WLQ_/WHI_ parameters).",
-        group="design")
+        group="design", display_name="Design weights", values={0: "Thesis", 1: "Tuned"})
 
 _DEFAULT = VehicleParameters()
 _PHYSICAL = (
@@ -50,12 +52,12 @@ _PHYSICAL = (
 )
 for _name, _field, _unit, _lo, _hi, _text in _PHYSICAL:
     declare(_name, float, getattr(_DEFAULT, _field), _unit, _lo, _hi, _text, group="design")
-_CURVE = (("THR_A", "a_n", "N", "a of eq. 3.5, F = a c^2 + b c + d"),
-          ("THR_B", "b_n", "N", "b of eq. 3.5"),
-          ("THR_C", "c_n", "N", "the constant of eq. 3.5"))
-for _name, _field, _unit, _text in _CURVE:
+_CURVE = (("THR_A", "a_n", "N", "a of eq. 3.5, F = a c^2 + b c + d", "Thrust curve a"),
+          ("THR_B", "b_n", "N", "b of eq. 3.5", "Thrust curve b"),
+          ("THR_C", "c_n", "N", "the constant of eq. 3.5", "Thrust curve constant"))
+for _name, _field, _unit, _text, _title in _CURVE:
     declare(_name, float, getattr(_DEFAULT.thrust, _field), _unit, -10.0, 10.0, _text + " (per motor, c in 0..255).",
-            group="design")
+            group="design", display_name=_title)
 
 
 def _weight_name(kind: str, model: str, part: str, i: int) -> str:

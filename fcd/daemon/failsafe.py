@@ -39,9 +39,11 @@ from fcd.params.registry import ParameterSet, declare
 
 __all__ = ["FailsafeAction", "FailsafeMonitor", "PILOT_MODES"]
 
-declare("FS_GCS_ENABLE", int, 1, "", 0, 2, "Ground-station loss: 0 off, 1 RTL, 2 Land.")
+declare("FS_GCS_ENABLE", int, 1, "", 0, 2, "Ground-station loss: 0 off, 1 RTL, 2 Land.",
+        values={0: "Off", 1: "RTL", 2: "Land"})
 declare("FS_GCS_TIMEOUT", float, 5.0, "s", 1.0, 120.0, "Ground-station silence that triggers its failsafe.")
-declare("FS_RC_ENABLE", int, 1, "", 0, 2, "Pilot-input loss: 0 off, 1 RTL, 2 Land.")
+declare("FS_RC_ENABLE", int, 1, "", 0, 2, "Pilot-input loss: 0 off, 1 RTL, 2 Land.",
+        values={0: "Off", 1: "RTL", 2: "Land"})
 declare("FS_RC_TIMEOUT", float, 1.0, "s", 0.1, 10.0, "Pilot-input silence that triggers its failsafe.")
 declare("FS_BATT_LOW_V", float, 10.5, "V", 0.0, 60.0, "Battery voltage for RTL (0: off).")
 declare("FS_BATT_CRT_V", float, 10.0, "V", 0.0, 60.0, "Battery voltage for Land (0: off).")

@@ -46,7 +46,8 @@ __all__ = ["HoverThrustLearner", "LEARN_TIME_CONSTANT_S", "LEARN_MAX_DESCENT_MPS
 declare("MOT_THST_HOVER", float, 0.0, "", 0.0, 0.9,
         "Hover thrust as a fraction of full thrust, learned in flight; 0: the configured vehicle's m g.")
 declare("MOT_HOVER_LEARN", int, 2, "", 0, 2,
-        "Hover thrust learning: 0 off, 1 learn for the flight, 2 learn and save at disarm.")
+        "Hover thrust learning: 0 off, 1 learn for the flight, 2 learn and save at disarm.",
+        values={0: "Off", 1: "Learn", 2: "Learn and save"})
 
 #: The low-pass time constant of the learned hover thrust [s].
 LEARN_TIME_CONSTANT_S = 3.0

@@ -43,6 +43,16 @@ class Parameter:
         What a change affects: 'design' re-designs the controllers (physical
         parameters and weights), 'runtime' takes effect at once, 'restart' at the
         next start of the daemon.
+    display_name : str
+        A short title for ground stations ('' : :attr:`title` makes one of the description).
+    values : tuple of (int, str)
+        An integer parameter's allowed values and what each means (empty: any in range).
+    bitmask : tuple of (int, str)
+        An integer bitmask's bits (bit number, meaning); a value may set only these.
+    user : {'Standard', 'Advanced'}
+        ArduPilot's user level: who should change it.
+    increment : float or None
+        A ground station's step for the value.
     """
 
     name: str
@@ -53,6 +63,11 @@ class Parameter:
     maximum: float
     description: str
     group: str = "runtime"
+    display_name: str = ""
+    values: tuple[tuple[int, str], ...] = ()
+    bitmask: tuple[tuple[int, str], ...] = ()
+    user: str = "Standard"
+    increment: float | None = None
 
     def check(self, value) -> float | int:
         """``value`` converted to this parameter's type, or :class:`ParameterError`."""
@@ -69,27 +84,59 @@ class Parameter:
             value = float(value)
         if not self.minimum <= value <= self.maximum:
             raise ParameterError(self.name, value, self.allowed)
+        if self.values and value not in dict(self.values):
+            raise ParameterError(self.name, value, self.allowed)
+        if self.bitmask and value & ~sum(1 << bit for bit, _ in self.bitmask):
+            raise ParameterError(self.name, value, self.allowed)
         return value
 
     @property
     def allowed(self) -> str:
+        if self.values:
+            return "one of " + ", ".join(f"{v} ({meaning})" for v, meaning in self.values)
+        if self.bitmask:
+            return "a sum of the bits " + ", ".join(f"{1 << bit} ({meaning})" for bit, meaning in self.bitmask)
         kind = "an integer" if self.kind is int else "a number"
         unit = f" {self.unit}" if self.unit else ""
         return f"{kind} in {self.minimum:g}..{self.maximum:g}{unit}"
+
+    @property
+    def title(self) -> str:
+        """:attr:`display_name`, or the description's first phrase (up to ':', ';', ' (' or the first full stop).
+
+        Examples
+        --------
+        >>> Parameter("FS_X", int, 0, "", 0, 2, "Link loss: 0 off, 1 RTL, 2 Land.").title
+        'Link loss'
+        """
+        if self.display_name:
+            return self.display_name
+        text = self.description
+        ends = [i for i in (text.find(": "), text.find("; "), text.find(" ("), text.find(". "), len(text)) if i > 0]
+        return text[:min(ends)].rstrip(".")
 
 
 _TABLE: dict[str, Parameter] = {}
 
 
 def declare(name: str, kind: type, default, unit: str, minimum: float, maximum: float, description: str,
-            group: str = "runtime") -> Parameter:
+            group: str = "runtime", *, display_name: str = "", values: dict[int, str] | None = None,
+            bitmask: dict[int, str] | None = None, user: str | None = None,
+            increment: float | None = None) -> Parameter:
     """Declare a parameter (once per name; declaring the same again returns it).
+
+    ``display_name``, ``values``, ``bitmask``, ``user`` and ``increment`` document it for
+    ground stations (:class:`Parameter`); ``values`` and ``bitmask`` also restrict it.  The
+    user level defaults to 'Advanced' for the design group (the vehicle's physics and the
+    weights), else 'Standard'.
 
     Examples
     --------
     >>> p = declare("DOC_EXAMPLE", float, 1.5, "m", 0.0, 10.0, "An example.")
     >>> p.check(2), p.allowed
     (2.0, 'a number in 0..10 m')
+    >>> declare("DOC_EXAMPLE_ACT", int, 0, "", 0, 2, "An action.", values={0: "Off", 2: "Land"}).allowed
+    'one of 0 (Off), 2 (Land)'
     """
     if not (0 < len(name) <= NAME_MAX_CHARS and name == name.upper() and name.replace("_", "").isalnum()):
         raise ValueError(f"parameter name {name!r}: 1..16 upper-case letters, digits and '_'")
@@ -97,7 +144,20 @@ def declare(name: str, kind: type, default, unit: str, minimum: float, maximum: 
         raise ValueError(f"parameter {name}: kind must be int or float")
     if group not in ("runtime", "design", "restart"):
         raise ValueError(f"parameter {name}: group must be runtime, design or restart")
-    parameter = Parameter(name, kind, default, unit, float(minimum), float(maximum), description, group)
+    user = user or ("Advanced" if group == "design" else "Standard")
+    if user not in ("Standard", "Advanced"):
+        raise ValueError(f"parameter {name}: user must be Standard or Advanced")
+    if (values or bitmask) and kind is not int:
+        raise ValueError(f"parameter {name}: values and bitmask are for integer parameters")
+    if values and not all(minimum <= v <= maximum for v in values):
+        raise ValueError(f"parameter {name}: a documented value is outside {minimum:g}..{maximum:g}")
+    if bitmask and not all(0 <= bit < 31 for bit in bitmask):
+        raise ValueError(f"parameter {name}: bitmask bits are 0..30")
+    if increment is not None and not (math.isfinite(increment) and increment > 0):
+        raise ValueError(f"parameter {name}: increment must be a positive number")
+    parameter = Parameter(name, kind, default, unit, float(minimum), float(maximum), description, group,
+                          display_name, tuple(sorted((values or {}).items())),
+                          tuple(sorted((bitmask or {}).items())), user, increment)
     parameter.check(default)
     existing = _TABLE.get(name)
     if existing is not None:
