@@ -53,9 +53,9 @@ class SitlVehicle:
         return SITL_ADDRESS
 
     def metadata(self) -> dict[str, ParamInfo]:
-        """fcd's parameter metadata (``fcd params-metadata``), or none if it cannot be had."""
-        path = self.directory / "params.pdef.json"
-        result = subprocess.run([*_fcd_command(), "params-metadata", "--out", str(path)],
+        """fcd's parameter metadata (``fcd params-metadata --format component``), or none if it cannot be had."""
+        path = self.directory / "parameter.json"
+        result = subprocess.run([*_fcd_command(), "params-metadata", "--format", "component", "--out", str(path)],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         if result.returncode != 0:
             return {}

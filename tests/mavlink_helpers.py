@@ -13,7 +13,11 @@ from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
+from fcd.mavlink.dialect import ComponentMetadataMessage  # noqa: E402
 from sitl.loopback import free_tcp_port, free_udp_port, patient_mavsdk, stop_process
+
+# The test clients parse with mavutil's dialect, which lacks COMPONENT_METADATA as ArduPilot's does.
+mavutil.mavlink.mavlink_map.setdefault(ComponentMetadataMessage.id, ComponentMetadataMessage)
 
 __all__ = ["free_udp_port", "free_tcp_port", "VehicleProcess", "MavProxy", "mavsdk_autopilot", "mavutil", "BIN"]
 

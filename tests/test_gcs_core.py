@@ -139,11 +139,16 @@ def test_parameter_checks_type_and_metadata_range():
 
 
 def test_metadata_from_fcd_and_bad_files(tmp_path):
-    path = tmp_path / "pdef.json"
+    path, component = tmp_path / "pdef.json", tmp_path / "parameter.json"
     subprocess.run([sys.executable, "-m", "fcd", "params-metadata", "--out", str(path)], check=True)
+    subprocess.run([sys.executable, "-m", "fcd", "params-metadata", "--format", "component", "--out", str(component)],
+                   check=True)
     metadata = load_metadata(path)
     assert metadata["WPNAV_SPEED"].units == "cm/s" and metadata["WPNAV_SPEED"].high == 2000.0
-    assert metadata["RTL_ALT"].default == 1500.0  # ArduCopter's cm on the wire
+    assert metadata["RTL_ALT"].default is None  # ArduPilot's layout documents no defaults
+    with_defaults = load_metadata(component)
+    assert with_defaults["WPNAV_SPEED"] == ParamInfo(10.0, 2000.0, 100.0, "cm/s", metadata["WPNAV_SPEED"].description)
+    assert with_defaults["RTL_ALT"].default == 1500.0  # ArduCopter's cm on the wire
     (tmp_path / "bad.json").write_text("[1, 2")
     with pytest.raises(LinkError, match="bad.json"):
         load_metadata(tmp_path / "bad.json")

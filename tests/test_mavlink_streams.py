@@ -214,7 +214,8 @@ def test_a_replay_of_qgroundcontrols_connect_sequence(tmp_path):
         assert _ack(vehicle, M.MAV_CMD_REQUEST_MESSAGE, 148) == M.MAV_RESULT_ACCEPTED
         assert vehicle.recv("AUTOPILOT_VERSION", timeout=ANSWER_S).capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
         assert _ack(vehicle, M.MAV_CMD_REQUEST_MESSAGE, 435) == M.MAV_RESULT_UNSUPPORTED
-        assert _ack(vehicle, M.MAV_CMD_REQUEST_MESSAGE, 397) == M.MAV_RESULT_UNSUPPORTED  # COMPONENT_METADATA
+        assert _ack(vehicle, M.MAV_CMD_REQUEST_MESSAGE, 397) == M.MAV_RESULT_ACCEPTED  # COMPONENT_METADATA
+        assert vehicle.recv("COMPONENT_METADATA", timeout=ANSWER_S).uri.startswith("mftp://")
         # parameters, dropping every seventh PARAM_VALUE as a bad radio would, then re-requesting by index
         vehicle.drain()
         vehicle.mav.param_request_list_send(1, 1)

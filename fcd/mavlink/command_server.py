@@ -51,7 +51,7 @@ _MODE_OF_NUMBER = {number: name for name, number in COPTER_MODE_NUMBERS.items()}
 _INT32_MAX = 0x7FFFFFFF
 _C = mavlink
 #: Messages a REQUEST_MESSAGE may ask for that are not streams: answered UNSUPPORTED at once.
-_NOT_PROVIDED = {435: "AVAILABLE_MODES", 395: "COMPONENT_INFORMATION", 397: "COMPONENT_METADATA"}
+_NOT_PROVIDED = {435: "AVAILABLE_MODES", 395: "COMPONENT_INFORMATION"}
 #: SET_POSITION_TARGET type_mask bits that ignore the position (x, y, z).
 _IGNORE_POSITION = 0b111
 

@@ -257,6 +257,8 @@ class VehicleEndpoint:
             return None
         if name == "MISSION_CURRENT":
             return self.mission.current_message(out)
+        if name == "COMPONENT_METADATA":
+            return self.ftp.component_metadata_message(out)
         if name == "HEARTBEAT":
             return self._heartbeat_message(out)
         builder = BUILDERS.get(name)

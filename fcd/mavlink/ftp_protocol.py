@@ -98,7 +98,7 @@ def crc32(data: bytes) -> int:
 
 
 class FtpFiles:
-    """The read-only tree served: ``logs/`` and ``@PARAM/param.pck``.
+    """The read-only tree served: ``logs/``, ``@PARAM/param.pck`` and ``@COMPONENT/``.
 
     Parameters
     ----------
@@ -106,10 +106,13 @@ class FtpFiles:
         The flight logs now (paths), as ``FlightLog.logs``.
     parameters : callable
         ``parameters(with_defaults)``: the packed parameter file's bytes now.
+    component : dict of str to bytes
+        The component metadata files by name (:func:`fcd.mavlink.param_metadata.component_files`).
     """
 
-    def __init__(self, logs: Callable[[], list[Path]], parameters: Callable[[bool], bytes]) -> None:
-        self.logs, self.parameters = logs, parameters
+    def __init__(self, logs: Callable[[], list[Path]], parameters: Callable[[bool], bytes],
+                 component: dict[str, bytes] | None = None) -> None:
+        self.logs, self.parameters, self.component = logs, parameters, dict(component or {})
 
     @staticmethod
     def _parts(path: str) -> tuple[list[str], str]:
@@ -123,9 +126,11 @@ class FtpFiles:
         """The entries of directory ``path`` (FileNotFoundError if it is none)."""
         parts, _ = self._parts(path)
         if not parts:
-            return ["D@PARAM", "Dlogs"]
+            return ["D@COMPONENT"] * bool(self.component) + ["D@PARAM", "Dlogs"]
         if parts == ["@PARAM"]:
             return [f"Fparam.pck\t{len(self.parameters(False))}"]
+        if parts == ["@COMPONENT"]:
+            return [f"F{name}\t{len(content)}" for name, content in sorted(self.component.items())]
         if parts == ["logs"]:
             entries = []
             for log in self.logs():
@@ -141,6 +146,8 @@ class FtpFiles:
         parts, query = self._parts(path)
         if parts == ["@PARAM", "param.pck"]:
             return self.parameters("withdefaults=1" in query.split("&"))
+        if len(parts) == 2 and parts[0] == "@COMPONENT" and parts[1] in self.component:
+            return self.component[parts[1]]
         if len(parts) == 2 and parts[0] == "logs":
             for log in self.logs():
                 if log.name == parts[1]:

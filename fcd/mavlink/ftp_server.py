@@ -3,7 +3,10 @@
 Requests are answered one at a time, in the order they came, on the link each came in
 on, addressed to its sender.  Opening ``@PARAM/param.pck`` takes the parameter values from
 the control thread first (:meth:`Daemon.call`), so the file is the parameters as they are
-at that moment.  A payload shorter than FTP's header is dropped and counted.
+at that moment.  ``@COMPONENT/`` holds the component metadata (the parameters'
+documentation, :mod:`fcd.mavlink.param_metadata`), made once at start: the wire table
+does not change while the daemon runs.  A payload shorter than FTP's header is dropped
+and counted.
 """
 
 from __future__ import annotations
@@ -11,8 +14,10 @@ from __future__ import annotations
 import asyncio
 import logging
 
-from fcd.mavlink.dialect import mavlink
-from fcd.mavlink.ftp_protocol import FtpFiles, FtpOp, FtpResponder
+from fcd import __version__
+from fcd.mavlink.dialect import ComponentMetadataMessage, mavlink
+from fcd.mavlink.ftp_protocol import FtpFiles, FtpOp, FtpResponder, crc32
+from fcd.mavlink.param_metadata import GENERAL_URI, component_files
 
 __all__ = ["FtpServer"]
 
@@ -20,7 +25,7 @@ log = logging.getLogger(__name__)
 
 
 class FtpServer:
-    """Serve MAVLink FTP for ``endpoint`` (its recorder's logs, its parameter table's values).
+    """Serve MAVLink FTP for ``endpoint`` (its recorder's logs, its parameter table's values and documentation).
 
     Parameters
     ----------
@@ -31,7 +36,9 @@ class FtpServer:
 
     def __init__(self, endpoint) -> None:
         self.endpoint = endpoint
-        self.responder = FtpResponder(FtpFiles(self._logs, self._parameters))
+        component = component_files(endpoint.params.wire, __version__)
+        self._general_crc = crc32(component["general.json"])
+        self.responder = FtpResponder(FtpFiles(self._logs, self._parameters, component))
         self.bad_requests = 0
         self._values: dict | None = None
         self._queue: asyncio.Queue | None = None
@@ -43,6 +50,10 @@ class FtpServer:
 
     def _parameters(self, with_defaults: bool) -> bytes:
         return self.endpoint.params.wire.packed(self._values, with_defaults)
+
+    def component_metadata_message(self, out) -> ComponentMetadataMessage:
+        """COMPONENT_METADATA: where the general component metadata is served, and its CRC."""
+        return ComponentMetadataMessage(int(out.t_s * 1000) & 0xFFFFFFFF, self._general_crc, GENERAL_URI)
 
     def on_message(self, link, message) -> None:
         try:

@@ -29,6 +29,7 @@ import struct
 from dataclasses import dataclass
 from typing import Callable
 
+from fcd.errors import ParameterError
 from fcd.params.registry import Parameter
 
 __all__ = ["ParamType", "ParamValue", "ParamRefusal", "WireParam", "ParamTable", "NAME_MAX_CHARS",
@@ -274,31 +275,6 @@ class ParamTable:
         return {e.name: float32(float(e.constant if e.internal is None else e.to_wire(self.table[e.internal].default)))
                 for e in self.entries}
 
-    def metadata(self) -> dict:
-        """The table as ArduPilot's ``apm.pdef.json`` lays out parameter metadata, in wire names and units.
-
-        Ground stations read it for ranges, units, descriptions and defaults
-        (``fcd params-metadata`` writes it; ``gcs-tui --param-metadata`` reads it).
-
-        >>> from fcd.params.registry import declared
-        >>> ParamTable(declared()).metadata()["fcd"]["WPNAV_SPEED"]["Units"]
-        'cm/s'
-        """
-        entries = {}
-        for entry in self.entries:
-            if entry.internal is None:
-                entries[entry.name] = {"DisplayName": entry.name, "Description": entry.read_only,
-                                       "Default": entry.constant, "ReadOnly": True}
-                continue
-            p = self.table[entry.internal]
-            low, high = sorted((entry.to_wire(p.minimum), entry.to_wire(p.maximum)))
-            fields = {"DisplayName": entry.name, "Description": p.description, "Units": entry.unit,
-                      "Range": {"low": low, "high": high}, "Default": float32(float(entry.to_wire(p.default)))}
-            if entry.read_only:
-                fields["ReadOnly"] = True
-            entries[entry.name] = fields
-        return {"fcd": entries}
-
     def decode_set(self, name: str, wire_value: float) -> tuple[str, float | int]:
         """(declared name, value) a PARAM_SET of ``name`` to ``wire_value`` asks for.
 
@@ -325,10 +301,20 @@ class ParamTable:
             value = _shortest_decimal_double(entry.from_wire(_shortest_decimal(float32(wire_value))))
         p = self.table[entry.internal]
         if not p.minimum <= value <= p.maximum:
-            ends = sorted((entry.to_wire(p.minimum), entry.to_wire(p.maximum)))
+            low, high = self.wire_range(entry)
             unit = f" {entry.unit}" if entry.unit else ""
-            raise ParamRefusal(f"{name} {wire_value:g} refused: allowed {ends[0]:g}..{ends[1]:g}{unit}")
+            raise ParamRefusal(f"{name} {wire_value:g} refused: allowed {low:g}..{high:g}{unit}")
+        try:
+            p.check(value)  # its documented values or bits
+        except ParameterError:
+            raise ParamRefusal(f"{name} {wire_value:g} refused: allowed {p.allowed}") from None
         return entry.internal, value
+
+    def wire_range(self, entry: WireParam) -> tuple[float, float]:
+        """The range of a declared parameter's wire entry, in the wire's unit (low, high)."""
+        p = self.table[entry.internal]
+        low, high = sorted((entry.to_wire(p.minimum), entry.to_wire(p.maximum)))
+        return float(low), float(high)
 
 
 def _shortest_decimal_double(value: float) -> float:

@@ -75,7 +75,10 @@ def _float32(value: float) -> float:
 
 
 def load_metadata(path: str | Path) -> dict[str, ParamInfo]:
-    """Parameter metadata from an ``apm.pdef.json``-style file.
+    """Parameter metadata from ArduPilot's ``apm.pdef.json`` layout or MAVLink's component metadata.
+
+    The first (``fcd params-metadata``) has ranges, units and descriptions; the second
+    (``fcd params-metadata --format component``, the file the vehicle serves) defaults too.
 
     Raises
     ------
@@ -88,22 +91,35 @@ def load_metadata(path: str | Path) -> dict[str, ParamInfo]:
         raise LinkError(f"parameter metadata {path}: {e}") from None
     if not isinstance(document, dict):
         raise LinkError(f"parameter metadata {path}: expected an object of groups")
+    if isinstance(document.get("parameters"), list):
+        entries = ((p.get("name"), p) for p in document["parameters"] if isinstance(p, dict))
+        fields_of = _component_fields
+    else:
+        entries = ((name, fields) for key, group in document.items() if key != "json" and isinstance(group, dict)
+                   for name, fields in group.items() if isinstance(fields, dict))
+        fields_of = _pdef_fields
     metadata = {}
-    for group in document.values():
-        if not isinstance(group, dict):
-            continue
-        for name, fields in group.items():
-            if not isinstance(fields, dict):
-                continue
-            bounds = fields.get("Range") or {}
-            try:
-                default = fields.get("Default")
-                metadata[name] = ParamInfo(float(bounds.get("low", -math.inf)), float(bounds.get("high", math.inf)),
-                                           None if default is None else float(default), str(fields.get("Units", "")),
-                                           str(fields.get("Description", fields.get("DisplayName", ""))))
-            except (TypeError, ValueError):
-                raise LinkError(f"parameter metadata {path}: {name} has a non-numeric range or default") from None
+    for name, fields in entries:
+        try:
+            metadata[str(name)] = fields_of(fields)
+        except (TypeError, ValueError):
+            raise LinkError(f"parameter metadata {path}: {name} has a non-numeric range or default") from None
     return metadata
+
+
+def _pdef_fields(fields: dict) -> ParamInfo:
+    bounds = fields.get("Range") or {}
+    default = fields.get("Default")
+    return ParamInfo(float(bounds.get("low", -math.inf)), float(bounds.get("high", math.inf)),
+                     None if default is None else float(default), str(fields.get("Units", "")),
+                     str(fields.get("Description", fields.get("DisplayName", ""))))
+
+
+def _component_fields(fields: dict) -> ParamInfo:
+    default = fields.get("default")
+    return ParamInfo(float(fields.get("min", -math.inf)), float(fields.get("max", math.inf)),
+                     None if default is None else float(default), str(fields.get("units", "")),
+                     str(fields.get("longDesc") or fields.get("shortDesc", "")))
 
 
 def check_param_value(entry: ParamEntry, text: str, info: ParamInfo | None = None) -> float:
