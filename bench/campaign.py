@@ -17,16 +17,19 @@ reported as ``worker_start_s`` and excluded from the rates.  Everything a campai
 per run is timed: each engine figure is the wall time of whole ``run_campaign`` calls
 (client, submission, scheduling, serialization, the table's fsynced rows).  There are
 ``ROUNDS`` rounds, each of one sample (its two runs, LQI and H-infinity) flown directly
-and then as a whole 1-worker campaign, so that a machine whose speed drifts slows both
-alike; a campaign's fixed costs (connecting, opening the table) are then charged to two
-runs, more than a longer campaign pays.  The 2-worker figure is one campaign of all the
-rounds' samples.  Scaling efficiency is ``rate_2 / (2 rate_1)``; the engine's overhead per
-run is ``(1 / rate_1 - t_direct) / t_direct``.
+and as a whole 1-worker campaign, directly first in even rounds and the campaign first in
+odd ones, so that a machine whose speed drifts, or that runs the second of two alike
+faster or slower, slows both sides alike; a campaign's fixed costs (connecting, opening
+the table, about 0.05 s) are then charged to two runs, more than a longer campaign pays.
+The 2-worker figure is one campaign of all the rounds' samples.  Scaling efficiency is
+``rate_2 / (2 rate_1)``.  The engine's overhead per run is the median over the rounds of
+``(t_campaign - t_direct) / t_direct`` (``engine_overhead``): one round's figure moves by
+10 % and more with the other jobs of a shared machine, which a median of paired rounds
+does not follow; ``engine_overhead_pooled`` is the same from the rounds' sums.
 
-On a shared machine the wall-time figures move with the other jobs (the load averages
-are reported, and the overhead of each round); ``engine_cpu_overhead`` moves less: the CPU
-time of the 1-worker campaigns (this process, which holds the client, the scheduler and
-the nanny, and the worker) against that of the direct runs.
+``engine_cpu_overhead`` moves less than the wall times: the CPU time of the 1-worker
+campaigns (this process, which holds the client, the scheduler and the nanny, and the
+worker) against that of the direct runs.  The load averages are reported too.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import concurrent.futures
 import contextlib
 import multiprocessing
 import os
+import statistics
 import tempfile
 import time
 from typing import Iterator
@@ -45,8 +49,8 @@ from bench.registry import benchmark
 TARGET_SCALING = 0.80
 TARGET_OVERHEAD = 0.05
 
-#: Rounds of one direct batch then one 1-worker campaign, each of one sample (two runs).
-ROUNDS = 5
+#: Rounds of one direct batch and one 1-worker campaign, each of one sample (two runs).
+ROUNDS = 8
 
 
 def _spec(samples: int, duration_s: float | None, name: str, seed: int = 1):
@@ -145,9 +149,12 @@ def run(seconds: float | None = None) -> dict:
     load_before = os.getloadavg()[0]
     direct, engine_1 = [], []  # per round: wall, CPU [s]
     with _direct_process() as pool, _warm_cluster(1) as (cluster, client, start_s):
-        for spec in rounds:
+        for k, spec in enumerate(rounds):
+            if k % 2:
+                engine_1.append(_campaign(spec, cluster, client))
             direct.append(pool.submit(_fly_all, jobs(spec)).result())
-            engine_1.append(_campaign(spec, cluster, client))
+            if not k % 2:
+                engine_1.append(_campaign(spec, cluster, client))
     with _warm_cluster(2) as (cluster, client, _):
         engine_2_s, _ = _campaign(_spec(runs // 2, duration_s, "bench"), cluster, client)
     direct_wall_s, direct_cpu_s = (sum(column) for column in zip(*direct))
@@ -156,11 +163,13 @@ def run(seconds: float | None = None) -> dict:
     rate_1 = runs / engine_wall_s
     rate_2 = runs / engine_2_s
     scaling = rate_2 / (2.0 * rate_1)
-    overhead = (engine_wall_s - direct_wall_s) / direct_wall_s
+    by_round = [(e[0] - d[0]) / d[0] for d, e in zip(direct, engine_1)]
+    overhead = statistics.median(by_round)
     return {"runs": runs, "rounds": ROUNDS, "sim_s_per_run": duration_s or 60.0,
             "direct_s_per_run": direct_s_per_run, "runs_per_s_1_worker": rate_1, "runs_per_s_2_workers": rate_2,
             "worker_start_s": start_s, "scaling_efficiency": scaling, "engine_overhead": overhead,
-            "engine_overhead_by_round": [round((e[0] - d[0]) / d[0], 3) for d, e in zip(direct, engine_1)],
+            "engine_overhead_pooled": (engine_wall_s - direct_wall_s) / direct_wall_s,
+            "engine_overhead_by_round": [round(r, 3) for r in by_round],
             "direct_cpu_s_per_run": direct_cpu_s / runs,
             "engine_cpu_overhead": (engine_cpu_s - direct_cpu_s) / direct_cpu_s,
             "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0],
