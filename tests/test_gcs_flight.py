@@ -233,8 +233,9 @@ async def test_invalid_waypoint_is_refused_inline_and_nothing_is_sent(vehicle):
 
 
 async def test_edit_a_parameter_and_read_it_back(vehicle, tmp_path):
-    metadata_path = tmp_path / "pdef.json"
-    subprocess.run([sys.executable, "-m", "fcd", "params-metadata", "--out", str(metadata_path)], check=True)
+    metadata_path = tmp_path / "parameter.json"  # the component metadata: ranges, units and defaults
+    subprocess.run([sys.executable, "-m", "fcd", "params-metadata", "--format", "component", "--out",
+                    str(metadata_path)], check=True)
     app = GcsApp(f"udpin:127.0.0.1:{vehicle.port}", metadata=load_metadata(metadata_path))
     async with app.run_test(size=SIZE) as pilot:
         await until(pilot, lambda: app.connection.connected(), 60, "connected")

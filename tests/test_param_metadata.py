@@ -34,9 +34,14 @@ COMPONENT_FIELDS = {"name": str, "type": str, "shortDesc": str, "longDesc": str,
 COMPONENT_TYPES = {"Uint8", "Int8", "Uint16", "Int16", "Uint32", "Int32", "Float"}
 
 
+def _vehicle_table() -> ParamTable:
+    """The vehicle's wire table: without the examples the registry's doctests declare in a test process."""
+    return ParamTable({name: p for name, p in declared().items() if not name.startswith("DOC_")})
+
+
 @pytest.fixture(scope="module")
 def wire():
-    return ParamTable(declared())
+    return _vehicle_table()
 
 
 def test_pdef_is_laid_out_as_ardupilots_generator_writes_it(wire):
@@ -122,7 +127,7 @@ def test_the_command_writes_both_layouts(tmp_path):
     for fmt, path in (("pdef", pdef), ("component", component)):
         subprocess.run([sys.executable, "-m", "fcd", "params-metadata", "--format", fmt, "--out", str(path)],
                        check=True)
-    wire = ParamTable(declared())
+    wire = _vehicle_table()
     assert json.loads(pdef.read_text()) == pdef_json(wire)
     assert json.loads(component.read_text()) == component_parameters(wire)
     assert pdef.read_text().startswith('{\n  "fcd": {')  # indent 2, keys sorted, as ArduPilot writes it
@@ -137,7 +142,7 @@ def test_component_metadata_message_over_pymavlink(tmp_path):
         message = vehicle.recv("COMPONENT_METADATA")
     assert ack.result == M.MAV_RESULT_ACCEPTED
     assert message.uri == GENERAL_URI
-    assert message.file_crc == crc32(component_files(ParamTable(declared()), _version())["general.json"])
+    assert message.file_crc == crc32(component_files(_vehicle_table(), _version())["general.json"])
 
 
 def _version() -> str:
@@ -167,4 +172,4 @@ def test_mavsdk_reads_fcds_parameter_documentation(tmp_path):
     port = free_udp_port()
     with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"]):
         text = asyncio.run(asyncio.wait_for(_mavsdk_parameter_metadata(port), 120))
-    assert json.loads(text) == component_parameters(ParamTable(declared()))
+    assert json.loads(text) == component_parameters(_vehicle_table())
