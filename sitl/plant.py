@@ -405,6 +405,18 @@ class Plant:
         # cost 15 us a call, a sixth of a SITL control period.
         self._commands[:] = c
 
+    def stand(self, roll_rad: float, pitch_rad: float, yaw_rad: float | None = None) -> None:
+        """Turn the vehicle resting on the ground to ``roll_rad``, ``pitch_rad`` and ``yaw_rad`` (None: its heading kept).
+
+        A person at the bench turning it (:mod:`sitl.bench_user`): it stays there, at rest, until
+        turned again or lifted by its thrust.  Refused (ValueError) in the air.
+        """
+        if not self.landed:
+            raise ValueError("only a vehicle on the ground can be turned by hand")
+        self._state[6], self._state[7] = roll_rad, pitch_rad
+        if yaw_rad is not None:
+            self._state[8] = yaw_rad
+
     def set_disturbances(self, disturbances: Disturbances) -> None:
         """Fly on with ``disturbances`` instead of the configured ones (times stay absolute)."""
         self.config = replace(self.config, disturbances=disturbances)

@@ -467,6 +467,16 @@ class SensorSuite:
         return float(self._next_due[0])
 
     @property
+    def accel_bias_mps2(self) -> tuple[float, float, float]:
+        """The accelerometer's turn-on bias, FLU [m/s^2]: what its calibration should find."""
+        return self._accel_bias
+
+    @property
+    def mag_bias_ut(self) -> tuple[float, float, float]:
+        """The magnetometer's hard-iron offset, FLU [uT]: what its calibration should find."""
+        return self._mag_bias
+
+    @property
     def missed_samples(self) -> int:
         """Due slots skipped because a call came later than a whole period, all sensors together."""
         return int(self._missed[0])

@@ -17,8 +17,12 @@ from fcd.errors import ParameterError
 from fcd.estimation.ahrs import AhrsConfig, AttitudeEstimator, quaternion_from_accel_mag
 from fcd.frames import quaternion_from_thesis_euler, thesis_euler_from_quaternion
 from fcd.messages import AccelSample, GyroSample, MagSample
-from fcd.sensors.calibration import CalibrationError, Corrections, fit_ellipsoid, gyro_bias
+from daemon_helpers import fly, ready_vehicle
+from fcd.daemon.commands import CommandResult
+from fcd.sensors.calibration import (ACCEL_POSITIONS, POSITION_UP_FLU, CalibrationError, Corrections, fit_accel_six,
+                                     fit_ellipsoid, gyro_bias)
 from mavlink_helpers import VehicleProcess, mavutil
+from sitl.bench_user import BenchUser
 from sitl.sensors import earth_field_enu_ut
 
 
@@ -53,6 +57,109 @@ def test_the_ellipsoid_fit_refuses_a_rotation_that_did_not_cover_the_sphere():
         fit_ellipsoid(field[:50])
     with pytest.raises(CalibrationError, match="moved during gyro calibration"):
         gyro_bias(rng.normal(scale=0.2, size=(100, 3)))
+
+
+def _rotation(roll_deg, pitch_deg):
+    r, p = math.radians(roll_deg), math.radians(pitch_deg)
+    rx = np.array([[1, 0, 0], [0, math.cos(r), -math.sin(r)], [0, math.sin(r), math.cos(r)]])
+    ry = np.array([[math.cos(p), 0, math.sin(p)], [0, 1, 0], [-math.sin(p), 0, math.cos(p)]])
+    return ry @ rx
+
+
+def test_the_six_position_fit_recovers_offsets_and_scales_from_positions_a_little_off():
+    g = 9.807
+    rng = np.random.default_rng(4)
+    offset, scale = np.array([0.12, -0.31, 0.27]), np.array([1.03, 0.97, 1.01])
+    ups = [_rotation(*rng.uniform(-6.0, 6.0, 2)) @ np.array(up) for up in POSITION_UP_FLU]  # a hand is not a jig
+    means = np.array([g * up / scale + offset for up in ups])
+    found_offset, found_scale, residual = fit_accel_six(means, g)
+    assert np.allclose(found_offset, offset, atol=1e-6) and np.allclose(found_scale, scale, atol=1e-6)
+    assert residual < 1e-6
+    with pytest.raises(CalibrationError, match="scales"):
+        fit_accel_six(np.array([g * np.array(up) / 1.5 for up in POSITION_UP_FLU]), g)
+
+
+def test_the_bench_user_stands_the_plant_where_each_position_has_its_up():
+    core, hw = ready_vehicle(settle_s=0.1)
+    user = BenchUser(hw.simulation.plant)
+    for position, up in enumerate(POSITION_UP_FLU, start=1):
+        user.place(position)
+        fly(core, hw, 0.05)
+        force = np.array(hw.simulation.plant.truth().specific_force_flu_mps2)
+        assert np.allclose(force / np.linalg.norm(force), up, atol=1e-9), ACCEL_POSITIONS[position - 1]
+    user.place(0)
+    assert np.allclose(hw.simulation.plant.truth().specific_force_flu_mps2, (0.0, 0.0, core.vehicle.gravity_mps2))
+
+
+def test_the_six_position_calibration_finds_the_sitl_accelerometer_biases_and_applies_them():
+    core, hw = ready_vehicle(noise="gnss-module", seed=7)
+    core.sensors.on_position = BenchUser(hw.simulation.plant).place
+    core.take_events()
+    assert core.calibrate("accel6").ok
+    assert core.calibrate("gyro").result == CommandResult.TEMPORARILY_REJECTED  # one at a time
+    assert core.prearm_failures()[0] == "accel6 calibration running"
+    prompts = []
+    for position in range(1, 7):
+        assert core.sensors.asked_position() == position
+        prompts += [text for _, _, text in core.take_events() if text.startswith("Place vehicle")]
+        assert core.confirm_accel_position(position % 6 + 1, by_command=False).result == CommandResult.FAILED
+        assert core.confirm_accel_position(position, by_command=False).ok  # older MAVProxy's COMMAND_ACK
+        assert core.sensors.asked_position() == 0  # recording
+        fly(core, hw, core.params["CAL_ACC_S"] + 0.05)
+    assert prompts == [f"Place vehicle {name} and press any key." for name in ACCEL_POSITIONS]
+    texts = [text for _, _, text in core.take_events()]
+    assert "Calibration successful" in texts, texts
+    assert core.sensors.accel_six_result == "success" and core.sensors.accel_six_ended == 1
+    offsets = np.array([core.params[f"INS_ACCOFFS_{a}"] for a in "XYZ"])
+    scales = np.array([core.params[f"INS_ACCSCAL_{a}"] for a in "XYZ"])
+    bias = np.array(hw.simulation.sensors.accel_bias_mps2)
+    assert np.max(np.abs(bias)) > 0.03  # the profile's biases are there to be found
+    assert np.allclose(offsets, bias, atol=0.01) and np.allclose(scales, 1.0, atol=0.002)
+    # Back on its feet, the corrected accelerometer reads the truth.
+    fly(core, hw, 0.05)
+    truth = np.array(hw.simulation.plant.truth().specific_force_flu_mps2)
+    assert np.allclose(truth, (0.0, 0.0, core.vehicle.gravity_mps2))
+    raw = AccelSample(0.0, tuple(truth + bias))
+    assert np.allclose(core.sensors.corrections.apply(raw).accel_flu_mps2, truth, atol=0.02)
+
+
+def test_a_position_the_vehicle_is_not_in_fails_the_six_position_calibration_and_stores_nothing():
+    core, hw = ready_vehicle(noise="gnss-module", seed=7)  # nobody turns it
+    assert core.calibrate("accel6").ok
+    core.take_events()
+    assert core.confirm_accel_position(1).ok  # MAV_CMD_ACCELCAL_VEHICLE_POS: no more STATUSTEXT prompts
+    fly(core, hw, core.params["CAL_ACC_S"] + 0.05)
+    assert core.sensors.asked_position() == 2
+    assert core.confirm_accel_position(2).ok
+    fly(core, hw, core.params["CAL_ACC_S"] + 0.05)
+    texts = [text for _, _, text in core.take_events()]
+    assert not any(t.startswith("Place vehicle") for t in texts)
+    assert any(re.fullmatch(r"Calibration FAILED: vehicle not on its LEFT side: (89|90|91) deg from it", t)
+               for t in texts), texts  # level, biases aside
+    assert core.sensors.accel_six_result == "failed" and core.sensors.calibration is None
+    assert [core.params[f"INS_ACCOFFS_{a}"] for a in "XYZ"] == [0.0, 0.0, 0.0]
+    assert not any("calibration" in reason for reason in core.prearm_failures())
+
+
+def test_a_compass_calibration_the_bench_user_turns_for_waits_to_be_accepted_and_finds_the_hard_iron():
+    core, hw = ready_vehicle(noise="gnss-module", seed=7)
+    user = BenchUser(hw.simulation.plant)
+    core.sensors.on_position, core.sensors.on_turn = user.place, user.turn
+    assert core.calibrate("mag", autosave=False).ok  # MAV_CMD_DO_START_MAG_CAL, param3 = 0
+    fly(core, hw, 5.0)
+    state = core.sensors.compass_state(hw.now_s())
+    assert state.running and 0 < state.completion_pct < 100
+    fly(core, hw, core.params["CAL_MAG_S"], until=lambda out: not core.sensors.compass_state(out.t_s).running)
+    state = core.sensors.compass_state(hw.now_s())
+    assert state.ended == 1 and state.success and not state.saved, [t for _, _, t in core.take_events()]
+    assert [core.params[f"COMPASS_OFS_{a}"] for a in "XYZ"] == [0.0, 0.0, 0.0]  # not stored before it is accepted
+    bias = np.array(hw.simulation.sensors.mag_bias_ut)
+    assert np.max(np.abs(bias)) > 1.0 and np.allclose(state.offset_ut, bias, atol=0.5), (state.offset_ut, bias)
+    assert core.accept_compass_calibration().ok
+    assert np.allclose([core.params[f"COMPASS_OFS_{a}"] for a in "XYZ"], state.offset_ut)
+    assert core.sensors.compass_state(hw.now_s()).saved
+    fly(core, hw, 0.05)
+    assert np.allclose(hw.simulation.plant.truth().specific_force_flu_mps2, (0.0, 0.0, core.vehicle.gravity_mps2))
 
 
 def test_the_ahrs_starts_at_the_triad_attitude_and_follows_a_rotation():
@@ -158,11 +265,12 @@ def test_preflight_calibration_from_a_ground_station_is_stored_reported_and_refu
         v.mav.param_request_read_send(1, 1, b"INS_GYROFFS_X", -1)
         value = v.recv("PARAM_VALUE", lambda m: m.param_id == "INS_GYROFFS_X")
         assert value is not None and value.param_value != 0.0
-        assert v.command(calibration, 0, 0, 0, 0, 1) == mavutil.mavlink.MAV_RESULT_UNSUPPORTED  # six positions
         assert v.command(calibration) == mavutil.mavlink.MAV_RESULT_DENIED  # nothing asked
         v.mav.set_mode_send(1, mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
         v.arm_when_ready(60)
         assert v.command(calibration, 1) == mavutil.mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        _statustext(v, lambda t: t == "Disarm before calibration")
+        assert v.command(calibration, 0, 0, 0, 0, 1) == mavutil.mavlink.MAV_RESULT_TEMPORARILY_REJECTED  # six positions
         _statustext(v, lambda t: t == "Disarm before calibration")
     stored = json.loads((tmp_path / "params.json").read_text())["values"]
     assert stored["INS_GYROFFS_X"] == pytest.approx(value.param_value, rel=1e-5)

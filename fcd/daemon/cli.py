@@ -243,6 +243,13 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     except (RuntimeError, OSError, ValueError) as error:
         log.critical("cannot start the simulated gateway %s: %s", gateway, error)
         return 1
+    from sitl.bench_user import BenchUser
+    from sitl.hardware import SitlHardware
+
+    # What calibrations ask of whoever holds the vehicle: the simulated user turns the standing plant.
+    simulation = hardware.simulation if isinstance(hardware, SitlHardware) else hardware.sensors.simulation
+    user = BenchUser(simulation.plant)
+    core.sensors.on_position, core.sensors.on_turn = user.place, user.turn
     if gateway != "in-process":
         process = getattr(getattr(hardware.sensors, "gateway", None), "pid", None)
         log.info("%s gateway %s on %s%s%s", "real" if gateway == "serial" else "simulated", gateway,

@@ -44,7 +44,7 @@ from fcd.daemon.failsafe import FailsafeMonitor
 from fcd.daemon.health import Health
 from fcd.daemon.hover_thrust import HoverThrustLearner
 from fcd.daemon.land_detector import LandDetector
-from fcd.daemon.sensors import SensorFrontEnd
+from fcd.daemon.sensors import CompassCalState, SensorFrontEnd
 from fcd.estimation.kalman import EstimateFlag, KalmanConfig, KalmanFilter
 from fcd.geodesy.projection import HomeLocation
 from fcd.messages import BatterySample, GnssSample, SensorSample
@@ -120,6 +120,14 @@ class VehicleStatus:
         The horizontal position is trustworthy.
     arming_checks : bool
         The pre-arm checks run before arming (``ARMING_CHECK`` is not 0).
+    accel_position : int
+        The position the six-position accelerometer calibration waits for (1..6), 0 for none.
+    accel_six_ended : int
+        Six-position calibrations ended since the start (a new one: report its result).
+    accel_six_result : str
+        How the last one ended: 'success', 'failed', or '' before the first.
+    compass_cal : CompassCalState
+        The compass calibration (MAG_CAL_PROGRESS, MAG_CAL_REPORT).
     """
 
     home_lat_deg: float
@@ -130,6 +138,10 @@ class VehicleStatus:
     prearm_failures: tuple[str, ...]
     position_ok: bool
     arming_checks: bool = True
+    accel_position: int = 0
+    accel_six_ended: int = 0
+    accel_six_result: str = ""
+    compass_cal: CompassCalState = CompassCalState()
 
 
 ControllerBank = dict[tuple[str, str], LinearController]
@@ -506,8 +518,11 @@ class FlightCore:
     def status(self) -> VehicleStatus:
         """The links' :class:`VehicleStatus`, now."""
         lat, lon, alt = self.home_geodetic()
+        sensors = self.sensors
         return VehicleStatus(lat, lon, alt, tuple(float(v) for v in self.home_enu_m), self._ground_alt_amsl_m(),
-                             tuple(self.prearm_failures()), self.position_ok, bool(self.params["ARMING_CHECK"]))
+                             tuple(self.prearm_failures()), self.position_ok, bool(self.params["ARMING_CHECK"]),
+                             sensors.asked_position(), sensors.accel_six_ended, sensors.accel_six_result,
+                             sensors.compass_state(self._t_s or 0.0))
 
     def _ground_alt_amsl_m(self) -> float:
         """Altitude of the estimate's zero above mean sea level [m]: the barometer's ground, else home's."""
@@ -542,9 +557,24 @@ class FlightCore:
         self.home_set = True
         return Outcome.accepted()
 
-    def calibrate(self, name: str) -> Outcome:
-        """Start sensor calibration ``name`` ('gyro', 'accel', 'mag', 'baro'); disarmed only."""
-        return self.sensors.start_calibration(name, self._t_s or 0.0, self.armed)
+    def calibrate(self, name: str, autosave: bool = True) -> Outcome:
+        """Start sensor calibration ``name`` ('gyro', 'accel', 'accel6', 'mag', 'baro'); disarmed only.
+
+        ``autosave`` False: a compass result waits for :meth:`accept_compass_calibration`.
+        """
+        return self.sensors.start_calibration(name, self._t_s or 0.0, self.armed, autosave)
+
+    def accept_compass_calibration(self) -> Outcome:
+        """MAV_CMD_DO_ACCEPT_MAG_CAL: store the compass fit waiting for it."""
+        return self.sensors.accept_compass()
+
+    def cancel_compass_calibration(self) -> Outcome:
+        """MAV_CMD_DO_CANCEL_MAG_CAL: stop the compass calibration, or drop its fit."""
+        return self.sensors.cancel_compass()
+
+    def confirm_accel_position(self, position: int, by_command: bool = True) -> Outcome:
+        """The ground station says the vehicle stands in ``position`` (six-position calibration, 1..6)."""
+        return self.sensors.confirm_position(position, self._t_s or 0.0, by_command)
 
     def motor_test(self, sequence: int, command: float, duration_s: float, count: int = 1) -> Outcome:
         """Spin motors one at a time, as ArduCopter's MAV_CMD_DO_MOTOR_TEST does; disarmed and landed only.

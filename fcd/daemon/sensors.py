@@ -29,7 +29,18 @@ Calibration
     :meth:`start_calibration` begins one run (disarmed only); when it is due,
     its result is stored in the parameters and reported, or its one-line
     reason is reported and nothing changes.  A ground-pressure result also
-    becomes the Kalman filter's ground reference.  At start-up, with
+    becomes the Kalman filter's ground reference.  The six-position
+    accelerometer calibration (``accel6``, :class:`fcd.sensors.calibration.SixPositionRun`)
+    asks for each position with a STATUSTEXT "Place vehicle ... and press any
+    key." (ArduPilot's, until a ground station confirms with a position
+    instead of a key) and through :attr:`SensorFrontEnd.on_position`, and
+    records it once :meth:`confirm_position` says the vehicle stands so; its
+    end is "Calibration successful" or "Calibration FAILED: reason".  The
+    compass calibration a ground station starts with MAV_CMD_DO_START_MAG_CAL
+    (``autosave`` False) keeps its result until :meth:`accept_compass` stores it or
+    :meth:`cancel_compass` drops it; :meth:`compass_state` is what MAG_CAL_PROGRESS
+    and MAG_CAL_REPORT say, and while it runs :attr:`SensorFrontEnd.on_turn` is called
+    each period (SITL's simulated user turns the vehicle).  At start-up, with
     ``gyro_cal_at_start``, the gyro is calibrated over the first
     ``CAL_GYRO_S`` if the vehicle is at rest, as ArduCopter does at boot.
 """
@@ -37,16 +48,18 @@ Calibration
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass, replace
 from typing import Callable
 
 from fcd.daemon.commands import CommandResult, Outcome, Severity
 from fcd.estimation.ahrs import AhrsConfig, AttitudeEstimator
 from fcd.messages import AttitudeSample, GyroSample, MagSample, PositionSample, SensorSample
 from fcd.params.registry import ParameterSet, declare
-from fcd.sensors.calibration import CALIBRATIONS, CalibrationError, CalibrationRun, Corrections
+from fcd.sensors.calibration import (ACCEL_POSITIONS, CALIBRATIONS, CalibrationError, CalibrationResult,
+                                     CalibrationRun, Corrections, SixPositionRun)
 from fcd.sensors.plausibility import SensorMonitor
 
-__all__ = ["SensorFrontEnd", "ATTITUDE_SOURCES"]
+__all__ = ["SensorFrontEnd", "ATTITUDE_SOURCES", "CompassCalState"]
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +69,40 @@ declare("SENS_STUCK_S", float, 1.0, "s", 0.0, 60.0,
 #: Where the filter's attitude comes from (config ``[sensors] attitude``).
 ATTITUDE_SOURCES = ("rotation-vector", "ahrs")
 _CORRECTION_PARAMS = frozenset(
-    [f"{p}_{a}" for p in ("INS_GYROFFS", "INS_ACCOFFS", "COMPASS_OFS", "COMPASS_DIA", "COMPASS_ODI") for a in "XYZ"])
+    [f"{p}_{a}" for p in ("INS_GYROFFS", "INS_ACCOFFS", "INS_ACCSCAL", "COMPASS_OFS", "COMPASS_DIA", "COMPASS_ODI")
+     for a in "XYZ"])
+
+
+@dataclass(frozen=True)
+class CompassCalState:
+    """The compass calibration as a ground station sees it (MAG_CAL_PROGRESS, MAG_CAL_REPORT).
+
+    Attributes
+    ----------
+    running : bool
+    completion_pct : int
+        0..100 while running.
+    ended : int
+        Compass calibrations ended since the start (a new one: report it).
+    success : bool
+        The last one fitted.
+    saved : bool
+        Its result is in the parameters (saved or accepted).
+    offset_ut, diagonal, off_diagonal : tuple of 3 float
+        Its fit: hard iron [uT], soft-iron diagonal and off-diagonals (xy, xz, yz).
+    fit_rms_ut : float
+        RMS of the corrected field's length about its mean [uT].
+    """
+
+    running: bool = False
+    completion_pct: int = 0
+    ended: int = 0
+    success: bool = False
+    saved: bool = False
+    offset_ut: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    diagonal: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    off_diagonal: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    fit_rms_ut: float = 0.0
 
 
 class SensorFrontEnd:
@@ -93,7 +139,20 @@ class SensorFrontEnd:
         self.ahrs = AttitudeEstimator(ahrs_config) if attitude == "ahrs" else None
         self.corrections = Corrections.from_params(params)
         self._event = event or (lambda severity, text: log.info("%s", text))
-        self.calibration: CalibrationRun | None = None
+        self.calibration: CalibrationRun | SixPositionRun | None = None
+        #: Six-position calibrations ended since the start, and how the last one ended ('success', 'failed').
+        self.accel_six_ended = 0
+        self.accel_six_result = ""
+        #: Called (on the control thread) with the position a six-position calibration asks for (1..6), and with
+        #: 0 when a calibration that turns the vehicle has ended: whoever can turn it (SITL's simulated user,
+        #: :mod:`sitl.bench_user`).
+        self.on_position: Callable[[int], None] | None = None
+        self._prompt_by_text = True
+        #: Called (on the control thread) each period of a compass calibration with the seconds since it began.
+        self.on_turn: Callable[[float], None] | None = None
+        self._compass = CompassCalState()
+        self._compass_result: CalibrationResult | None = None  # a fit waiting for accept_compass
+        self._compass_autosave = True
         self._pending_start_cal = gyro_cal_at_start
         self._source_faults: dict[str, str] = {}
         #: The newest calibration result's parameters (for the parameter store), cleared by the reader.
@@ -131,43 +190,165 @@ class SensorFrontEnd:
 
     # -- calibration ------------------------------------------------------------------------
 
-    def start_calibration(self, name: str, now_s: float, armed: bool) -> Outcome:
-        """Begin calibration ``name`` (:data:`fcd.sensors.calibration.CALIBRATIONS`)."""
+    def start_calibration(self, name: str, now_s: float, armed: bool, autosave: bool = True) -> Outcome:
+        """Begin calibration ``name`` (:data:`fcd.sensors.calibration.CALIBRATIONS`, or ``accel6``).
+
+        ``autosave`` False: a compass result waits for :meth:`accept_compass`.
+        """
         if armed:
             return Outcome(CommandResult.TEMPORARILY_REJECTED, "Disarm before calibration")
-        if name not in CALIBRATIONS:
+        if name not in CALIBRATIONS and name != SixPositionRun.name:
             return Outcome(CommandResult.UNSUPPORTED, f"no {name} calibration")
         if self.calibration is not None:
             return Outcome(CommandResult.TEMPORARILY_REJECTED,
                            f"{self.calibration.name} calibration already running")
+        if name == SixPositionRun.name:
+            self.calibration = SixPositionRun(now_s, self.params["CAL_ACC_S"])
+            self._prompt_by_text = True
+            self._ask_position()
+            return Outcome.accepted()
         duration = self.params[CALIBRATIONS[name][0]]
-        self.calibration = CalibrationRun(name, now_s, duration)
+        self.calibration = CalibrationRun(name, now_s, duration, accel_scale=self.corrections.accel_scale)
+        if name == "mag":
+            self._compass_autosave, self._compass_result = autosave, None
         self._event(Severity.INFO, f"{name} calibration started ({duration:g} s"
                     + (": turn the vehicle through every attitude" if name == "mag" else ": keep still") + ")")
         return Outcome.accepted()
 
-    def _run_calibration(self, now_s: float, raw: list[SensorSample]) -> None:
+    def compass_state(self, now_s: float) -> CompassCalState:
+        """The compass calibration now, for MAG_CAL_PROGRESS and MAG_CAL_REPORT."""
+        run = self.calibration
+        if type(run) is CalibrationRun and run.name == "mag":
+            return replace(self._compass, running=True, completion_pct=run.progress_pct(now_s))
+        return self._compass
+
+    def accept_compass(self) -> Outcome:
+        """MAV_CMD_DO_ACCEPT_MAG_CAL: store the compass fit waiting for it (ACCEPTED too when it is stored)."""
+        if self._compass_result is not None:
+            self._store(self._compass_result)
+            self._compass_result = None
+            self._compass = replace(self._compass, saved=True)
+            self._event(Severity.INFO, "compass calibration accepted")
+        if not self._compass.saved:
+            return Outcome.failed("no compass calibration to accept")
+        return Outcome.accepted()
+
+    def cancel_compass(self) -> Outcome:
+        """MAV_CMD_DO_CANCEL_MAG_CAL: stop a running compass calibration, or drop the fit waiting."""
+        run = self.calibration
+        if type(run) is CalibrationRun and run.name == "mag":
+            self.calibration = None
+            self._back_on_its_feet()
+            self._event(Severity.INFO, "compass calibration cancelled")
+        self._compass_result = None
+        return Outcome.accepted()
+
+    def asked_position(self) -> int:
+        """The position the six-position calibration waits for (1..6), 0 when it waits for none."""
+        run = self.calibration
+        return run.position if type(run) is SixPositionRun and run.recording_since_s is None else 0
+
+    def confirm_position(self, position: int, now_s: float, by_command: bool = True) -> Outcome:
+        """The ground station says the vehicle stands in ``position`` (1..6): record it.
+
+        ``by_command``: a MAV_CMD_ACCELCAL_VEHICLE_POS, after which no more prompts go
+        as STATUSTEXT (as ArduPilot); False: the COMMAND_ACK older MAVProxy sends.
+        """
+        run = self.calibration
+        if type(run) is not SixPositionRun:
+            return Outcome.failed("no six-position accelerometer calibration running")
+        if by_command:
+            self._prompt_by_text = False
+        if not run.confirm(position, now_s):
+            return Outcome.failed(f"position {position} is not the one asked: place vehicle "
+                                  f"{ACCEL_POSITIONS[run.position - 1]} (position {run.position})")
+        return Outcome.accepted()
+
+    def _ask_position(self) -> None:
+        position = self.calibration.position
+        if self._prompt_by_text:
+            self._event(Severity.CRITICAL, f"Place vehicle {ACCEL_POSITIONS[position - 1]} and press any key.")
+        if self.on_position is not None:
+            self.on_position(position)
+
+    def _run_six_positions(self, now_s: float, raw: list[SensorSample]) -> None:
         run = self.calibration
         run.add(raw)
         if not run.due(now_s):
             return
+        try:
+            run.close()
+            if not run.complete:
+                self._ask_position()
+                return
+            result = run.finish()
+        except CalibrationError as error:
+            self._end_six_positions("failed")
+            self._event(Severity.CRITICAL, f"Calibration FAILED: {error}")
+            return
+        self._end_six_positions("success")
+        self._store(result)
+        self._event(Severity.CRITICAL, "Calibration successful")
+        self._event(Severity.INFO, result.report)
+
+    def _end_six_positions(self, result: str) -> None:
         self.calibration = None
+        self.accel_six_ended += 1
+        self.accel_six_result = result
+        self._back_on_its_feet()
+
+    def _back_on_its_feet(self) -> None:
+        if self.on_position is not None:
+            self.on_position(0)
+
+    def _run_calibration(self, now_s: float, raw: list[SensorSample]) -> None:
+        run = self.calibration
+        if type(run) is SixPositionRun:
+            self._run_six_positions(now_s, raw)
+            return
+        run.add(raw)
+        if run.name == "mag" and self.on_turn is not None:
+            self.on_turn(now_s - run.start_s)
+        if not run.due(now_s):
+            return
+        self.calibration = None
+        if run.name == "mag":
+            self._back_on_its_feet()
         try:
             result = run.finish()
         except CalibrationError as error:
+            if run.name == "mag":
+                self._compass = CompassCalState(ended=self._compass.ended + 1)
             self._event(Severity.WARNING, f"{run.name} calibration failed: {error}")
             return
+        if run.name == "mag":
+            self._compass_ended(result)
+            if not self._compass_autosave:
+                self._event(Severity.INFO, result.report + " (waiting to be accepted)")
+                return
+        self._store(result)
+        if run.name == "baro" and self.on_ground_pressure is not None:
+            self.on_ground_pressure(result.params["BARO_GND_PRESS"])
+        if run.name == "gyro" and self.ahrs is not None:
+            self.ahrs.reset()  # the bias the integral had learnt is now in the correction
+        self._event(Severity.INFO, result.report)
+
+    def _compass_ended(self, result: CalibrationResult) -> None:
+        p = result.params
+        self._compass = CompassCalState(False, 100, self._compass.ended + 1, True, self._compass_autosave,
+                                        tuple(p[f"COMPASS_OFS_{a}"] for a in "XYZ"),
+                                        tuple(p[f"COMPASS_DIA_{a}"] for a in "XYZ"),
+                                        tuple(p[f"COMPASS_ODI_{a}"] for a in "XYZ"), result.fit_rms)
+        self._compass_result = None if self._compass_autosave else result
+
+    def _store(self, result: CalibrationResult) -> None:
+        """Put a result's parameters (each within its range) into the parameters, and have them saved."""
         for name, value in result.params.items():
             self.params.set(name, self.params.check(name, min(max(value, self.params.parameter(name).minimum),
                                                                  self.params.parameter(name).maximum)))
         self.stored.update(result.params)
         if self.on_stored is not None:
             self.on_stored()
-        if run.name == "baro" and self.on_ground_pressure is not None:
-            self.on_ground_pressure(result.params["BARO_GND_PRESS"])
-        if run.name == "gyro" and self.ahrs is not None:
-            self.ahrs.reset()  # the bias the integral had learnt is now in the correction
-        self._event(Severity.INFO, result.report)
 
     # -- the period -----------------------------------------------------------------------------
 

@@ -16,10 +16,25 @@ RC_CHANNELS_OVERRIDE reads channels 1..4 as roll, pitch, throttle, yaw
 (1000..2000 us, 0 or 65535: no value), pitch stick forward (low) is forward.
 PREFLIGHT_CALIBRATION starts one calibration, with ArduPilot's encoding: param1
 = 1 gyro, param2 = 1 compass, param3 = 1 ground pressure, param5 = 2 (level)
-or 4 (simple) accelerometer level (1, the interactive six-position one, and
-the radio, compass-motor and ESC calibrations are UNSUPPORTED); it is ACCEPTED
-when it starts, its result comes as STATUSTEXT, and while armed it is
-TEMPORARILY_REJECTED with "Disarm before calibration".
+or 4 (simple) accelerometer level, param5 = 1 the six-position accelerometer
+calibration (the radio, compass-motor and ESC calibrations are UNSUPPORTED);
+it is ACCEPTED when it starts, its result comes as STATUSTEXT, and while armed
+it is TEMPORARILY_REJECTED with "Disarm before calibration".  The six-position
+one talks as ArduPilot's AP_AccelCal: each second, while it waits for a
+position, a COMMAND_LONG MAV_CMD_ACCELCAL_VEHICLE_POS (param1 = the position,
+1 level .. 6 back, to system and component 0) and, with its first prompt, the
+STATUSTEXT "Place vehicle ... and press any key."; the ground station confirms
+with MAV_CMD_ACCELCAL_VEHICLE_POS naming the position (ACCEPTED, or FAILED when
+it is not the one asked) or, as older MAVProxy's ``accelcal`` does, with a
+COMMAND_ACK whose command is the position's number; at the end, "Calibration
+successful" or "Calibration FAILED: ..." and ``ACCELCAL_RESULT_SENDS`` times,
+once a second, MAV_CMD_ACCELCAL_VEHICLE_POS with ACCELCAL_VEHICLE_POS_SUCCESS
+or _FAILED.  The compass calibration QGroundControl and MAVProxy's ``magcal`` start,
+MAV_CMD_DO_START_MAG_CAL (param1 compass mask, 0 or 1: fcd has compass 0; param3
+autosave), sends MAG_CAL_PROGRESS once a second while it runs and, at its end,
+MAG_CAL_REPORT (offsets and fitness in milligauss, as ArduPilot's) up to
+``ACCELCAL_RESULT_SENDS`` times, until MAV_CMD_DO_ACCEPT_MAG_CAL stores a result
+not saved yet, or MAV_CMD_DO_CANCEL_MAG_CAL drops it.
 """
 
 from __future__ import annotations
@@ -37,7 +52,7 @@ from fcd.mavlink.streams import StreamSchedule
 from fcd.mavlink.telemetry import autopilot_version
 from fcd.modes.base import PilotInput
 
-__all__ = ["CommandServer", "FORCE_MAGIC", "MAVPROXY_FORCE_MAGIC", "COMMAND_TIMEOUT_S"]
+__all__ = ["CommandServer", "FORCE_MAGIC", "MAVPROXY_FORCE_MAGIC", "COMMAND_TIMEOUT_S", "ACCELCAL_RESULT_SENDS"]
 
 log = logging.getLogger(__name__)
 
@@ -54,6 +69,10 @@ _C = mavlink
 _NOT_PROVIDED = {435: "AVAILABLE_MODES", 395: "COMPONENT_INFORMATION"}
 #: SET_POSITION_TARGET type_mask bits that ignore the position (x, y, z).
 _IGNORE_POSITION = 0b111
+#: How many times the end of a six-position or compass calibration is sent (once a second).
+ACCELCAL_RESULT_SENDS = 5
+_REPORT_PERIOD_S = 1.0
+_ACCELCAL_RESULTS = {"success": _C.ACCELCAL_VEHICLE_POS_SUCCESS, "failed": _C.ACCELCAL_VEHICLE_POS_FAILED}
 
 
 class CommandServer:
@@ -66,7 +85,7 @@ class CommandServer:
 
     MESSAGES = frozenset({"COMMAND_LONG", "COMMAND_INT", "SET_MODE", "MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE",
                           "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "REQUEST_DATA_STREAM",
-                          "TIMESYNC"})
+                          "TIMESYNC", "COMMAND_ACK"})
 
     def __init__(self, endpoint) -> None:
         self.endpoint = endpoint
@@ -74,6 +93,12 @@ class CommandServer:
         self.commands_received = 0
         self._tasks: set[asyncio.Future] = set()
         self._rc = [1500, 1500, 1000, 1500]
+        self._accelcal_due_s = 0.0
+        self._accelcal_reported = 0  # six-position calibrations whose end has been sent
+        self._accelcal_result_sends = 0
+        self._magcal_due_s = 0.0
+        self._magcal_reported = 0
+        self._magcal_report_sends = 0
 
     def on_message(self, link, m) -> None:
         kind = m.get_type()
@@ -102,6 +127,10 @@ class CommandServer:
             if not self.endpoint.schedule.set_group(int(m.req_stream_id), float(m.req_message_rate),
                                                     bool(m.start_stop)):
                 self.endpoint.statustext(_C.MAV_SEVERITY_WARNING, f"no data stream {m.req_stream_id}")
+        elif kind == "COMMAND_ACK":
+            # Older MAVProxy confirms a six-position calibration's position with COMMAND_ACK(command = position).
+            if 1 <= m.command <= 6:
+                self.daemon.call(self.daemon.core.confirm_accel_position, int(m.command), False)
         elif kind == "TIMESYNC":
             if m.tc1 == 0:
                 self.endpoint.send(_C.MAVLink_timesync_message(self.endpoint.clock_ns(), m.ts1), link)
@@ -209,6 +238,18 @@ class CommandServer:
         if command == _C.MAV_CMD_PREFLIGHT_CALIBRATION:
             # COMMAND_INT carries param5 and param6 as the integers x and y (ArduPilot dispatches on them)
             return await self._calibration(p1, p2, p3, p4, m.x if is_int else p5, m.y if is_int else p6)
+        if command == _C.MAV_CMD_DO_START_MAG_CAL:
+            if not (math.isfinite(p1) and int(p1) in (0, 1)):
+                return Outcome.failed("compass mask: this vehicle has compass 0 only (param1 0 or 1)")
+            return await self._await(call(core.calibrate, "mag", not (math.isfinite(p3) and p3 == 0.0)))
+        if command in (_C.MAV_CMD_DO_ACCEPT_MAG_CAL, _C.MAV_CMD_DO_CANCEL_MAG_CAL):
+            self._magcal_report_sends = 0
+            return await self._await(call(core.accept_compass_calibration if command == _C.MAV_CMD_DO_ACCEPT_MAG_CAL
+                                          else core.cancel_compass_calibration))
+        if command == _C.MAV_CMD_ACCELCAL_VEHICLE_POS:
+            if not (math.isfinite(p1) and 1 <= p1 <= 6):
+                return Outcome.denied("param1 must be a vehicle position, 1 (level) .. 6 (back)")
+            return await self._await(call(core.confirm_accel_position, int(p1)))
         if command == _C.MAV_CMD_REQUEST_MESSAGE:
             return await self._request_message(p1, p2, link)
         if command == _C.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
@@ -276,13 +317,53 @@ class CommandServer:
         elif on(accel, 2, 4):
             name = "accel"
         elif on(accel, 1):
-            return Outcome(CommandResult.UNSUPPORTED, "six-position accelerometer calibration not available: "
-                                                      "param5 = 2 (level) or 4 (simple) calibrates level")
+            name = "accel6"
         elif on(radio, 1) or on(other, 1, 2):
             return Outcome(CommandResult.UNSUPPORTED, "this calibration is not available on this vehicle")
         else:
             return Outcome.denied("no calibration requested (param1 gyro, 2 compass, 3 pressure, 5 accelerometer)")
         return await self._await(self.daemon.call(self.daemon.core.calibrate, name))
+
+    def tick(self, now: float, status) -> None:
+        """Each pass of the links' loop: what the calibrations under way tell the ground station, once a second."""
+        if status is None:
+            return
+        if now >= self._accelcal_due_s and self._accelcal_tick(status):
+            self._accelcal_due_s = now + _REPORT_PERIOD_S
+        if now >= self._magcal_due_s and self._magcal_tick(status.compass_cal):
+            self._magcal_due_s = now + _REPORT_PERIOD_S
+
+    def _accelcal_tick(self, status) -> bool:
+        """The six-position calibration's position request, or its end; False: nothing to send."""
+        if status.accel_six_ended != self._accelcal_reported:
+            self._accelcal_reported, self._accelcal_result_sends = status.accel_six_ended, ACCELCAL_RESULT_SENDS
+        if status.accel_position:
+            position = status.accel_position
+        elif self._accelcal_result_sends and status.accel_six_result:
+            self._accelcal_result_sends -= 1
+            position = _ACCELCAL_RESULTS[status.accel_six_result]
+        else:
+            return False
+        self.endpoint.send(_C.MAVLink_command_long_message(0, 0, _C.MAV_CMD_ACCELCAL_VEHICLE_POS, 0, float(position),
+                                                           0, 0, 0, 0, 0, 0))
+        return True
+
+    def _magcal_tick(self, cal) -> bool:
+        """MAG_CAL_PROGRESS while the compass calibration runs, MAG_CAL_REPORT after; False: nothing to send."""
+        if cal.running:
+            self.endpoint.send(_C.MAVLink_mag_cal_progress_message(0, 1, _C.MAG_CAL_RUNNING_STEP_ONE, 1,
+                                                                   cal.completion_pct, [0] * 10, 0.0, 0.0, 0.0))
+            return True
+        if cal.ended != self._magcal_reported:
+            self._magcal_reported, self._magcal_report_sends = cal.ended, ACCELCAL_RESULT_SENDS
+        if not self._magcal_report_sends:
+            return False
+        self._magcal_report_sends -= 1
+        ofs = [10.0 * v for v in cal.offset_ut]  # uT -> mGauss, ArduPilot's unit
+        self.endpoint.send(_C.MAVLink_mag_cal_report_message(
+            0, 1, _C.MAG_CAL_SUCCESS if cal.success else _C.MAG_CAL_FAILED, int(cal.saved), 10.0 * cal.fit_rms_ut,
+            *ofs, *cal.diagonal, *cal.off_diagonal, 0.0, 0, 0, 1.0))
+        return True
 
     async def _motor_test(self, sequence, throttle_type, value, duration_s, count) -> Outcome:
         # param1 is the test sequence (1 = A) whatever param6 says, as in ArduCopter, which never reads

@@ -348,6 +348,7 @@ class VehicleEndpoint:
             self.schedule.sent("HEARTBEAT", now)
             self.send(self._heartbeat_message(out))
         self.mission.tick(now)
+        self.commands.tick(now, self.status)
         self.logs.tick()
         if out is not None:
             self._telemetry(out, now)
