@@ -105,6 +105,27 @@ def test_a_ground_station_confirming_with_accelcal_vehicle_pos_completes_the_six
     assert np.allclose(offsets, _true_accel_bias(), atol=0.01)
 
 
+def test_a_compass_calibration_without_autosave_reports_progress_and_waits_to_be_accepted(tmp_path):
+    """QGroundControl's and MAVProxy's messages: MAV_CMD_DO_START_MAG_CAL, MAG_CAL_PROGRESS, MAG_CAL_REPORT,
+    MAV_CMD_DO_ACCEPT_MAG_CAL; here with autosave 0, so nothing is stored before the accept."""
+    with VehicleProcess(tmp_path, extra_config=SITL, params={"FS_GCS_ENABLE": 0}) as v:
+        assert v.command(M.MAV_CMD_DO_START_MAG_CAL, 2) == M.MAV_RESULT_FAILED  # compass 1: there is none
+        assert v.command(M.MAV_CMD_DO_ACCEPT_MAG_CAL) == M.MAV_RESULT_FAILED  # nothing to accept yet
+        assert v.command(M.MAV_CMD_DO_START_MAG_CAL, 0, 0, 0) == M.MAV_RESULT_ACCEPTED
+        progress = []
+        while (m := v.recv(["MAG_CAL_PROGRESS", "MAG_CAL_REPORT"], timeout=ANSWER_S)).get_type() != "MAG_CAL_REPORT":
+            progress.append(m.completion_pct)
+        assert len(progress) >= 2 and progress == sorted(progress) and progress[-1] > progress[0], progress
+        assert (m.compass_id, m.cal_status, m.autosaved) == (0, M.MAG_CAL_SUCCESS, 0)
+        hard_iron_mg = 10.0 * np.array(SensorSuite(NOISE, seed=SEED).mag_bias_ut)  # ArduPilot's milligauss
+        assert np.allclose([m.ofs_x, m.ofs_y, m.ofs_z], hard_iron_mg, atol=5.0) and 0.0 < m.fitness < 20.0
+        assert _param(v, "COMPASS_OFS_Y") == 0.0  # waits for the accept
+        assert v.command(M.MAV_CMD_DO_ACCEPT_MAG_CAL) == M.MAV_RESULT_ACCEPTED
+        stored = np.array([_param(v, f"COMPASS_OFS_{a}") for a in "XYZ"])
+    assert np.allclose(10.0 * stored, [m.ofs_x, m.ofs_y, m.ofs_z], atol=1e-3)
+    assert np.allclose(_stored(tmp_path, "COMPASS_OFS"), stored, atol=1e-5)
+
+
 async def _mavsdk_calibrations(port: int) -> dict[str, str]:
     """Each of MAVSDK's calibrations, as its calibration example calls them: how each ended."""
     from mavsdk.asyncio.plugins.calibration import CalibrationAsync, CalibrationError, CalibrationResult
