@@ -1,13 +1,28 @@
-"""MAVLink's mission protocol for mission_type 0, as pure state: items on the wire and the upload session.
+"""MAVLink's mission protocol, as pure state: items on the wire and the upload session, per mission type.
 
 No sockets, no pymavlink, no asyncio: the endpoint feeds received items and
-the time in, and sends what comes out.  Conventions, as ArduCopter's:
+the time in, and sends what comes out.  Three lists share the protocol, each
+described by a :class:`MissionList`: the mission (mission_type 0,
+:data:`MISSION`), the geofence (1, :data:`FENCE`) and the rally points (2,
+:data:`RALLY`); what follows holds for all three unless it names one.
+Conventions, as ArduCopter's:
 
-* seq 0 is home; it is stored but never flown, and a download shows the
-  vehicle's home there (frame GLOBAL, altitude above mean sea level);
-* positions are WGS84 with altitudes relative to home: frames
+* the mission's seq 0 is home; it is stored but never flown, and a download
+  shows the vehicle's home there (frame GLOBAL, altitude above mean sea level).
+  The fence and rally lists have no home item: they start at seq 0;
+* mission positions are WGS84 with altitudes relative to home: frames
   GLOBAL_RELATIVE_ALT (3) and GLOBAL_RELATIVE_ALT_INT (6); absolute or terrain
-  altitudes are refused with MAV_MISSION_UNSUPPORTED_FRAME;
+  altitudes are refused with MAV_MISSION_UNSUPPORTED_FRAME.  So are a rally
+  point's (ArduPilot's rule); a fence item's altitude is not used, and any
+  global frame is taken (MAVProxy sends GLOBAL, QGroundControl and MAVSDK
+  relative ones);
+* a command a list does not hold is MAV_MISSION_UNSUPPORTED; a fence or rally
+  item that fails its checks (:mod:`fcd.mission.fence`: a polygon of fewer
+  than 3 vertices or with inconsistent vertex counts, a radius that is not
+  positive, a latitude or longitude off the globe) gets the result of the
+  offending parameter (INVALID_PARAM1 for counts and radii, INVALID_PARAM5_X,
+  INVALID_PARAM6_Y); ArduPilot answers a bad polygon with MAV_MISSION_ERROR after
+  the last item, fcd names the parameter;
 * an item goes back out of a download as it came in, field by field (frame,
   command, param1..4, x, y, z, autocontinue), as PX4 stores it; ArduPilot's
   own exceptions are kept: seq 0 comes back as the vehicle's home, and NaN in
@@ -31,11 +46,15 @@ import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 
+from typing import Callable
+
+from fcd.mission.fence import FenceCommand, RallyCommand, check_fence_item, check_rally_item, validate_fence, \
+    validate_rally
 from fcd.mission.items import NAV_COMMANDS, MissionCommand, MissionError, MissionItem, validate_mission
 
-__all__ = ["MissionResult", "Frame", "WireItem", "MissionRefusal", "item_from_wire", "item_to_wire", "home_to_wire",
-           "check_mission", "UploadSession", "RequestItem", "Finished", "Failed", "MAX_ITEMS", "ITEM_RETRY_S",
-           "ITEM_RETRIES"]
+__all__ = ["MissionResult", "Frame", "WireItem", "MissionRefusal", "MissionList", "MISSION", "FENCE", "RALLY",
+           "LISTS", "item_from_wire", "item_to_wire", "home_to_wire", "check_mission", "UploadSession", "RequestItem",
+           "Finished", "Failed", "MAX_ITEMS", "ITEM_RETRY_S", "ITEM_RETRIES"]
 
 #: Largest mission, home included.
 MAX_ITEMS = 1000
@@ -74,6 +93,8 @@ class Frame(IntEnum):
     GLOBAL_RELATIVE_ALT = 3
     GLOBAL_INT = 5
     GLOBAL_RELATIVE_ALT_INT = 6
+    GLOBAL_TERRAIN_ALT = 10
+    GLOBAL_TERRAIN_ALT_INT = 11
 
 
 _RELATIVE = {Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_RELATIVE_ALT_INT}
@@ -84,6 +105,47 @@ _FIELD_RESULT = {"command": MissionResult.UNSUPPORTED, "p1": MissionResult.INVAL
                  "p4": MissionResult.INVALID_PARAM4, "lat_deg": MissionResult.INVALID_PARAM5_X,
                  "lon_deg": MissionResult.INVALID_PARAM6_Y, "alt_rel_m": MissionResult.INVALID_PARAM7,
                  "": MissionResult.INVALID}
+
+
+@dataclass(frozen=True)
+class MissionList:
+    """What differs between the lists the protocol carries (MAV_MISSION_TYPE).
+
+    Attributes
+    ----------
+    mission_type : int
+        MAVLink's number for the list.
+    name : str
+        How refusals and STATUSTEXTs name it.
+    home_first : bool
+        Item 0 is home (the mission), not an item of the list.
+    commands : frozenset of int
+        The commands the list holds.
+    frames : frozenset of int
+        The frames its items may come in (the mission checks its own, per command).
+    check_item : callable or None
+        ``(seq, item)``: the checks one item passes alone, raising MissionError (None: the mission's own).
+    validate : callable
+        The whole list's checks, raising MissionError.
+    """
+
+    mission_type: int
+    name: str
+    home_first: bool
+    commands: frozenset
+    frames: frozenset
+    check_item: Callable[[int, MissionItem], None] | None
+    validate: Callable[[list[MissionItem]], None]
+
+
+MISSION = MissionList(0, "mission", True, frozenset(MissionCommand), frozenset(_RELATIVE), None, validate_mission)
+FENCE = MissionList(1, "fence", False, frozenset(FenceCommand),
+                    frozenset({Frame.GLOBAL, Frame.GLOBAL_INT, *_RELATIVE, Frame.GLOBAL_TERRAIN_ALT,
+                               Frame.GLOBAL_TERRAIN_ALT_INT}), check_fence_item, validate_fence)
+RALLY = MissionList(2, "rally", False, frozenset(RallyCommand), frozenset(_RELATIVE), check_rally_item,
+                    validate_rally)
+#: The lists by mission_type.
+LISTS = {kind.mission_type: kind for kind in (MISSION, FENCE, RALLY)}
 
 
 @dataclass(frozen=True)
@@ -116,8 +178,33 @@ def _finite_or_default(value: float) -> float:
     return float(value) if math.isfinite(value) else 0.0
 
 
-def item_from_wire(wire: WireItem) -> MissionItem:
-    """The stored item for a received one; raises :class:`MissionRefusal` with the specific result.
+def _refusal(error: MissionError, kind: MissionList) -> MissionRefusal:
+    reason = str(error) if kind.home_first else f"{kind.name} item {error.seq}: {error.reason}"
+    return MissionRefusal(_FIELD_RESULT.get(error.field, MissionResult.INVALID), reason, error.seq)
+
+
+def _listed_item_from_wire(wire: WireItem, kind: MissionList) -> MissionItem:
+    """A fence or rally item: command, frame, then the list's own checks."""
+    if wire.command not in kind.commands:
+        raise MissionRefusal(MissionResult.UNSUPPORTED, f"item {wire.seq}: command {wire.command} is not a "
+                             f"{kind.name} item", wire.seq)
+    if wire.frame not in kind.frames:
+        raise MissionRefusal(MissionResult.UNSUPPORTED_FRAME, f"item {wire.seq}: frame {wire.frame} is not "
+                             f"supported for {kind.name} items", wire.seq)
+    # NaN means "default" where the value is not used (p2..p4; a fence item's altitude); p1, x and y are checked.
+    z = wire.z_m if kind is RALLY else _finite_or_default(wire.z_m)
+    item = MissionItem(wire.command, float(wire.x_deg), float(wire.y_deg), float(z), float(wire.p1),
+                       *(_finite_or_default(v) for v in (wire.p2, wire.p3, wire.p4)), frame=int(wire.frame),
+                       autocontinue=int(wire.autocontinue))
+    try:
+        kind.check_item(wire.seq, item)
+    except MissionError as error:
+        raise _refusal(error, kind) from None
+    return item
+
+
+def item_from_wire(wire: WireItem, kind: MissionList = MISSION) -> MissionItem:
+    """The stored item for a received one of list ``kind``; raises :class:`MissionRefusal` with the specific result.
 
     Examples
     --------
@@ -127,7 +214,13 @@ def item_from_wire(wire: WireItem) -> MissionItem:
     Traceback (most recent call last):
     ...
     fcd.mavlink.mission_protocol.MissionRefusal: item 1: frame 0 is not supported: altitudes are relative to home (frame 3 or 6)
+    >>> item_from_wire(WireItem(0, 0, 5003, p1=0.0, x_deg=47.4, y_deg=8.5), FENCE).p1
+    Traceback (most recent call last):
+    ...
+    fcd.mavlink.mission_protocol.MissionRefusal: fence item 0: circle radius 0 m is not positive
     """
+    if not kind.home_first:
+        return _listed_item_from_wire(wire, kind)
     p = [_finite_or_default(v) for v in (wire.p1, wire.p2, wire.p3, wire.p4)]
     if wire.seq == 0:  # home: stored, never flown (its command may be anything a tool puts there)
         return MissionItem(MissionCommand.NAV_WAYPOINT, *(_finite_or_default(v) for v in
@@ -154,7 +247,7 @@ def item_from_wire(wire: WireItem) -> MissionItem:
 
 
 def item_to_wire(seq: int, item: MissionItem, current: bool = False) -> WireItem:
-    """The wire form of a stored item: every field as it was uploaded.
+    """The wire form of a stored item (of any list): every field as it was uploaded.
 
     An item that never came over the wire (``frame`` None) goes out as ArduCopter
     sends one: relative frame for a position, else MAV_FRAME_MISSION.
@@ -165,10 +258,10 @@ def item_to_wire(seq: int, item: MissionItem, current: bool = False) -> WireItem
     >>> item_to_wire(1, item_from_wire(wire)) == wire
     True
     """
-    command = MissionCommand(item.command)
+    command = int(item.command)
     frame = item.frame if item.frame is not None else \
-        Frame.GLOBAL_RELATIVE_ALT if command in _POSITIONED else Frame.MISSION
-    return WireItem(seq, int(frame), int(command), item.p1, item.p2, item.p3, item.p4, item.lat_deg, item.lon_deg,
+        Frame.MISSION if command in MISSION.commands and command not in _POSITIONED else Frame.GLOBAL_RELATIVE_ALT
+    return WireItem(seq, int(frame), command, item.p1, item.p2, item.p3, item.p4, item.lat_deg, item.lon_deg,
                     item.alt_rel_m, int(current), int(item.autocontinue))
 
 
@@ -178,14 +271,15 @@ def home_to_wire(lat_deg: float, lon_deg: float, alt_amsl_m: float, current: boo
                     z_m=alt_amsl_m, current=int(current))
 
 
-def check_mission(items: list[MissionItem]) -> None:
-    """Whole-mission checks (jumps, ranges) with the result of the offending field; raises MissionRefusal."""
+def check_mission(items: list[MissionItem], kind: MissionList = MISSION) -> None:
+    """Whole-list checks (jumps, ranges; polygons) with the result of the offending field; raises MissionRefusal."""
     if len(items) > MAX_ITEMS:
-        raise MissionRefusal(MissionResult.NO_SPACE, f"at most {MAX_ITEMS} items, home included")
+        raise MissionRefusal(MissionResult.NO_SPACE, f"at most {MAX_ITEMS} items"
+                             + (", home included" if kind.home_first else ""))
     try:
-        validate_mission(items)
+        kind.validate(items)
     except MissionError as error:
-        raise MissionRefusal(_FIELD_RESULT.get(error.field, MissionResult.INVALID), str(error), error.seq) from None
+        raise _refusal(error, kind) from None
 
 
 @dataclass(frozen=True)
@@ -225,6 +319,8 @@ class UploadSession:
         The stored mission, for a partial write.
     first : int
         First seq to receive (a partial write's start index; 0 for a full upload).
+    kind : MissionList
+        The list uploaded (default the mission).
 
     Examples
     --------
@@ -237,7 +333,9 @@ class UploadSession:
     10.0
     """
 
-    def __init__(self, count: int, now_s: float, base: list[MissionItem] | None = None, first: int = 0) -> None:
+    def __init__(self, count: int, now_s: float, base: list[MissionItem] | None = None, first: int = 0,
+                 kind: MissionList = MISSION) -> None:
+        self.kind = kind
         self.count = count
         self.first = first
         self.base = list(base or [])
@@ -282,11 +380,11 @@ class UploadSession:
             return RequestItem(self.expected, self.legacy)
         self.retries = 0
         try:
-            item = item_from_wire(wire)
+            item = item_from_wire(wire, self.kind)
         except MissionRefusal as refusal:
             self.done = True
             return Failed(refusal.result, refusal.reason)
-        if wire.seq == 0 and wire.command == MissionCommand.NAV_TAKEOFF:
+        if self.kind.home_first and wire.seq == 0 and wire.command == MissionCommand.NAV_TAKEOFF:
             self.warnings.append("item 0 is home and is not flown: its take-off is lost (put it at item 1)")
         self.received.append(item)
         self.expected += 1
@@ -309,10 +407,10 @@ class UploadSession:
         if self.retries > ITEM_RETRIES:
             self.done = True
             return Failed(MissionResult.OPERATION_CANCELLED,
-                          f"mission upload timed out waiting for item {self.expected}")
+                          f"{self.kind.name} upload timed out waiting for item {self.expected}")
         return RequestItem(self.expected, self.legacy)
 
     def cancel(self) -> Failed:
         """The ground station acknowledged early (it gave up): nothing changes."""
         self.done = True
-        return Failed(MissionResult.OPERATION_CANCELLED, "mission upload cancelled by the ground station")
+        return Failed(MissionResult.OPERATION_CANCELLED, f"{self.kind.name} upload cancelled by the ground station")
