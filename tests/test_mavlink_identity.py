@@ -86,17 +86,20 @@ def test_autopilot_version_claims_exactly_what_is_implemented(tmp_path):
                M.MAV_PROTOCOL_CAPABILITY_MISSION_INT, M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
                M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED,
                M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT, M.MAV_PROTOCOL_CAPABILITY_MAVLINK2,
-               M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST, M.MAV_PROTOCOL_CAPABILITY_FTP}
+               M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST, M.MAV_PROTOCOL_CAPABILITY_FTP,
+               M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE, M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY}
     with VehicleProcess(tmp_path) as vehicle:
         assert vehicle.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == 0
         version = vehicle.recv("AUTOPILOT_VERSION", timeout=REPLY_S)
         assert version.capabilities == CAPABILITIES == sum(claimed)
-        # What is not claimed is really absent: fence and rally lists refused, FTP writes refused, attitude targets
-        # ignored; FTP reads are served.
+        # What is claimed is there (fence and rally lists served: empty ones), what is not is really absent: a
+        # list of every type refused, FTP writes refused, attitude targets ignored; FTP reads are served.
         for mission_type in (M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY):
-            vehicle.mav.mission_count_send(1, 1, 2, mission_type)
-            assert vehicle.recv("MISSION_ACK", lambda m: m.mission_type == mission_type,
-                                REPLY_S).type == M.MAV_MISSION_UNSUPPORTED
+            vehicle.mav.mission_request_list_send(1, 1, mission_type)
+            assert vehicle.recv("MISSION_COUNT", lambda m: m.mission_type == mission_type, REPLY_S).count == 0
+        vehicle.mav.mission_count_send(1, 1, 2, M.MAV_MISSION_TYPE_ALL)
+        assert vehicle.recv("MISSION_ACK", lambda m: m.mission_type == M.MAV_MISSION_TYPE_ALL,
+                            REPLY_S).type == M.MAV_MISSION_UNSUPPORTED
         vehicle.mav.file_transfer_protocol_send(0, 1, 1, bytes([0, 0, 0, 3, 0, 0, 0, 0]) + bytes(243))  # list /
         reply = vehicle.recv("FILE_TRANSFER_PROTOCOL", timeout=REPLY_S)
         assert reply is not None and reply.payload[3] == 128  # ACK

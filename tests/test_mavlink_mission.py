@@ -225,8 +225,8 @@ def test_upload_download_refusals_clear_and_restart(tmp_path):
         # set current: MISSION_CURRENT says so
         vehicle.mav.mission_set_current_send(1, 1, 2)
         assert vehicle.recv("MISSION_CURRENT", lambda m: m.seq == 2, timeout=REPLY_S) is not None
-        # fence and rally lists are not kept
-        vehicle.mav.mission_count_send(1, 1, 3, 1)
+        # a list of every type is not kept
+        vehicle.mav.mission_count_send(1, 1, 3, mavutil.mavlink.MAV_MISSION_TYPE_ALL)
         assert vehicle.recv("MISSION_ACK", timeout=REPLY_S).type == mavutil.mavlink.MAV_MISSION_UNSUPPORTED
 
         assert _upload(vehicle, mission).type == 0

@@ -44,10 +44,10 @@ def test_capabilities_are_honest():
     for bit in (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT, M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
                 M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT, M.MAV_PROTOCOL_CAPABILITY_MAVLINK2, M.MAV_PROTOCOL_CAPABILITY_FTP,
                 M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED,
-                M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT):
+                M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT,
+                M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE, M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY):
         assert CAPABILITIES & bit
     for bit in (M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
-                M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE, M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY,
                 M.MAV_PROTOCOL_CAPABILITY_TERRAIN, M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET):
         assert not CAPABILITIES & bit
     assert flight_sw_version("1.2.3") == 0x010203FF
@@ -91,9 +91,10 @@ def test_qgroundcontrols_connect_sequence_and_the_streams(tmp_path):
         assert home is not None and home.latitude != 0
         assert _ack(vehicle, 31999) == M.MAV_RESULT_UNSUPPORTED
 
-        # every default stream comes unasked (their rates: the schedule's tests above, on given times)
+        # every default stream comes unasked (their rates: the schedule's tests above, on given times), but
+        # FENCE_STATUS, which goes only while the fence is enabled (FENCE_ENABLE 0 here), as ArduPilot's
         vehicle.drain()
-        missing, deadline = set(DEFAULT_RATES_HZ), time.monotonic() + ANSWER_S
+        missing, deadline = set(DEFAULT_RATES_HZ) - {"FENCE_STATUS"}, time.monotonic() + ANSWER_S
         while missing and time.monotonic() < deadline:
             m = vehicle.client.recv_match(blocking=True, timeout=0.5)
             if m is not None:

@@ -96,12 +96,16 @@ def test_a_lost_gyro_refuses_arming_clears_its_health_bit_and_recovers():
     assert core.prearm_failures() == [] and core.arm().ok
 
 
-def test_sys_status_follows_ardupilot_fence_healthy_without_fence_prearm_enabled_by_arming_check():
+def test_sys_status_follows_ardupilot_fence_present_enabled_by_fence_enable_prearm_enabled_by_arming_check():
     core, hw = ahrs_vehicle()
     message = sys_status(core.last, core.status(), core.projection)
     fence, prearm = mavlink.MAV_SYS_STATUS_GEOFENCE, mavlink.MAV_SYS_STATUS_PREARM_CHECK
-    assert not message.onboard_control_sensors_present & fence and not message.onboard_control_sensors_enabled & fence
+    assert message.onboard_control_sensors_present & fence and not message.onboard_control_sensors_enabled & fence
     assert message.onboard_control_sensors_health & fence  # never breached: MAVProxy says no "fence breach"
+    core.params.set("FENCE_ENABLE", 1)
+    fly(core, hw, 0.1)
+    message = sys_status(core.last, core.status(), core.projection)
+    assert message.onboard_control_sensors_enabled & fence and message.onboard_control_sensors_health & fence
     assert message.onboard_control_sensors_enabled & prearm and message.onboard_control_sensors_health & prearm
     core.params.set("ARMING_CHECK", 0)
     message = sys_status(core.last, core.status(), core.projection)

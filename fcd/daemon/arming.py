@@ -4,7 +4,9 @@ The checks, as ArduCopter's: every sensor is healthy (first, as the cause
 of most of the others: "gyro: stale: no sample for 0.30 s"), the estimator has converged, the attitude is sane,
 the ESC gateway answers, the battery is above ``ARMING_VOLT_MIN``, a position mode
 has a 3-D fix, a manual-throttle mode has the throttle low, no failsafe is active, and
-the flight log can be written ("Logging failed: ...", as ArduPilot's "PreArm: Logging failed").
+the flight log can be written ("Logging failed: ...", as ArduPilot's "PreArm: Logging failed"), and an
+enabled geofence allows it ("Fence: vehicle outside the fence: ...", as ArduCopter's "PreArm: Fence: ...";
+:meth:`fcd.daemon.fence.FenceMonitor.prearm_failure`).
 ``ARMING_CHECK`` = 0 skips them (forced arming, as MAVLink's magic 21196 does).
 """
 
@@ -60,4 +62,6 @@ def prearm_failures(health: Health, mode: FlightMode, params: ParameterSet, acti
         reasons.append("failsafe active: " + ", ".join(active_failsafes))
     if health.logging_fault:
         reasons.append(f"Logging failed: {health.logging_fault}")
+    if health.fence_prearm:
+        reasons.append(health.fence_prearm)
     return reasons

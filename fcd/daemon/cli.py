@@ -185,7 +185,8 @@ def run(args: argparse.Namespace) -> int:
 async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.daemon.core import FlightCore
     from fcd.geodesy.projection import HomeLocation
-    from fcd.mission.store import load_mission
+    from fcd.mission.fence import validate_fence, validate_rally
+    from fcd.mission.store import list_store_path, load_mission
     from fcd.params.registry import ParameterSet
     from fcd.params.store import load_parameters
     from fcd.models.vehicle import load_vehicle
@@ -221,6 +222,12 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         log.warning("%s", problem)
     if mission and not (outcome := core.set_mission(mission)).ok:
         log.warning("stored mission not loaded: %s", outcome.reason)
+    for name, validate, take in (("fence", validate_fence, core.set_fence), ("rally", validate_rally, core.set_rally)):
+        items, problems = load_mission(list_store_path(mission_store, name), validate, name)
+        for problem in problems:
+            log.warning("%s", problem)
+        if items and not (outcome := take(items)).ok:
+            log.warning("stored %s not loaded: %s", name, outcome.reason)
     if not args.sitl:
         return await _serve_hardware(config, core, store, mission_store, links)
     gateway = config["sitl"]["gateway"]

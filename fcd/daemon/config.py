@@ -43,7 +43,8 @@ the default 90 is East, the thesis's start).  Only ``serial`` uses ``[gateway] p
 simulated gateways make their own pty.
 ``[logs]`` ``directory``, ``level``, ``max_files`` (flight logs kept), ``max_bytes`` (per log).
 ``[params]`` ``path``: the parameter store.
-``[mission]`` ``path``: the mission store (the last accepted upload, kept across restarts).
+``[mission]`` ``path``: the mission store (the last accepted upload, kept across restarts); the
+geofence and the rally points are kept beside it (``mission.fence.json``, ``mission.rally.json``).
 ``[signing]`` ``key_path``: the MAVLink 2 signing key SETUP_SIGNING stores (mode 0600); ``require``:
 drop unsigned and replayed messages once a key exists (RADIO_STATUS excepted).
 

@@ -14,8 +14,10 @@ Safety rules kept here:
 * armed on the ground and not asked to take off, the motors idle at
   ``MOT_SPIN_ARM`` and the controllers hold no state;
 * a mode change refused by the manager leaves the vehicle in its mode;
-* every failsafe's action goes through the mode manager, RTL falling back to
-  Land when it cannot be entered.
+* every failsafe's action goes through the mode manager, RTL and Brake falling
+  back to Land when they cannot be entered;
+* the geofence (:mod:`fcd.daemon.fence`) is checked on each period's estimate
+  before the failsafes, so that a breach acts in the period it is seen.
 
 The GNSS controllers were designed at psi = 0 (eq. 4.40: x'' = g theta,
 y'' = g phi); the core hands them position and velocity rotated into the
@@ -41,6 +43,7 @@ from fcd.daemon.commands import CommandResult, Outcome, Severity
 from fcd.daemon.design_params import (CONTROLLER_KINDS, controller_kind, design_name, loop_period_s,
                                       vehicle_from_params, weights_from_params)
 from fcd.daemon.failsafe import FailsafeMonitor
+from fcd.daemon.fence import FenceGeometry, FenceMonitor, FenceStatus
 from fcd.daemon.health import Health
 from fcd.daemon.hover_thrust import HoverThrustLearner
 from fcd.daemon.land_detector import LandDetector
@@ -48,6 +51,7 @@ from fcd.daemon.sensors import CompassCalState, SensorFrontEnd
 from fcd.estimation.kalman import EstimateFlag, KalmanConfig, KalmanFilter
 from fcd.geodesy.projection import HomeLocation
 from fcd.messages import BatterySample, GnssSample, SensorSample
+from fcd.mission.fence import validate_fence, validate_rally
 from fcd.mission.items import MissionError, MissionItem, validate_mission
 from fcd.mixing.mixer import Mixer, compensate_thrust
 from fcd.models.linearization import STATE_NAMES, hover_input
@@ -100,6 +104,8 @@ class CoreOutput:
     sim_truth: object = None
     #: The filter's innovation test ratios of GNSS, barometer and attitude (ESTIMATOR_STATUS; below 1: accepted).
     estimator_test_ratios: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: The geofence in this period (FENCE_STATUS, SYS_STATUS's geofence bits).
+    fence: FenceStatus = FenceStatus()
 
 
 @dataclass(frozen=True)
@@ -236,6 +242,11 @@ class FlightCore:
         self.home_enu_m = np.zeros(3)
         self.home_set = False
         self.mission: list[MissionItem] = []
+        #: The geofence and rally lists as accepted (MAVLink mission_type 1 and 2), and the fence they make.
+        self.fence_items: list[MissionItem] = []
+        self.rally_items: list[MissionItem] = []
+        self.fence = FenceMonitor()
+        self._rally_enu_m: tuple = ()
         self._controller: LinearController | None = None
         self._transfer_pending = False
         self._du = np.zeros(4)
@@ -292,7 +303,7 @@ class FlightCore:
         t = self._t_s if self._t_s is not None else 0.0
         return ModeInputs(t, self.period_s, self._estimate.copy(), self._pilot_for(self.modes.current),
                           self.params, self.land_detector.landed, self.position_ok, self.hover.thrust_n,
-                          self.home_enu_m.copy(), self._to_local)
+                          self.home_enu_m.copy(), self._to_local, self._rally_enu_m)
 
     def _to_local(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
         east, north, _ = self.projection.to_local(lat_deg, lon_deg, 0.0)
@@ -326,6 +337,9 @@ class FlightCore:
             throttle=pilot.throttle if pilot is not None else 0.0,
             sensor_faults=tuple(sorted(self.sensors.faults(t).items())),
             logging_fault=self.links.logging_fault,
+            fence_breach=self.fence.status.reason,
+            fence_outside_m=self.fence.status.outside_m,
+            fence_prearm=self.fence.prearm_failure(self.params, self.position_ok),
         )
 
     def prearm_failures(self) -> list[str]:
@@ -371,6 +385,7 @@ class FlightCore:
         self.home_set = False
         self._reset_controller()
         self.failsafes.reset()
+        self.fence.reset()
         self.event(Severity.INFO, f"disarmed: {reason}")
         if self.hover.save(self.params):
             self.event(Severity.INFO, f"hover thrust learned: MOT_THST_HOVER {self.params['MOT_THST_HOVER']:.3f}")
@@ -478,6 +493,26 @@ class FlightCore:
             return Outcome.denied(str(error))
         self.mission = list(items)
         self.modes.modes["auto"].load(self.mission)
+        return Outcome.accepted()
+
+    def set_fence(self, items: list[MissionItem]) -> Outcome:
+        """Replace the geofence list (MAVLink mission_type 1) after validating it; a bad one loses nothing."""
+        try:
+            validate_fence(items)
+        except MissionError as error:
+            return Outcome.denied(str(error))
+        self.fence.geometry = FenceGeometry.from_items(items, self._to_local)
+        self.fence_items = list(items)
+        return Outcome.accepted()
+
+    def set_rally(self, items: list[MissionItem]) -> Outcome:
+        """Replace the rally points (MAVLink mission_type 2) after validating them; RTL goes to the nearest."""
+        try:
+            validate_rally(items)
+        except MissionError as error:
+            return Outcome.denied(str(error))
+        self.rally_items = list(items)
+        self._rally_enu_m = tuple(np.array(self._to_local(item.lat_deg, item.lon_deg)) for item in items)
         return Outcome.accepted()
 
     def start_mission(self, first: int = 1) -> Outcome:
@@ -649,9 +684,9 @@ class FlightCore:
             self.event(Severity.CRITICAL, f"failsafe {action.failsafe}: {action.reason} -> {action.action}")
             if action.action == "disarm":
                 self.disarm(f"failsafe {action.failsafe}", force=True)
-            elif action.action == "rtl" and self.set_mode("rtl", f"failsafe {action.failsafe}").ok:
+            elif action.action in ("rtl", "brake") and self.set_mode(action.action, f"failsafe {action.failsafe}").ok:
                 pass
-            elif action.action in ("rtl", "land"):
+            elif action.action in ("rtl", "brake", "land"):
                 self.set_mode("land", f"failsafe {action.failsafe}")
             else:
                 self.set_mode(action.action, f"failsafe {action.failsafe}")
@@ -674,6 +709,7 @@ class FlightCore:
                                     at_rest=self.land_detector.landed)
         self._estimate = np.array(estimate.state)
         self._estimate_flags = estimate.flags
+        self._check_fence(t_s)
         self._apply_failsafes()
         request = self.modes.current.take_request()
         if request is not None and self.set_mode(request.mode, request.reason).result != CommandResult.ACCEPTED:
@@ -721,8 +757,22 @@ class FlightCore:
         self.last = CoreOutput(t_s, self.armed, self.modes.name, commands, self._estimate, reference, u,
                                self._saturated, landed, self.health(), auto.current_item, self._reached_total,
                                tuple(reached[-8:]), self.links.gnss,
-                               estimator_test_ratios=self.kalman.test_ratios())
+                               estimator_test_ratios=self.kalman.test_ratios(), fence=self.fence.status)
         return self.last
+
+    def _check_fence(self, t_s: float) -> None:
+        """The geofence on this period's estimate; a breach and its end are events (STATUSTEXT)."""
+        before = self.fence.status.breaches
+        flying = self.armed and not self.land_detector.landed
+        # Disarmed, home is set where the vehicle will arm: here.
+        home = self.home_enu_m if self.armed or self.home_set else self._estimate[[X, Y, Z]]
+        landing = self.modes.name == "land" or (self.modes.name == "rtl" and self.modes.current.status == "descend")
+        status = self.fence.check(t_s, self._estimate[[X, Y, Z]], home, self.params, self.position_ok, flying,
+                                  landing)
+        if status.breaches and not before:
+            self.event(Severity.CRITICAL, f"Fence breached: {status.reason}")
+        elif before and not status.breaches:
+            self.event(Severity.INFO, "Fence breach cleared")
 
     _landed_at_s: float | None = None
     _reached_executor = None

@@ -19,12 +19,15 @@ inertial           the gyro, the accelerometer or the fused      Land (ArduCopte
                    of range)                                     disarm if landed
 baro               the barometer unhealthy                       Land (the height runs on the
                                                                  accelerometer alone and drifts)
+fence              beyond the geofence (``FENCE_ENABLE``,        ``FENCE_ACTION``: 1 RTL, 2 Land, 4 Brake
+                   ``FENCE_TYPE``; :mod:`fcd.daemon.fence`)      (Land where it cannot), 0 none; Land
+                                                                 beyond 100 m; disarm if landed
 =================  ===========================================  =======================================
 
 A magnetometer failure has no failsafe of its own: the AHRS holds the heading
 on the gyro alone (:mod:`fcd.daemon.sensors`), and arming is refused.
 
-RTL falls back to Land where it cannot be entered (no position).  A failsafe is
+RTL and Brake fall back to Land where they cannot be entered (no position).  A failsafe is
 reported in the active set until its condition clears; the battery ones stay
 until disarmed.  Nothing here acts: :meth:`FailsafeMonitor.evaluate` returns the
 actions and the flight core carries them out through the mode manager.
@@ -34,6 +37,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fcd.daemon.fence import fence_action
 from fcd.daemon.health import Health
 from fcd.params.registry import ParameterSet, declare
 
@@ -61,7 +65,7 @@ POSITION_MODES = ("loiter", "auto", "guided", "rtl", "brake")
 
 @dataclass(frozen=True)
 class FailsafeAction:
-    """A failsafe that fired: which, what to do ('rtl', 'land', 'althold', 'disarm') and why."""
+    """A failsafe that fired: which, what to do ('rtl', 'land', 'brake', 'althold', 'disarm') and why."""
 
     failsafe: str
     action: str
@@ -137,6 +141,8 @@ class FailsafeMonitor:
         fire("inertial", bool(inertial), "land", inertial)
         baro = health.sensor_fault("baro")
         fire("baro", bool(baro), "land", f"baro {baro}")
+        fence = fence_action(params, health.fence_outside_m) if health.fence_breach else None
+        fire("fence", fence is not None, fence or "", f"fence breached: {health.fence_breach}")
         for action in actions:
             self.fired.append((t, action))
         return actions

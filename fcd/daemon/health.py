@@ -39,6 +39,12 @@ class Health:
         :data:`fcd.sensors.plausibility.KINDS` (empty: all healthy).
     logging_fault : str
         Why the flight log cannot be written ('' while it can; :mod:`fcd.mavlink.tlog`).
+    fence_breach : str
+        The geofence limits the vehicle is beyond, named ('' inside or no fence; :mod:`fcd.daemon.fence`).
+    fence_outside_m : float
+        How far beyond the fence [m] (0 inside).
+    fence_prearm : str
+        Why the fence forbids arming ('' when it does not).
     """
 
     t_s: float
@@ -54,6 +60,9 @@ class Health:
     throttle: float
     sensor_faults: tuple[tuple[str, str], ...] = ()
     logging_fault: str = ""
+    fence_breach: str = ""
+    fence_outside_m: float = 0.0
+    fence_prearm: str = ""
 
     def sensor_fault(self, kind: str) -> str:
         """Why sensor ``kind`` is unhealthy ('' when it is not)."""

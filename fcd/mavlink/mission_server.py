@@ -6,10 +6,14 @@ messages in and out of it, writes a checked mission to the mission store
 :meth:`Daemon.call`) to take it: a mission the store cannot keep is answered
 MAV_MISSION_ERROR with a STATUSTEXT, and the core's mission stays as it was.  It keeps the I/O side's copy of the
 stored mission, so a download never reaches into the flight core.  One upload
-runs at a time: a second ground station's MISSION_COUNT is DENIED while one is
-under way (the same station's restarts it).  Fence and rally lists
-(mission_type 1, 2) are not kept: their uploads get UNSUPPORTED, their
-downloads a count of 0.
+runs at a time per list: a second ground station's MISSION_COUNT is DENIED while one is
+under way (the same station's restarts it).
+
+The geofence and rally lists (mission_type 1 and 2, :data:`FENCE` and :data:`RALLY`)
+go through the same code, each with its own upload, its own store beside the
+mission's (:func:`fcd.mission.store.list_store_path`) and its own core method
+(``set_fence``, ``set_rally``); they have no home item, no current item and no
+progress.  Any other mission_type is answered UNSUPPORTED (a download: a count of 0).
 """
 
 from __future__ import annotations
@@ -20,26 +24,44 @@ import time
 from pathlib import Path
 
 from fcd.mavlink.dialect import mavlink
-from fcd.mavlink.mission_protocol import (Failed, Finished, MissionRefusal, MissionResult, RequestItem,
-                                          UploadSession, WireItem, check_mission, home_to_wire, item_to_wire)
+from fcd.mavlink.mission_protocol import (FENCE, LISTS, MISSION, RALLY, Failed, Finished, MissionList,
+                                          MissionRefusal, MissionResult, RequestItem, UploadSession, WireItem,
+                                          check_mission, home_to_wire, item_to_wire)
 from fcd.mission.items import MissionItem
-from fcd.mission.store import save_mission
+from fcd.mission.store import list_store_path, save_mission
 
 __all__ = ["MissionServer"]
 
 log = logging.getLogger(__name__)
 
-_MISSION_TYPE = 0
+
+class _List:
+    """One list's state on the I/O side: its items as stored, its store, its upload and the core method that takes it."""
+
+    def __init__(self, kind: MissionList, items: list[MissionItem], store_path: Path | None, take) -> None:
+        self.kind = kind
+        self.items = list(items)
+        self.store_path = store_path
+        self.take = take
+        self.session: UploadSession | None = None
+        self.peer: tuple | None = None
+        self.link = None
+
+    @property
+    def count(self) -> int:
+        """Items a download announces (the mission: home at least)."""
+        return max(len(self.items), 1) if self.kind.home_first else len(self.items)
 
 
 class MissionServer:
-    """Serve the mission of ``endpoint``'s daemon.
+    """Serve the mission, geofence and rally lists of ``endpoint``'s daemon.
 
     Parameters
     ----------
     endpoint : VehicleEndpoint
     store_path : Path or None
-        Where an accepted mission is written (None: not stored).
+        Where an accepted mission is written (None: not stored); the fence and rally
+        lists are written beside it.
     """
 
     MESSAGES = frozenset({"MISSION_COUNT", "MISSION_WRITE_PARTIAL_LIST", "MISSION_ITEM_INT", "MISSION_ITEM",
@@ -50,11 +72,15 @@ class MissionServer:
         self.endpoint = endpoint
         self.daemon = endpoint.daemon
         self.store_path = store_path
-        self.items: list[MissionItem] = list(self.daemon.core.mission)  # before the control thread runs
-        self.session: UploadSession | None = None
-        self._peer: tuple | None = None
-        self._link = None
-        self._last_ack: dict[tuple, int] = {}
+        core = self.daemon.core  # read before the control thread runs
+
+        def beside(name):
+            return None if store_path is None else list_store_path(store_path, name)
+
+        self.lists = {MISSION.mission_type: _List(MISSION, core.mission, store_path, core.set_mission),
+                      FENCE.mission_type: _List(FENCE, core.fence_items, beside(FENCE.name), core.set_fence),
+                      RALLY.mission_type: _List(RALLY, core.rally_items, beside(RALLY.name), core.set_rally)}
+        self._last_ack: dict[tuple, int] = {}  # (peer, mission_type) -> the result last acknowledged
         self._home: tuple[float, float, float] | None = None
         self._tasks: set[asyncio.Future] = set()
         self._current = (-1, "", 0)
@@ -62,33 +88,40 @@ class MissionServer:
         self.uploads_accepted = 0
         self.uploads_refused = 0
 
+    @property
+    def items(self) -> list[MissionItem]:
+        """The mission as stored (item 0 is home)."""
+        return self.lists[MISSION.mission_type].items
+
     # -- receiving ------------------------------------------------------------------------
 
     def on_message(self, link, m) -> None:
         kind = m.get_type()
         peer = (m.get_srcSystem(), m.get_srcComponent())
+        if kind == "MISSION_SET_CURRENT":
+            self._spawn(self._set_current(int(m.seq)))
+            return
         mission_type = getattr(m, "mission_type", 0)
-        if mission_type != _MISSION_TYPE:
+        lst = self.lists.get(mission_type)
+        if lst is None:
             self._other_list(link, peer, kind, mission_type)
             return
         now = time.monotonic()
         if kind == "MISSION_COUNT":
-            self._begin(link, peer, now, int(m.count))
+            self._begin(lst, link, peer, now, int(m.count))
         elif kind == "MISSION_WRITE_PARTIAL_LIST":
-            self._begin(link, peer, now, None, int(m.start_index), int(m.end_index))
+            self._begin(lst, link, peer, now, None, int(m.start_index), int(m.end_index))
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
-            self._item(link, peer, now, m, legacy=kind == "MISSION_ITEM")
+            self._item(lst, link, peer, now, m, legacy=kind == "MISSION_ITEM")
         elif kind == "MISSION_REQUEST_LIST":
-            self._spawn(self._count(link, peer))
+            self._spawn(self._count(lst, link, peer))
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            self._spawn(self._send_item(link, peer, int(m.seq)))
+            self._spawn(self._send_item(lst, link, peer, int(m.seq)))
         elif kind == "MISSION_ACK":  # the end of a download, or a station giving up its upload
-            if self.session is not None and not self.session.done and peer == self._peer:
-                self._act(self.session.cancel())
+            if lst.session is not None and not lst.session.done and peer == lst.peer:
+                self._act(lst, lst.session.cancel())
         elif kind == "MISSION_CLEAR_ALL":
-            self._spawn(self._keep(link, peer, []))
-        elif kind == "MISSION_SET_CURRENT":
-            self._spawn(self._set_current(int(m.seq)))
+            self._spawn(self._keep(lst, link, peer, []))
 
     def _spawn(self, coroutine) -> None:
         future = asyncio.ensure_future(coroutine)
@@ -100,8 +133,8 @@ class MissionServer:
         if not future.cancelled() and future.exception() is not None:  # a bug: say so, keep serving
             log.error("mission protocol task failed", exc_info=future.exception())
 
-    def _ack(self, link, peer, result: int, mission_type: int = _MISSION_TYPE) -> None:
-        self._last_ack[peer] = int(result)
+    def _ack(self, link, peer, result: int, mission_type: int) -> None:
+        self._last_ack[(peer, mission_type)] = int(result)
         self.endpoint.send(mavlink.MAVLink_mission_ack_message(peer[0], peer[1], int(result), mission_type), link)
 
     def _other_list(self, link, peer, kind, mission_type) -> None:
@@ -115,93 +148,101 @@ class MissionServer:
 
     # -- upload -----------------------------------------------------------------------------
 
-    def _begin(self, link, peer, now, count, first=0, end=None) -> None:
-        if self.session is not None and not self.session.done and peer != self._peer:
-            self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, "mission upload refused: another one is running")
-            self._ack(link, peer, MissionResult.DENIED)
+    def _begin(self, lst: _List, link, peer, now, count, first=0, end=None) -> None:
+        kind = lst.kind
+        if lst.session is not None and not lst.session.done and peer != lst.peer:
+            self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING,
+                                     f"{kind.name} upload refused: another one is running")
+            self._ack(link, peer, MissionResult.DENIED, kind.mission_type)
             return
-        refusal = UploadSession.refusal(count if count is not None else 0, first, end, len(self.items))
+        refusal = UploadSession.refusal(count if count is not None else 0, first, end, len(lst.items))
         if refusal is not None:
-            self.session = None
-            self._fail(link, peer, refusal)
+            lst.session = None
+            self._fail(lst, link, peer, refusal)
             return
         if count is None:
-            self.session = UploadSession(end - first + 1, now, self.items, first)
+            lst.session = UploadSession(end - first + 1, now, lst.items, first, kind)
         else:
-            if count == 0:  # MISSION_COUNT 0 clears the mission
-                self.session = None
-                self._spawn(self._keep(link, peer, []))
+            if count == 0:  # MISSION_COUNT 0 clears the list
+                lst.session = None
+                self._spawn(self._keep(lst, link, peer, []))
                 return
-            self.session = UploadSession(count, now)
-        self._peer, self._link = peer, link
-        self._request(self.session.first_request())
+            lst.session = UploadSession(count, now, kind=kind)
+        lst.peer, lst.link = peer, link
+        self._request(lst, lst.session.first_request())
 
-    def _item(self, link, peer, now, m, legacy: bool) -> None:
-        if self.session is None or self.session.done or peer != self._peer:
-            if peer in self._last_ack:  # our ack was lost and the station sends its last item again
-                self._ack(link, peer, self._last_ack[peer])
+    def _item(self, lst: _List, link, peer, now, m, legacy: bool) -> None:
+        if lst.session is None or lst.session.done or peer != lst.peer:
+            last = self._last_ack.get((peer, lst.kind.mission_type))
+            if last is not None:  # our ack was lost and the station sends its last item again
+                self._ack(link, peer, last, lst.kind.mission_type)
             return
         scale = 1.0 if legacy or m.frame in (mavlink.MAV_FRAME_MISSION,) else 1e-7
         x = m.x * scale if not legacy else m.x
         y = m.y * scale if not legacy else m.y
         wire = WireItem(int(m.seq), int(m.frame), int(m.command), m.param1, m.param2, m.param3, m.param4, x, y,
                         m.z, int(m.current), int(m.autocontinue))
-        self._act(self.session.on_item(wire, now, legacy))
+        self._act(lst, lst.session.on_item(wire, now, legacy))
 
-    def _request(self, request: RequestItem) -> None:
-        peer = self._peer
+    def _request(self, lst: _List, request: RequestItem) -> None:
+        peer = lst.peer
         cls = mavlink.MAVLink_mission_request_message if request.legacy else mavlink.MAVLink_mission_request_int_message
-        self.endpoint.send(cls(peer[0], peer[1], request.seq, _MISSION_TYPE), self._link)
+        self.endpoint.send(cls(peer[0], peer[1], request.seq, lst.kind.mission_type), lst.link)
 
-    def _act(self, action) -> None:
+    def _act(self, lst: _List, action) -> None:
         if action is None:
             return
         if isinstance(action, RequestItem):
-            self._request(action)
+            self._request(lst, action)
         elif isinstance(action, Failed):
-            self._fail(self._link, self._peer, action)
+            self._fail(lst, lst.link, lst.peer, action)
         elif isinstance(action, Finished):
-            self._spawn(self._keep(self._link, self._peer, action.items, action.warnings))
+            self._spawn(self._keep(lst, lst.link, lst.peer, action.items, action.warnings))
 
-    def _fail(self, link, peer, failed: Failed) -> None:
+    def _fail(self, lst: _List, link, peer, failed: Failed) -> None:
         self.uploads_refused += 1
-        log.warning("mission upload refused: %s", failed.reason)
-        self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission: {failed.reason}")
+        name = lst.kind.name
+        log.warning("%s upload refused: %s", name, failed.reason)
+        self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, f"{name.capitalize()}: {failed.reason}")
         if failed.result != MissionResult.OPERATION_CANCELLED or "ground station" not in failed.reason:
-            self._ack(link, peer, failed.result)
+            self._ack(link, peer, failed.result, lst.kind.mission_type)
 
-    async def _keep(self, link, peer, items: list[MissionItem], warnings=()) -> None:
+    async def _keep(self, lst: _List, link, peer, items: list[MissionItem], warnings=()) -> None:
+        name = lst.kind.name
         try:
-            check_mission(items)
+            check_mission(items, lst.kind)
         except MissionRefusal as refusal:
-            self._fail(link, peer, Failed(refusal.result, refusal.reason))
+            self._fail(lst, link, peer, Failed(refusal.result, refusal.reason))
             return
-        # Stored first: a mission the store cannot keep is refused, and the core's stays as it was.
-        if not await self._store(items):
-            self._fail(link, peer, Failed(MissionResult.ERROR, "not stored, mission unchanged"))
+        # Stored first: a list the store cannot keep is refused, and the core's stays as it was.
+        if not await self._store(lst, items):
+            self._fail(lst, link, peer, Failed(MissionResult.ERROR, f"not stored, {name} unchanged"))
             return
-        core = self.daemon.core
-        outcome = await asyncio.wrap_future(self.daemon.call(core.set_mission, items))
+        outcome = await asyncio.wrap_future(self.daemon.call(lst.take, items))
         if not outcome.ok:
-            await self._store(self.items)  # the store back to the mission the core flies
-            self._fail(link, peer, Failed(MissionResult.INVALID, outcome.reason))
+            await self._store(lst, lst.items)  # the store back to the list the core holds
+            self._fail(lst, link, peer, Failed(MissionResult.INVALID, outcome.reason))
             return
-        self.items = list(items)
+        lst.items = list(items)
         self.uploads_accepted += 1
         for warning in warnings:
-            self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission: {warning}")
-        self._ack(link, peer, MissionResult.ACCEPTED)
-        self._current = (-1, "", 0)  # announce the (new) current item
+            self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, f"{name.capitalize()}: {warning}")
+        self._ack(link, peer, MissionResult.ACCEPTED, lst.kind.mission_type)
+        if lst.kind is MISSION:
+            self._current = (-1, "", 0)  # announce the (new) current item
+        else:  # as ArduPilot's "Rally points received"
+            self.endpoint.statustext(mavlink.MAV_SEVERITY_INFO, f"{name.capitalize()}: {len(items)} items stored")
 
-    async def _store(self, items: list[MissionItem]) -> bool:
-        """Write ``items`` to the store off the loop; False (reported) when it cannot be written."""
-        if self.store_path is None:
+    async def _store(self, lst: _List, items: list[MissionItem]) -> bool:
+        """Write ``items`` to the list's store off the loop; False (reported) when it cannot be written."""
+        if lst.store_path is None:
             return True
         try:
-            await asyncio.get_running_loop().run_in_executor(None, save_mission, items, self.store_path)
+            await asyncio.get_running_loop().run_in_executor(None, save_mission, items, lst.store_path)
         except OSError as error:
-            log.error("mission store %s: %s", self.store_path, error)
-            self.endpoint.statustext(mavlink.MAV_SEVERITY_ERROR, "Mission store: " + (error.strerror or str(error)))
+            log.error("%s store %s: %s", lst.kind.name, lst.store_path, error)
+            self.endpoint.statustext(mavlink.MAV_SEVERITY_ERROR,
+                                     f"{lst.kind.name.capitalize()} store: " + (error.strerror or str(error)))
             return False
         return True
 
@@ -211,40 +252,46 @@ class MissionServer:
         self._home = await asyncio.wrap_future(self.daemon.call(self.daemon.core.home_geodetic))
         return self._home
 
-    async def _count(self, link, peer) -> None:
-        await self._fetch_home()
-        self.endpoint.send(mavlink.MAVLink_mission_count_message(peer[0], peer[1], max(len(self.items), 1),
-                                                                 _MISSION_TYPE), link)
-
-    async def _send_item(self, link, peer, seq: int) -> None:
-        count = max(len(self.items), 1)
-        if not 0 <= seq < count:
-            self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mission: no item {seq} (0..{count - 1})")
-            self._ack(link, peer, MissionResult.INVALID_SEQUENCE)
-            return
-        if seq == 0 and self._home is None:
+    async def _count(self, lst: _List, link, peer) -> None:
+        if lst.kind.home_first:
             await self._fetch_home()
-        self.endpoint.send(self._item_message(seq, peer), link)
+        self.endpoint.send(mavlink.MAVLink_mission_count_message(peer[0], peer[1], lst.count, lst.kind.mission_type),
+                           link)
 
-    def _item_message(self, seq: int, peer: tuple[int, int]):
-        """MISSION_ITEM_INT ``seq`` for ``peer`` (system, component); seq 0 is home (fetched already)."""
-        current = self._current[0]
-        if seq == 0:
+    async def _send_item(self, lst: _List, link, peer, seq: int) -> None:
+        count = lst.count
+        if not 0 <= seq < count:
+            self.endpoint.statustext(mavlink.MAV_SEVERITY_WARNING,
+                                     f"{lst.kind.name.capitalize()}: no item {seq} ({count} items)")
+            self._ack(link, peer, MissionResult.INVALID_SEQUENCE, lst.kind.mission_type)
+            return
+        if lst.kind.home_first and seq == 0 and self._home is None:
+            await self._fetch_home()
+        self.endpoint.send(self._item_message(seq, peer, lst), link)
+
+    def _item_message(self, seq: int, peer: tuple[int, int], lst: _List | None = None):
+        """MISSION_ITEM_INT ``seq`` of ``lst`` (default the mission) for ``peer`` (system, component).
+
+        The mission's seq 0 is home (fetched already).
+        """
+        lst = lst or self.lists[MISSION.mission_type]
+        current = self._current[0] if lst.kind is MISSION else -1
+        if seq == 0 and lst.kind.home_first:
             wire = home_to_wire(*self._home, current=current == 0)
         else:
-            wire = item_to_wire(seq, self.items[seq], current=seq == current)
+            wire = item_to_wire(seq, lst.items[seq], current=seq == current)
         global_frame = wire.frame != mavlink.MAV_FRAME_MISSION
         x = int(round(wire.x_deg * 1e7)) if global_frame else int(wire.x_deg)
         y = int(round(wire.y_deg * 1e7)) if global_frame else int(wire.y_deg)
         return mavlink.MAVLink_mission_item_int_message(
             peer[0], peer[1], seq, wire.frame, wire.command, wire.current, wire.autocontinue, wire.p1, wire.p2,
-            wire.p3, wire.p4, x, y, wire.z_m, _MISSION_TYPE)
+            wire.p3, wire.p4, x, y, wire.z_m, lst.kind.mission_type)
 
     async def log_messages(self) -> list:
         """The mission in force as a download would give it (MISSION_COUNT, then every MISSION_ITEM_INT), for the log."""
         await self._fetch_home()
         count = max(len(self.items), 1)
-        return [mavlink.MAVLink_mission_count_message(0, 0, count, _MISSION_TYPE),
+        return [mavlink.MAVLink_mission_count_message(0, 0, count, MISSION.mission_type),
                 *(self._item_message(seq, (0, 0)) for seq in range(count))]
 
     # -- current item and progress ---------------------------------------------------------
@@ -288,9 +335,10 @@ class MissionServer:
                                                        1 if out.mode == "auto" else 0)
 
     def tick(self, now: float) -> None:
-        """Retries and time-outs of a running upload."""
-        if self.session is not None and not self.session.done:
-            self._act(self.session.on_tick(now))
+        """Retries and time-outs of the running uploads."""
+        for lst in self.lists.values():
+            if lst.session is not None and not lst.session.done:
+                self._act(lst, lst.session.on_tick(now))
 
     def close(self) -> None:
         for task in list(self._tasks):

@@ -21,11 +21,12 @@ from fcd.frames import mavlink_attitude
 from fcd.mavlink.dialect import NED_FROM_ENU, mavlink
 
 __all__ = ["BUILDERS", "autopilot_version", "home_position", "host_battery", "CAPABILITIES", "SENSORS", "SENSOR_BITS",
-           "landed_state", "flight_sw_version"]
+           "landed_state", "flight_sw_version", "fence_status"]
 
-#: What the vehicle implements (MAV_PROTOCOL_CAPABILITY): never bytewise parameters, fence or rally; FTP read-only.
+#: What the vehicle implements (MAV_PROTOCOL_CAPABILITY): never bytewise parameters; FTP read-only.
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_FTP
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
                 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
@@ -38,7 +39,7 @@ SENSORS = (_S.MAV_SYS_STATUS_SENSOR_3D_GYRO | _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL 
            | _S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | _S.MAV_SYS_STATUS_SENSOR_YAW_POSITION
            | _S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | _S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
            | _S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | _S.MAV_SYS_STATUS_AHRS | _S.MAV_SYS_STATUS_SENSOR_BATTERY
-           | _S.MAV_SYS_STATUS_PREARM_CHECK | _S.MAV_SYS_STATUS_LOGGING)
+           | _S.MAV_SYS_STATUS_PREARM_CHECK | _S.MAV_SYS_STATUS_LOGGING | _S.MAV_SYS_STATUS_GEOFENCE)
 #: The SYS_STATUS bit of each sensor kind the health names (fcd.sensors.plausibility.KINDS); a fused
 #: attitude from the hardware (a phone's rotation vector) is the AHRS bit.
 SENSOR_BITS = {"gyro": _S.MAV_SYS_STATUS_SENSOR_3D_GYRO, "accel": _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
@@ -97,12 +98,13 @@ def landed_state(out) -> int:
 def sys_status(out, status, projection):
     """SYS_STATUS with ArduPilot's conventions (``GCS::update_sensor_status_flags``).
 
-    Present: what fcd has (:data:`SENSORS`; no fence, no RC receiver: the pilot's
-    input comes over MAVLink).  Enabled: all of it, but the pre-arm check only
-    while ``ARMING_CHECK`` runs it.  Health: set for every subsystem that has not
-    failed, the fence's included, as ArduCopter's fence sets it whenever it is not
-    breached (MAVProxy announces "fence breach" when it goes from set to clear);
-    the pre-arm check is healthy while armed or when the checks pass.
+    Present: what fcd has (:data:`SENSORS`, the geofence included; no RC receiver:
+    the pilot's input comes over MAVLink).  Enabled: all of it, but the pre-arm
+    check only while ``ARMING_CHECK`` runs it and the geofence only while
+    ``FENCE_ENABLE`` is 1.  Health: set for every subsystem that has not failed,
+    the fence's whenever it is not breached, as ArduCopter's (MAVProxy announces
+    "fence breach" when it goes from set to clear); the pre-arm check is healthy
+    while armed or when the checks pass.
     """
     health = out.health
     failed = 0
@@ -119,8 +121,12 @@ def sys_status(out, status, projection):
         failed |= SENSOR_BITS.get(kind, 0)
     if status is None or (status.prearm_failures and not out.armed):
         failed |= _S.MAV_SYS_STATUS_PREARM_CHECK
+    if out.fence.breaches:
+        failed |= _S.MAV_SYS_STATUS_GEOFENCE
     enabled = SENSORS if status is None or status.arming_checks else SENSORS & ~_S.MAV_SYS_STATUS_PREARM_CHECK
-    healthy = (SENSORS | _S.MAV_SYS_STATUS_GEOFENCE) & ~failed
+    if not out.fence.enabled:
+        enabled &= ~_S.MAV_SYS_STATUS_GEOFENCE
+    healthy = SENSORS & ~failed
     volts = health.battery_v
     return mavlink.MAVLink_sys_status_message(SENSORS, enabled, healthy, 0, int(volts * 1000) if volts else _UNUSED_U16,
                                               -1, -1, 0, 0, 0, 0, 0, 0)
@@ -244,6 +250,25 @@ def home_position(out, status, projection):
         int(time.time() * 1e6))
 
 
+def fence_status(out, status, projection):
+    """FENCE_STATUS while the fence is enabled (None otherwise, as ArduPilot sends it only then).
+
+    breach_type is the MAVLink kind of the limits breached now (minimum altitude, maximum
+    altitude, boundary: the last of these that applies, as ArduPilot orders them; 0 inside);
+    breach_time is when the last breach began [ms since boot]; the mitigation is not reported.
+    """
+    fence = out.fence
+    if not fence.enabled:
+        return None
+    kind = mavlink.FENCE_BREACH_NONE
+    for bits, breach in ((8, mavlink.FENCE_BREACH_MINALT), (1, mavlink.FENCE_BREACH_MAXALT),
+                         (2 | 4, mavlink.FENCE_BREACH_BOUNDARY)):  # FENCE_TYPE's bits (fcd.daemon.fence)
+        if fence.breaches & bits:
+            kind = breach
+    return mavlink.MAVLink_fence_status_message(int(bool(fence.breaches)), fence.breach_count, kind,
+                                                int(fence.breach_time_s * 1000) & 0xFFFFFFFF)
+
+
 #: Message name -> builder: what the links stream (:mod:`fcd.mavlink.streams`) and the flight log records.
 BUILDERS = {
     "SYS_STATUS": sys_status, "ATTITUDE": attitude, "GLOBAL_POSITION_INT": global_position_int,
@@ -251,6 +276,7 @@ BUILDERS = {
     "EXTENDED_SYS_STATE": extended_sys_state, "NAV_CONTROLLER_OUTPUT": nav_controller_output,
     "SERVO_OUTPUT_RAW": servo_output_raw, "RC_CHANNELS": rc_channels, "SYSTEM_TIME": system_time,
     "BATTERY_STATUS": battery_status, "HOME_POSITION": home_position, "ESTIMATOR_STATUS": estimator_status,
+    "FENCE_STATUS": fence_status,
 }
 
 

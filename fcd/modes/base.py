@@ -75,6 +75,8 @@ class ModeInputs:
         Home in the estimate's frame [m] (set at arming).
     to_local : callable
         (lat_deg, lon_deg) -> (east_m, north_m) in the estimate's frame.
+    rally_enu_m : tuple of ndarray
+        The rally points in the estimate's frame, (east, north) [m] each: where RTL may go instead of home.
     """
 
     t_s: float
@@ -87,6 +89,7 @@ class ModeInputs:
     hover_thrust_n: float
     home_enu_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     to_local: Callable[[float, float], tuple[float, float]] | None = None
+    rally_enu_m: tuple = ()
 
 
 @dataclass

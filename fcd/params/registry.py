@@ -180,6 +180,7 @@ def _import_declaring_modules() -> None:
     import fcd.daemon.core  # noqa: F401
     import fcd.daemon.land_detector  # noqa: F401
     import fcd.daemon.failsafe  # noqa: F401
+    import fcd.daemon.fence  # noqa: F401
     import fcd.daemon.sensors  # noqa: F401
     import fcd.sensors.calibration  # noqa: F401
     import fcd.daemon.design_params  # noqa: F401
