@@ -487,30 +487,24 @@ class FlightCore:
 
     def set_mission(self, items: list[MissionItem]) -> Outcome:
         """Replace the mission after validating every item; a bad item loses nothing."""
-        try:
-            validate_mission(items, home=self.home_geodetic()[:2])
-        except MissionError as error:
-            return Outcome.denied(str(error))
+        if (refused := _refusal(validate_mission, items, home=self.home_geodetic()[:2])) is not None:
+            return refused
         self.mission = list(items)
         self.modes.modes["auto"].load(self.mission)
         return Outcome.accepted()
 
     def set_fence(self, items: list[MissionItem]) -> Outcome:
         """Replace the geofence list (MAVLink mission_type 1) after validating it; a bad one loses nothing."""
-        try:
-            validate_fence(items)
-        except MissionError as error:
-            return Outcome.denied(str(error))
+        if (refused := _refusal(validate_fence, items)) is not None:
+            return refused
         self.fence.geometry = FenceGeometry.from_items(items, self._to_local)
         self.fence_items = list(items)
         return Outcome.accepted()
 
     def set_rally(self, items: list[MissionItem]) -> Outcome:
         """Replace the rally points (MAVLink mission_type 2) after validating them; RTL goes to the nearest."""
-        try:
-            validate_rally(items)
-        except MissionError as error:
-            return Outcome.denied(str(error))
+        if (refused := _refusal(validate_rally, items)) is not None:
+            return refused
         self.rally_items = list(items)
         self._rally_enu_m = tuple(np.array(self._to_local(item.lat_deg, item.lon_deg)) for item in items)
         return Outcome.accepted()
@@ -867,6 +861,15 @@ class FlightCore:
         """Use newly designed controllers from the next period, bumplessly."""
         self.bank = bank
         self._transfer_pending = self._controller is not None
+
+
+def _refusal(validate, items: list[MissionItem], **options) -> Outcome | None:
+    """DENIED with the first bad item's reason when ``validate(items, **options)`` refuses the list, else None."""
+    try:
+        validate(items, **options)
+    except MissionError as error:
+        return Outcome.denied(str(error))
+    return None
 
 
 def _to_heading_frame(state: np.ndarray, psi_rad: float) -> None:
