@@ -167,7 +167,7 @@ def _same_rows(path, rows) -> bool:
         for f, (frame, command, p1, lat, lon, z) in zip(saved, rows))
 
 
-def test_mavproxy_fence_and_rally_modules_load_list_save_and_clear(tmp_path):
+def test_mavproxy_fence_and_rally_modules_load_list_save_enable_and_clear(tmp_path):
     port = free_udp_port()
     (tmp_path / "mavproxy").mkdir()
     params = {"FS_GCS_TIMEOUT": 60.0}
@@ -193,6 +193,10 @@ def test_mavproxy_fence_and_rally_modules_load_list_save_and_clear(tmp_path):
             at = proxy.expect("Saved 5 fence items", since=at)
             proxy.type(f"rally save {tmp_path / 'rally-back.txt'}")
             at = proxy.expect("Saved 2 rally items", since=at)
+            proxy.type("fence enable")  # MAV_CMD_DO_FENCE_ENABLE; MAVProxy reads SYS_STATUS's geofence bits
+            at = proxy.expect("fence enabled", since=at)
+            proxy.type("fence disable")
+            at = proxy.expect("fence disabled", since=at)
             proxy.type("rally clear")
             time.sleep(2.0)
             proxy.type("rally list")

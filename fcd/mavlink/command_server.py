@@ -34,7 +34,9 @@ MAV_CMD_DO_START_MAG_CAL (param1 compass mask, 0 or 1: fcd has compass 0; param3
 autosave), sends MAG_CAL_PROGRESS once a second while it runs and, at its end,
 MAG_CAL_REPORT (offsets and fitness in milligauss, as ArduPilot's) up to
 ``ACCELCAL_RESULT_SENDS`` times, until MAV_CMD_DO_ACCEPT_MAG_CAL stores a result
-not saved yet, or MAV_CMD_DO_CANCEL_MAG_CAL drops it.
+not saved yet, or MAV_CMD_DO_CANCEL_MAG_CAL drops it.  DO_FENCE_ENABLE sets
+``FENCE_ENABLE`` (param1 0 or 1, stored and announced as a PARAM_VALUE; anything else
+FAILED, as ArduPilot answers it).
 """
 
 from __future__ import annotations
@@ -229,6 +231,10 @@ class CommandServer:
         if command == _C.MAV_CMD_DO_ORBIT:
             return await self._await(call(core.orbit, float(p5), float(p6), float(p7), float(p1), float(p2),
                                           int(p3) if math.isfinite(p3) else 0))
+        if command == _C.MAV_CMD_DO_FENCE_ENABLE:
+            if p1 not in (0.0, 1.0):
+                return Outcome.failed("DO_FENCE_ENABLE: param1 is 0 (off) or 1 (on)")
+            return await self.endpoint.params.set_by_command("FENCE_ENABLE", int(p1))
         if command == _C.MAV_CMD_DO_CHANGE_SPEED:
             return await self._await(call(core.change_speed, float(p2)))
         if command == _C.MAV_CMD_CONDITION_YAW:

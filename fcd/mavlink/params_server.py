@@ -132,6 +132,20 @@ class ParamServer:
         if index is not None:
             self._send(self.wire.value(index, values))
 
+    async def set_by_command(self, name: str, value):
+        """Set declared parameter ``name`` for a command (DO_FENCE_ENABLE), stored and announced.
+
+        Returns the service's outcome; an accepted change goes out as a PARAM_VALUE to every
+        link, so that ground stations' parameter lists follow it.
+        """
+        outcome = await self.service.set(name, value)
+        if outcome.ok:
+            values = await self.current_values()
+            for index, entry in enumerate(self.wire.entries):
+                if entry.internal == name:
+                    self._send(self.wire.value(index, values))
+        return outcome
+
     def close(self) -> None:
         for task in list(self._tasks):
             task.cancel()
