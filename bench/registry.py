@@ -10,7 +10,8 @@ __all__ = ["Benchmark", "benchmark", "registry", "percentile_us"]
 
 #: Modules whose import registers benchmarks; later issues append theirs here.
 BENCHMARK_MODULES = ("bench.plant", "bench.control", "bench.gateway", "bench.loop_jitter", "bench.mavlink",
-                     "bench.campaign", "bench.sensors", "bench.ahrs_compare", "bench.gcs", "bench.footprint")
+                     "bench.campaign", "bench.sensors", "bench.ahrs_compare", "bench.gcs", "bench.footprint",
+                     "bench.fence")
 
 
 @dataclass(frozen=True)

@@ -301,3 +301,13 @@ def test_a_bad_fence_or_rally_list_changes_nothing_in_the_core():
     assert not core.set_rally([MissionItem(RALLY_POINT, 0.0, 0.0, 10.0)]).ok and core.rally_items == []
     with pytest.raises(MissionError):
         validate_fence(good[:3])
+
+
+def test_the_fence_check_benchmark_reports_its_figures():
+    """What the figures are is the benchmark's to print (``fcd bench fence-check``); only the structure is checked."""
+    from bench.registry import registry
+
+    figures = registry()["fence-check"].run(seconds=0.05)
+    assert figures["periods"] == 5
+    timings = [key for key in figures if key != "periods"]
+    assert len(timings) == 6 and all(key.endswith("_us") and np.isfinite(figures[key]) for key in timings)

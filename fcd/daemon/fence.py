@@ -39,7 +39,7 @@ from fcd.mission.fence import CIRCLE_COMMANDS, POLYGON_COMMANDS, FenceCommand
 from fcd.mission.items import MissionItem
 from fcd.params.registry import ParameterSet, declare
 
-__all__ = ["FenceGeometry", "FenceStatus", "FenceMonitor", "fence_action", "point_in_polygon",
+__all__ = ["Polygon", "FenceGeometry", "FenceStatus", "FenceMonitor", "fence_action", "point_in_polygon",
            "distance_to_polygon_m", "ALT_MAX", "CIRCLE", "POLYGON", "ALT_MIN", "ACTIONS", "GIVE_UP_DISTANCE_M"]
 
 #: FENCE_TYPE's bits.
@@ -64,8 +64,39 @@ declare("FENCE_MARGIN", float, 2.0, "m", 1.0, 10.0, "Distance kept from the fenc
         "FENCE_ALT_MAX.")
 
 
-def point_in_polygon(point_en, vertices_en: np.ndarray) -> bool:
-    """Whether ``point_en`` (east, north) is inside the polygon ``vertices_en`` (n x 2), by ray casting.
+class Polygon:
+    """A polygon's edges, taken apart once so that a period's test is a few array operations.
+
+    Parameters
+    ----------
+    vertices_en : array (n x 2)
+        East, north of each vertex [m], in order (closed: the last joins the first).
+    """
+
+    def __init__(self, vertices_en) -> None:
+        self.vertices_en = np.asarray(vertices_en, dtype=float)
+        a, b = self.vertices_en, np.roll(self.vertices_en, 1, axis=0)
+        self._ax, self._ay, self._by = a[:, 0], a[:, 1], b[:, 1]
+        dy = b[:, 1] - a[:, 1]
+        self._slope = np.where(dy != 0.0, (b[:, 0] - a[:, 0]) / np.where(dy != 0.0, dy, 1.0), 0.0)
+        self._start, self._edge = b, a - b
+        self._length2 = np.where((length2 := np.einsum("ij,ij->i", a - b, a - b)) > 0.0, length2, 1.0)
+
+    def contains(self, x_m: float, y_m: float) -> bool:
+        """Whether (east, north) is inside, by ray casting: an odd number of edges cross the ray to the east."""
+        crosses = (self._ay > y_m) != (self._by > y_m)
+        return bool(np.count_nonzero(crosses & (x_m < self._ax + (y_m - self._ay) * self._slope)) % 2)
+
+    def distance_m(self, x_m: float, y_m: float) -> float:
+        """Distance from (east, north) to the nearest edge [m]."""
+        ap = np.array([x_m, y_m]) - self._start
+        t = np.clip(np.einsum("ij,ij->i", ap, self._edge) / self._length2, 0.0, 1.0)
+        nearest = ap - t[:, None] * self._edge
+        return float(np.sqrt(np.einsum("ij,ij->i", nearest, nearest).min()))
+
+
+def point_in_polygon(point_en, vertices_en) -> bool:
+    """Whether ``point_en`` (east, north) is inside the polygon ``vertices_en`` (n x 2).
 
     Examples
     --------
@@ -73,17 +104,10 @@ def point_in_polygon(point_en, vertices_en: np.ndarray) -> bool:
     >>> point_in_polygon((5.0, 5.0), square), point_in_polygon((15.0, 5.0), square)
     (True, False)
     """
-    x, y = float(point_en[0]), float(point_en[1])
-    inside = False
-    n = len(vertices_en)
-    for i in range(n):
-        (x1, y1), (x2, y2) = vertices_en[i], vertices_en[i - 1]
-        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
-            inside = not inside
-    return inside
+    return Polygon(vertices_en).contains(float(point_en[0]), float(point_en[1]))
 
 
-def distance_to_polygon_m(point_en, vertices_en: np.ndarray) -> float:
+def distance_to_polygon_m(point_en, vertices_en) -> float:
     """Distance from ``point_en`` to the nearest edge of the polygon [m].
 
     Examples
@@ -91,19 +115,12 @@ def distance_to_polygon_m(point_en, vertices_en: np.ndarray) -> float:
     >>> distance_to_polygon_m((15.0, 5.0), np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]))
     5.0
     """
-    p = np.asarray(point_en, dtype=float)[:2]
-    best = math.inf
-    for i in range(len(vertices_en)):
-        a, b = vertices_en[i - 1], vertices_en[i]
-        ab = b - a
-        t = 0.0 if not ab.any() else min(max(float(np.dot(p - a, ab) / np.dot(ab, ab)), 0.0), 1.0)
-        best = min(best, float(np.hypot(*(p - (a + t * ab)))))
-    return best
+    return Polygon(vertices_en).distance_m(float(point_en[0]), float(point_en[1]))
 
 
 @dataclass(frozen=True)
 class FenceGeometry:
-    """The uploaded fence in the estimate's frame: polygons as (n x 2) east/north vertices [m], circles as
+    """The uploaded fence in the estimate's frame: :class:`Polygon` s of east/north vertices [m], circles as
     ((east, north) [m], radius [m]), each with the seq of its first item (how a breach names it)."""
 
     inclusion_polygons: tuple = ()
@@ -123,12 +140,12 @@ class FenceGeometry:
             if command in POLYGON_COMMANDS:
                 count = int(item.p1)
                 vertices = [to_local(v.lat_deg, v.lon_deg) for v in items[seq:seq + count]]
-                found[command].append((seq, np.array(vertices, dtype=float)))
+                found[command].append((seq, Polygon(vertices)))
                 seq += count
                 continue
             if command in CIRCLE_COMMANDS:
-                found[command].append((seq, (np.array(to_local(item.lat_deg, item.lon_deg), dtype=float),
-                                             float(item.p1))))
+                east, north = to_local(item.lat_deg, item.lon_deg)
+                found[command].append((seq, ((float(east), float(north)), float(item.p1))))
             seq += 1
         return cls(tuple(found[FenceCommand.POLYGON_VERTEX_INCLUSION]),
                    tuple(found[FenceCommand.POLYGON_VERTEX_EXCLUSION]),
@@ -141,20 +158,20 @@ class FenceGeometry:
 
     def breaches(self, point_en) -> list[tuple[str, float]]:
         """Every zone ``point_en`` violates, as (what, how far into the wrong side [m])."""
-        p = np.asarray(point_en, dtype=float)[:2]
+        x, y = float(point_en[0]), float(point_en[1])
         found = []
-        for seq, vertices in self.inclusion_polygons:
-            if not point_in_polygon(p, vertices):
-                found.append((f"outside the inclusion polygon of item {seq}", distance_to_polygon_m(p, vertices)))
-        for seq, vertices in self.exclusion_polygons:
-            if point_in_polygon(p, vertices):
-                found.append((f"inside the exclusion polygon of item {seq}", distance_to_polygon_m(p, vertices)))
-        for seq, (centre, radius) in self.inclusion_circles:
-            distance = float(np.hypot(*(p - centre)))
+        for seq, polygon in self.inclusion_polygons:
+            if not polygon.contains(x, y):
+                found.append((f"outside the inclusion polygon of item {seq}", polygon.distance_m(x, y)))
+        for seq, polygon in self.exclusion_polygons:
+            if polygon.contains(x, y):
+                found.append((f"inside the exclusion polygon of item {seq}", polygon.distance_m(x, y)))
+        for seq, ((cx, cy), radius) in self.inclusion_circles:
+            distance = math.hypot(x - cx, y - cy)
             if distance > radius:
                 found.append((f"outside the inclusion circle of item {seq}", distance - radius))
-        for seq, (centre, radius) in self.exclusion_circles:
-            distance = float(np.hypot(*(p - centre)))
+        for seq, ((cx, cy), radius) in self.exclusion_circles:
+            distance = math.hypot(x - cx, y - cy)
             if distance < radius:
                 found.append((f"inside the exclusion circle of item {seq}", radius - distance))
         return found
@@ -226,9 +243,9 @@ class FenceMonitor:
             self.status = FenceStatus(False, 0, previous.breach_count, previous.breach_time_s)
             return self.status
         types = params["FENCE_TYPE"]
-        p = np.asarray(position_enu_m, dtype=float)
-        home = np.asarray(home_enu_m, dtype=float)
-        altitude = float(p[2] - home[2])
+        x, y, z = (float(v) for v in position_enu_m)
+        home_x, home_y, home_z = (float(v) for v in home_enu_m)
+        altitude = z - home_z
         found: list[tuple[int, str, float]] = []
         if types & ALT_MAX and altitude > params["FENCE_ALT_MAX"]:
             found.append((ALT_MAX, f"altitude {altitude:.1f} m above FENCE_ALT_MAX {params['FENCE_ALT_MAX']:g} m",
@@ -239,12 +256,12 @@ class FenceMonitor:
             found.append((ALT_MIN, f"altitude {altitude:.1f} m below FENCE_ALT_MIN {params['FENCE_ALT_MIN']:g} m",
                           params["FENCE_ALT_MIN"] - altitude))
         if position_ok:
-            distance = float(np.hypot(*(p[:2] - home[:2])))
+            distance = math.hypot(x - home_x, y - home_y)
             if types & CIRCLE and distance > params["FENCE_RADIUS"]:
                 found.append((CIRCLE, f"{distance:.0f} m from home, beyond FENCE_RADIUS {params['FENCE_RADIUS']:g} m",
                               distance - params["FENCE_RADIUS"]))
             if types & POLYGON:
-                found.extend((POLYGON, what, depth) for what, depth in self.geometry.breaches(p))
+                found.extend((POLYGON, what, depth) for what, depth in self.geometry.breaches((x, y)))
         breaches = 0
         for bit, _, _ in found:
             breaches |= bit
