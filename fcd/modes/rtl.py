@@ -21,7 +21,7 @@ __all__ = ["ReturnToLaunch", "return_point"]
 
 declare("RTL_ALT", float, 15.0, "m", 0.0, 300.0, "Altitude above home RTL climbs to before it flies home.")
 declare("RTL_SPEED", float, 0.0, "m/s", 0.0, 20.0, "Horizontal speed of RTL; 0 uses WP_SPEED.")
-declare("RTL_LOIT_TIME", float, 2.0, "s", 0.0, 300.0, "Hold over home before the descent.")
+declare("RTL_LOIT_TIME", float, 2.0, "s", 0.0, 300.0, "Hold over home (or the rally point) before the descent.")
 declare("RALLY_INCL_HOME", int, 1, "", 0, 1, "RTL may return home when home is nearer than every rally point (1), "
         "or always goes to the nearest rally point (0).")
 declare("RALLY_LIMIT_KM", float, 0.3, "km", 0.0, 100.0, "A nearest rally point further than this goes home instead "
