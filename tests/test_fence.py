@@ -131,7 +131,7 @@ def test_fence_parameters_are_arducopters_and_smartrtl_actions_are_refused():
             params["FENCE_MARGIN"], params["FENCE_ACTION"], params["RALLY_INCL_HOME"]) == (0, 7, 100.0, 300.0, 2.0,
                                                                                           1, 1)
     for value in (3, 5):
-        with pytest.raises(ParameterError, match=r"FENCE_ACTION = \d is invalid: allowed one of 0 \(report only\), "
+        with pytest.raises(ParameterError, match=r"FENCE_ACTION = \d is invalid: allowed one of 0 \(Report only\), "
                                                  r"1 \(RTL or Land\), 2 \(Land\), 4 \(Brake or Land\)"):
             params.set("FENCE_ACTION", value)
     assert params.set("FENCE_ACTION", 4) == 4

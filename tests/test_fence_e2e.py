@@ -307,7 +307,7 @@ def test_an_invalid_fence_upload_gets_its_result_and_changes_nothing(tmp_path):
             elif m.param_id == "FENCE_ACTION":
                 value = m
         assert value.param_value == 1.0
-        assert texts.any(lambda t: t.startswith("FENCE_ACTION = 3 is invalid: allowed one of 0 (report only)")), \
+        assert texts.any(lambda t: t.startswith("FENCE_ACTION = 3 is invalid: allowed one of 0 (Report only)")), \
             texts.texts
 
 

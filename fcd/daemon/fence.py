@@ -49,14 +49,16 @@ ACTIONS = {0: None, 1: "rtl", 2: "land", 4: "brake"}
 #: Beyond the fence by more than this, the vehicle lands whatever FENCE_ACTION says [m] (ArduCopter's).
 GIVE_UP_DISTANCE_M = 100.0
 
-declare("FENCE_ENABLE", int, 0, "", 0, 1, "Geofence: 0 off, 1 on (ArduCopter's default: off).")
+declare("FENCE_ENABLE", int, 0, "", 0, 1, "Geofence: 0 off, 1 on (ArduCopter's default: off).",
+        values={0: "Disabled", 1: "Enabled"})
 declare("FENCE_TYPE", int, ALT_MAX | CIRCLE | POLYGON, "", 0, 15,
         "Limits the fence checks (bitmask): 1 maximum altitude, 2 circle of FENCE_RADIUS about home, "
-        "4 the uploaded polygons and circles, 8 minimum altitude.")
+        "4 the uploaded polygons and circles, 8 minimum altitude.",
+        display_name="Fence types", bitmask={0: "Max altitude", 1: "Circle", 2: "Polygon", 3: "Min altitude"})
 declare("FENCE_ACTION", int, 1, "", 0, 4,
         "What a breach does: 0 report only, 1 RTL (Land where RTL cannot fly), 2 Land, 4 Brake (Land where "
         "Brake cannot fly). ArduCopter's 3 and 5 (SmartRTL) are refused: fcd has no SmartRTL.",
-        values={0: "report only", 1: "RTL or Land", 2: "Land", 4: "Brake or Land"})
+        display_name="Fence action", values={0: "Report only", 1: "RTL or Land", 2: "Land", 4: "Brake or Land"})
 declare("FENCE_ALT_MAX", float, 100.0, "m", 10.0, 1000.0, "Highest altitude above home (FENCE_TYPE bit 1).")
 declare("FENCE_ALT_MIN", float, -10.0, "m", -100.0, 100.0, "Lowest altitude above home (FENCE_TYPE bit 8).")
 declare("FENCE_RADIUS", float, 300.0, "m", 30.0, 10000.0, "Largest distance from home (FENCE_TYPE bit 2).")

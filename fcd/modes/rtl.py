@@ -23,7 +23,8 @@ declare("RTL_ALT", float, 15.0, "m", 0.0, 300.0, "Altitude above home RTL climbs
 declare("RTL_SPEED", float, 0.0, "m/s", 0.0, 20.0, "Horizontal speed of RTL; 0 uses WP_SPEED.")
 declare("RTL_LOIT_TIME", float, 2.0, "s", 0.0, 300.0, "Hold over home (or the rally point) before the descent.")
 declare("RALLY_INCL_HOME", int, 1, "", 0, 1, "RTL may return home when home is nearer than every rally point (1), "
-        "or always goes to the nearest rally point (0).")
+        "or always goes to the nearest rally point (0).", display_name="Rally includes home",
+        values={0: "Rally points only", 1: "Home too"})
 declare("RALLY_LIMIT_KM", float, 0.3, "km", 0.0, 100.0, "A nearest rally point further than this goes home instead "
         "when home is nearer (0: no limit).")
 
