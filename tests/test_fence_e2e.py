@@ -88,7 +88,9 @@ class Texts:
             self.texts.append("".join(self._chunks.pop(m.id)))
 
     def any(self, condition) -> bool:
-        return any(condition(text) for text in self.texts)
+        """Whether a text so far satisfies ``condition`` (one of 50 bytes times n may not have ended yet)."""
+        pending = ["".join(chunks) for chunks in self._chunks.values()]
+        return any(condition(text) for text in self.texts + pending)
 
 
 # -- MAVSDK -----------------------------------------------------------------------------------------------------
@@ -245,10 +247,10 @@ def test_a_breach_in_flight_is_reported_and_takes_the_fence_action(tmp_path, act
         words = "outside the inclusion polygon of item 0" if breach == "polygon" else "above FENCE_ALT_MAX 10 m"
         assert texts.any(lambda t: t.startswith("Fence breached: ") and words in t), texts.texts
         assert status.breach_count == 1 and status.breach_time > 0
-        if breach == "polygon":  # still outside: the breach and its kind
-            assert status.breach_status == 1 and status.breach_type == M.FENCE_BREACH_BOUNDARY
-        elif status.breach_status:
-            assert status.breach_type == M.FENCE_BREACH_MAXALT
+        if mode == 6:  # RTL climbs where it is, outside, before it returns: the breach lasts
+            assert status.breach_status == 1
+        if status.breach_status:  # Land goes back under the ceiling; Brake holds where it was seen, on the line
+            assert status.breach_type == (M.FENCE_BREACH_BOUNDARY if breach == "polygon" else M.FENCE_BREACH_MAXALT)
         assert vehicle.recv("HEARTBEAT", lambda h: h.custom_mode == mode, timeout=ANSWER_S) is not None
         sys_status = vehicle.recv("SYS_STATUS", timeout=ANSWER_S)
         bit = M.MAV_SYS_STATUS_GEOFENCE
@@ -307,7 +309,7 @@ def test_an_invalid_fence_upload_gets_its_result_and_changes_nothing(tmp_path):
             elif m.param_id == "FENCE_ACTION":
                 value = m
         assert value.param_value == 1.0
-        assert texts.any(lambda t: t.startswith("FENCE_ACTION = 3 is invalid: allowed one of 0 (Report only)")), \
+        assert texts.any(lambda t: t.startswith("FENCE_ACTION 3 refused: allowed one of 0 (Report only)")), \
             texts.texts
 
 
@@ -323,8 +325,14 @@ def test_rtl_lands_at_the_nearest_rally_point(tmp_path):
         assert vehicle.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, target[0], target[1], 5.0) == 0
         assert vehicle.recv("GLOBAL_POSITION_INT", lambda p: abs(p.lon * 1e-7 - target[1]) < 2e-6, timeout=120)
         assert vehicle.command(M.MAV_CMD_DO_SET_MODE, 1, 6) == 0
-        assert vehicle.recv("HEARTBEAT", lambda h: not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, timeout=180)
-        end = vehicle.recv("GLOBAL_POSITION_INT", timeout=ANSWER_S)
+        end, deadline = None, time.monotonic() + 180.0
+        while True:  # the last position before the vehicle disarmed on touchdown
+            assert time.monotonic() < deadline, "RTL never landed"
+            m = vehicle.recv(["HEARTBEAT", "GLOBAL_POSITION_INT"], timeout=ANSWER_S)
+            if m is not None and m.get_type() == "GLOBAL_POSITION_INT":
+                end = m
+            elif m is not None and not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and end is not None:
+                break
         north = math.radians(end.lat * 1e-7 - near[0]) * 6_378_137.0
         east = math.radians(end.lon * 1e-7 - near[1]) * 6_378_137.0 * math.cos(math.radians(lat))
         print(f"RTL landed {math.hypot(north, east):.2f} m from the nearest rally point")
