@@ -49,9 +49,10 @@ import numpy as np
 
 from fcd import __version__
 from fcd.daemon.commands import CommandResult, Outcome
-from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, mavlink
+from fcd.mavlink.dialect import mavlink
 from fcd.mavlink.streams import StreamSchedule
 from fcd.mavlink.telemetry import autopilot_version
+from fcd.modes import MODE_NUMBERS
 from fcd.modes.base import PilotInput
 
 __all__ = ["CommandServer", "FORCE_MAGIC", "MAVPROXY_FORCE_MAGIC", "COMMAND_TIMEOUT_S", "ACCELCAL_RESULT_SENDS"]
@@ -64,7 +65,7 @@ FORCE_MAGIC = 21196
 MAVPROXY_FORCE_MAGIC = 2989
 #: How long a command may wait for the control loop [s].
 COMMAND_TIMEOUT_S = 2.0
-_MODE_OF_NUMBER = {number: name for name, number in COPTER_MODE_NUMBERS.items()}
+_MODE_OF_NUMBER = {number: name for name, number in MODE_NUMBERS.items()}
 _INT32_MAX = 0x7FFFFFFF
 _C = mavlink
 #: Messages a REQUEST_MESSAGE may ask for that are not streams: answered UNSUPPORTED at once.

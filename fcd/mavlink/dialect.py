@@ -13,11 +13,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-__all__ = ["mavlink", "encoder", "NED_FROM_ENU", "COPTER_MODE_NUMBERS", "ComponentMetadataMessage"]
-
-#: ArduCopter's custom mode numbers for our modes.
-COPTER_MODE_NUMBERS = {"stabilize": 0, "althold": 2, "auto": 3, "guided": 4, "loiter": 5, "rtl": 6, "circle": 7,
-                       "land": 9, "brake": 17}
+__all__ = ["mavlink", "encoder", "NED_FROM_ENU", "ComponentMetadataMessage"]
 
 
 def _crc_extra(name: str, fields: list[tuple[str, str, int]]) -> int:

@@ -32,7 +32,7 @@ import time
 
 from fcd.daemon.core import CoreOutput, VehicleStatus
 from fcd.mavlink.command_server import FORCE_MAGIC, CommandServer
-from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, encoder, mavlink
+from fcd.mavlink.dialect import encoder, mavlink
 from fcd.mavlink.ftp_server import FtpServer
 from fcd.mavlink.links import Link, open_links
 from fcd.mavlink.log_server import LogServer
@@ -42,6 +42,7 @@ from fcd.mavlink.signing import (UNSIGNED_ALLOWED, SignatureChecker, SigningCoun
                                  signing_timestamp, store_key)
 from fcd.mavlink.streams import StreamSchedule
 from fcd.mavlink.telemetry import BUILDERS, host_battery
+from fcd.modes import MODE_NUMBERS
 from fcd.sensors.injection import MESSAGES as INJECTED_MESSAGES
 
 __all__ = ["VehicleEndpoint", "FORCE_MAGIC", "STATUS_PERIOD_S", "LOOP_PERIOD_S"]
@@ -268,7 +269,7 @@ class VehicleEndpoint:
         armed = bool(out and out.armed)
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED \
             | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
-        mode = COPTER_MODE_NUMBERS[out.mode] if out else 0
+        mode = MODE_NUMBERS[out.mode] if out else 0
         state = mavlink.MAV_STATE_ACTIVE if armed else mavlink.MAV_STATE_STANDBY
         return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                                  base, mode, state, 3)

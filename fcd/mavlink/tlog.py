@@ -47,9 +47,10 @@ from typing import Callable
 
 from fcd.daemon.core import CoreOutput, VehicleStatus
 from fcd.frames import mavlink_attitude
-from fcd.mavlink.dialect import COPTER_MODE_NUMBERS, NED_FROM_ENU, encoder, mavlink
+from fcd.mavlink.dialect import NED_FROM_ENU, encoder, mavlink
 from fcd.mavlink.streams import StreamSchedule
 from fcd.mavlink.telemetry import BUILDERS
+from fcd.modes import MODE_NUMBERS
 
 __all__ = ["FlightLog", "pulse_us", "CHECK_INTERVAL_S", "MIN_FREE_BYTES", "LOG_RATES_HZ", "TAIL_S"]
 
@@ -296,7 +297,7 @@ class FlightLog:
             self._last_heartbeat_s, self._state = out.t_s, state
             base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (m.MAV_MODE_FLAG_SAFETY_ARMED if out.armed else 0)
             self._write(m.MAVLink_heartbeat_message(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_ARDUPILOTMEGA, base,
-                                                    COPTER_MODE_NUMBERS[out.mode],
+                                                    MODE_NUMBERS[out.mode],
                                                     m.MAV_STATE_ACTIVE if out.armed else m.MAV_STATE_STANDBY, 3),
                         wall_s)
         x, r = out.estimate, out.reference

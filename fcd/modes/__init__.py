@@ -10,4 +10,9 @@ from fcd.modes.loiter import Loiter
 from fcd.modes.rtl import ReturnToLaunch
 from fcd.modes.stabilize import Stabilize
 
-__all__ = ["Stabilize", "AltHold", "Loiter", "Auto", "Guided", "ReturnToLaunch", "Land", "Brake", "Circle"]
+__all__ = ["Stabilize", "AltHold", "Loiter", "Auto", "Guided", "ReturnToLaunch", "Land", "Brake", "Circle",
+           "MODE_NUMBERS"]
+
+#: ArduCopter's custom mode number of each mode, by name, as each mode class states it.
+MODE_NUMBERS = {mode.name: mode.number for mode in (Stabilize, AltHold, Auto, Guided, Loiter, ReturnToLaunch, Circle,
+                                                     Land, Brake)}

@@ -40,7 +40,6 @@ class ModeManager:
 
     def __init__(self, modes: list[FlightMode], initial: str = "stabilize") -> None:
         self.modes = {mode.name: mode for mode in modes}
-        self.by_number = {mode.number: mode for mode in modes}
         self.current: FlightMode = self.modes[initial]
         self.history: list[ModeChange] = []
 
