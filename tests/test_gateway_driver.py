@@ -19,7 +19,8 @@ from daemon_helpers import fly
 from fcd.daemon.core import FlightCore
 from fcd.gateway.codec import (Arm, Disarm, FrameType, MotorCommand, StatusFlags, StreamDecoder, Telemetry, crc16_ccitt_false,
                                encode)
-from fcd.gateway.driver import LINK_TIMEOUT_S, GatewayDriver, LinkState, pulse_us_of_command
+from fcd.gateway.codec import pulse_us_of_command
+from fcd.gateway.driver import LINK_TIMEOUT_S, GatewayDriver, LinkState
 from fcd.gateway.link import GatewayLink
 from fcd.params.registry import ParameterSet
 from sitl.gateway_emulator import GatewayEmulator, PtyGateway, battery_adc_of_volts, battery_mv_of_adc

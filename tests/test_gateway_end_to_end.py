@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from fcd.gateway.codec import StatusFlags, Telemetry
-from fcd.gateway.driver import GatewayDriver, LinkState, pulse_us_of_command
+from fcd.gateway.codec import pulse_us_of_command
+from fcd.gateway.driver import GatewayDriver, LinkState
 from fcd.gateway.link import GatewayLink
 from sitl.gateway_emulator import ORPHAN_LINGER_S
 from sitl.gateway_mcu import FAILSAFE_BOUND_US, PtyMcu, build_firmware, drop_after_last_rx

@@ -23,6 +23,7 @@ True
 from __future__ import annotations
 
 import enum
+import math
 import struct
 from dataclasses import dataclass, fields
 from typing import Union
@@ -33,6 +34,7 @@ __all__ = [
     "MAX_PAYLOAD",
     "PULSE_MIN_US",
     "PULSE_MAX_US",
+    "pulse_us_of_command",
     "MOTORS",
     "FrameType",
     "StatusFlags",
@@ -61,6 +63,22 @@ MAX_FRAME = HEADER_LEN + MAX_PAYLOAD + CRC_LEN
 MOTORS = 4
 PULSE_MIN_US = 1000
 PULSE_MAX_US = 2000
+
+
+def pulse_us_of_command(command: float) -> int:
+    """The pulse width [us, 1000..2000] of a thesis motor command (0..255; NaN and below 0 stop).
+
+    The one mapping from the loop's commands to what the gateway, the telemetry and the
+    flight log show as pulse widths.
+
+    Examples
+    --------
+    >>> pulse_us_of_command(0.0), pulse_us_of_command(127.5), pulse_us_of_command(255.0), pulse_us_of_command(float("nan"))
+    (1000, 1500, 2000, 1000)
+    """
+    if not math.isfinite(command) or command <= 0.0:
+        return PULSE_MIN_US
+    return PULSE_MIN_US + round(min(command, 255.0) * (PULSE_MAX_US - PULSE_MIN_US) / 255.0)
 
 
 class FrameType(enum.IntEnum):

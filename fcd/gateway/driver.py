@@ -45,11 +45,11 @@ from typing import Callable, Optional, Protocol
 import numpy as np
 import serial
 
-from fcd.gateway.codec import PULSE_MIN_US, Ack, FrameType, StatusFlags, Telemetry
+from fcd.gateway.codec import PULSE_MIN_US, Ack, FrameType, StatusFlags, Telemetry, pulse_us_of_command
 from fcd.gateway.link import DEFAULT_BAUDRATE, GatewayLink
 from fcd.messages import BatterySample, SensorSample
 
-__all__ = ["LINK_TIMEOUT_S", "LinkState", "GatewayDriver", "GatewayHardware", "SensorSource", "pulse_us_of_command"]
+__all__ = ["LINK_TIMEOUT_S", "LinkState", "GatewayDriver", "GatewayHardware", "SensorSource"]
 
 log = logging.getLogger(__name__)
 
@@ -63,19 +63,6 @@ class LinkState(enum.Enum):
     CONNECTING = "connecting"
     LINKED = "linked"
     LOST = "lost"
-
-
-def pulse_us_of_command(command: float) -> int:
-    """The pulse width [us, 1000..2000] of a thesis motor command (0..255; NaN and below 0 stop).
-
-    Examples
-    --------
-    >>> pulse_us_of_command(0.0), pulse_us_of_command(127.5), pulse_us_of_command(255.0)
-    (1000, 1500, 2000)
-    """
-    if not math.isfinite(command) or command <= 0.0:
-        return PULSE_MIN_US
-    return PULSE_MIN_US + round(min(command, 255.0) * 1000.0 / 255.0)
 
 
 class GatewayDriver:

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from fcd.frames import mavlink_attitude
+from fcd.gateway.codec import pulse_us_of_command
 from fcd.mavlink.dialect import NED_FROM_ENU, mavlink
 
 __all__ = ["BUILDERS", "autopilot_version", "home_position", "host_battery", "CAPABILITIES", "SENSORS", "SENSOR_BITS",
@@ -193,7 +194,7 @@ def nav_controller_output(out, status, projection):
 
 
 def servo_output_raw(out, status, projection):
-    pwm = [int(1000 + min(max(float(c), 0.0), 255.0) / 255.0 * 1000) for c in out.motor_commands]
+    pwm = [pulse_us_of_command(float(c)) for c in out.motor_commands]
     return mavlink.MAVLink_servo_output_raw_message(int(out.t_s * 1e6) & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0)
 
 

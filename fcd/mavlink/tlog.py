@@ -8,7 +8,7 @@ QGroundControl and MAVProxy write and pymavlink's tools (``mavlogdump.py``,
 Per control period it holds the estimate (ATTITUDE, LOCAL_POSITION_NED), the mode's
 reference (POSITION_TARGET_LOCAL_NED), the control signals u = [T, tau_psi,
 tau_theta, tau_phi] [N, N m] (ACTUATOR_CONTROL_TARGET, controls 0..3) and the four
-motor commands (SERVO_OUTPUT_RAW as pulse widths, 1000 + 1000 c / 255 us for the
+motor commands (SERVO_OUTPUT_RAW as the gateway's pulse widths, 1000 + 1000 c / 255 us for the
 0..255 command c, and ACTUATOR_CONTROL_TARGET controls 4..7 as c itself), so the
 thesis's Appendix C plots can be redrawn from it; in SITL, the plant's truth as
 SIM_STATE after each ATTITUDE.  Beside them, what a ground station's log holds,
@@ -47,12 +47,13 @@ from typing import Callable
 
 from fcd.daemon.core import CoreOutput, VehicleStatus
 from fcd.frames import mavlink_attitude
+from fcd.gateway.codec import pulse_us_of_command
 from fcd.mavlink.dialect import NED_FROM_ENU, encoder, mavlink
 from fcd.mavlink.streams import StreamSchedule
 from fcd.mavlink.telemetry import BUILDERS
 from fcd.modes import MODE_NUMBERS
 
-__all__ = ["FlightLog", "pulse_us", "CHECK_INTERVAL_S", "MIN_FREE_BYTES", "LOG_RATES_HZ", "TAIL_S"]
+__all__ = ["FlightLog", "CHECK_INTERVAL_S", "MIN_FREE_BYTES", "LOG_RATES_HZ", "TAIL_S"]
 
 log = logging.getLogger(__name__)
 
@@ -67,11 +68,6 @@ TAIL_S = 3.0
 #: Telemetry the log records at a rate of its own [Hz of the vehicle's clock] (GPS_RAW_INT: every fix).
 LOG_RATES_HZ = {"GLOBAL_POSITION_INT": 10.0, "VFR_HUD": 10.0, "ESTIMATOR_STATUS": 10.0, "NAV_CONTROLLER_OUTPUT": 2.0,
                 "SYS_STATUS": 1.0, "BATTERY_STATUS": 1.0, "EXTENDED_SYS_STATE": 1.0, "HOME_POSITION": 0.2}
-
-
-def pulse_us(command: float) -> int:
-    """The pulse width [us] of a 0..255 motor command (0 -> 1000, 255 -> 2000)."""
-    return int(round(1000.0 + 1000.0 * min(max(command, 0.0), 255.0) / 255.0))
 
 
 class FlightLog:
@@ -312,7 +308,7 @@ class FlightLog:
             *NED_FROM_ENU(r[1], r[3], r[5]), 0.0, 0.0, 0.0, yaw_ref, 0.0), wall_s)
         controls = [float(v) for v in out.u] + [float(c) for c in out.motor_commands]
         self._write(m.MAVLink_actuator_control_target_message(usec, 0, controls), wall_s)
-        pulses = [pulse_us(c) if out.armed else 0 for c in out.motor_commands] + [0] * 4
+        pulses = [pulse_us_of_command(c) if out.armed else 0 for c in out.motor_commands] + [0] * 4
         self._write(m.MAVLink_servo_output_raw_message(usec & 0xFFFFFFFF, 0, *pulses), wall_s)
         truth = out.sim_truth
         if truth is not None and self.projection is not None:  # SITL: the truth beside the estimate (SIM_STATE)
