@@ -29,8 +29,7 @@ from fcd.models.vehicle import VehicleParameters
 from sitl.pilot import ThrottlePilot
 from sitl.simulation import Simulation
 
-__all__ = ["Estimator", "TruthEstimator", "KalmanEstimator", "kalman_config_for", "ClosedLoopLog", "ClosedLoop",
-           "run_closed_loop"]
+__all__ = ["Estimator", "TruthEstimator", "KalmanEstimator", "kalman_config_for", "ClosedLoopLog", "ClosedLoop"]
 
 
 class Estimator(Protocol):
@@ -234,12 +233,3 @@ class ClosedLoop:
         self._du_applied, self._saturated, self._samples = du_applied, saturated, samples
         return log
 
-
-def run_closed_loop(simulation: Simulation, controller: LinearController, estimator: Estimator,
-                    vehicle: VehicleParameters, reference: Callable[[float], np.ndarray],
-                    duration_s: float, mixer: Mixer | None = None,
-                    position_leash_m: float = POSITION_LEASH_M, learn_hover: bool = False,
-                    pilot: ThrottlePilot | None = None) -> ClosedLoopLog:
-    """Fly ``duration_s`` of simulated time: a whole :class:`ClosedLoop` (same parameters)."""
-    return ClosedLoop(simulation, controller, estimator, vehicle, reference, duration_s, mixer,
-                      position_leash_m, learn_hover, pilot).fly()

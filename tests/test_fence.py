@@ -12,8 +12,7 @@ import pytest
 
 from daemon_helpers import airborne, fly, ready_vehicle, truth_position
 from fcd.daemon.commands import CommandResult
-from fcd.daemon.fence import ALT_MAX, ALT_MIN, CIRCLE, POLYGON, FenceGeometry, FenceMonitor, fence_action, \
-    point_in_polygon
+from fcd.daemon.fence import ALT_MAX, ALT_MIN, CIRCLE, POLYGON, FenceGeometry, FenceMonitor, Polygon, fence_action
 from fcd.errors import ParameterError
 from fcd.mavlink.mission_protocol import FENCE, RALLY, Failed, Finished, MissionRefusal, MissionResult, UploadSession, \
     WireItem, check_mission, item_to_wire
@@ -154,9 +153,9 @@ def _monitor(items=(), **values):
 
 
 def test_point_in_polygon_on_a_concave_polygon():
-    l_shape = np.array([[0, 0], [20, 0], [20, 10], [10, 10], [10, 20], [0, 20]], dtype=float)
-    assert point_in_polygon((5, 15), l_shape) and point_in_polygon((15, 5), l_shape)
-    assert not point_in_polygon((15, 15), l_shape) and not point_in_polygon((-1, 5), l_shape)
+    l_shape = Polygon(np.array([[0, 0], [20, 0], [20, 10], [10, 10], [10, 20], [0, 20]], dtype=float))
+    assert l_shape.contains(5, 15) and l_shape.contains(15, 5)
+    assert not l_shape.contains(15, 15) and not l_shape.contains(-1, 5)
 
 
 @pytest.mark.parametrize("position, types, bit, words", [

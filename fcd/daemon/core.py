@@ -758,11 +758,11 @@ class FlightCore:
         """The geofence on this period's estimate; a breach and its end are events (STATUSTEXT)."""
         before = self.fence.status.breaches
         flying = self.armed and not self.land_detector.landed
+        position = self._estimate[[X, Y, Z]]
         # Disarmed, home is set where the vehicle will arm: here.
-        home = self.home_enu_m if self.armed or self.home_set else self._estimate[[X, Y, Z]]
+        home = self.home_enu_m if self.armed or self.home_set else position
         landing = self.modes.name == "land" or (self.modes.name == "rtl" and self.modes.current.status == "descend")
-        status = self.fence.check(t_s, self._estimate[[X, Y, Z]], home, self.params, self.position_ok, flying,
-                                  landing)
+        status = self.fence.check(t_s, position, home, self.params, self.position_ok, flying, landing)
         if status.breaches and not before:
             self.event(Severity.CRITICAL, f"Fence breached: {status.reason}")
         elif before and not status.breaches:

@@ -39,8 +39,8 @@ from fcd.mission.fence import CIRCLE_COMMANDS, POLYGON_COMMANDS, FenceCommand
 from fcd.mission.items import MissionItem
 from fcd.params.registry import ParameterSet, declare
 
-__all__ = ["Polygon", "FenceGeometry", "FenceStatus", "FenceMonitor", "fence_action", "point_in_polygon",
-           "distance_to_polygon_m", "ALT_MAX", "CIRCLE", "POLYGON", "ALT_MIN", "ACTIONS", "GIVE_UP_DISTANCE_M"]
+__all__ = ["Polygon", "FenceGeometry", "FenceStatus", "FenceMonitor", "fence_action", "ALT_MAX", "CIRCLE", "POLYGON",
+           "ALT_MIN", "ACTIONS", "GIVE_UP_DISTANCE_M"]
 
 #: FENCE_TYPE's bits.
 ALT_MAX, CIRCLE, POLYGON, ALT_MIN = 1, 2, 4, 8
@@ -73,6 +73,12 @@ class Polygon:
     ----------
     vertices_en : array (n x 2)
         East, north of each vertex [m], in order (closed: the last joins the first).
+
+    Examples
+    --------
+    >>> square = Polygon([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    >>> square.contains(5.0, 5.0), square.contains(15.0, 5.0), square.distance_m(15.0, 5.0)
+    (True, False, 5.0)
     """
 
     def __init__(self, vertices_en) -> None:
@@ -95,29 +101,6 @@ class Polygon:
         t = np.clip(np.einsum("ij,ij->i", ap, self._edge) / self._length2, 0.0, 1.0)
         nearest = ap - t[:, None] * self._edge
         return float(np.sqrt(np.einsum("ij,ij->i", nearest, nearest).min()))
-
-
-def point_in_polygon(point_en, vertices_en) -> bool:
-    """Whether ``point_en`` (east, north) is inside the polygon ``vertices_en`` (n x 2).
-
-    Examples
-    --------
-    >>> square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
-    >>> point_in_polygon((5.0, 5.0), square), point_in_polygon((15.0, 5.0), square)
-    (True, False)
-    """
-    return Polygon(vertices_en).contains(float(point_en[0]), float(point_en[1]))
-
-
-def distance_to_polygon_m(point_en, vertices_en) -> float:
-    """Distance from ``point_en`` to the nearest edge of the polygon [m].
-
-    Examples
-    --------
-    >>> distance_to_polygon_m((15.0, 5.0), np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]))
-    5.0
-    """
-    return Polygon(vertices_en).distance_m(float(point_en[0]), float(point_en[1]))
 
 
 @dataclass(frozen=True)
