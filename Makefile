@@ -4,7 +4,7 @@
 # what docs/daemon.md installs), the
 # desk's (fcd with the ground station, figures and campaigns) and the tests'.  The versions
 # installed are the ones the suite was run against: constraints/daemon.txt (fcd and its
-# gcs, plot and campaign extras) and constraints/test.txt (the same, plus the test tools);
+# gcs, plot, campaign and jit extras) and constraints/test.txt (the same, plus the test tools);
 # `make constraints` re-resolves both to the newest releases the package index serves.
 PYTHON ?= python3
 VENV   ?= .venv
@@ -20,13 +20,15 @@ $(DAEMON_ENV): pyproject.toml constraints/daemon.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet --constraint constraints/daemon.txt -e .
-	$(BIN)/python -m fcd.kernels build || echo "fcd: kernels not built ahead of time (gcc, python3-dev): numba's JIT flies"
+	PIP_CONSTRAINT=$(CURDIR)/constraints/daemon.txt $(BIN)/python -m fcd.kernels build || { \
+	    echo "fcd: kernels not built ahead of time (gcc, python3-dev): installing numba, whose JIT flies them"; \
+	    $(BIN)/pip install --quiet --constraint constraints/daemon.txt -e '.[jit]'; }
 	touch $@
 
 $(DESK_ENV): pyproject.toml constraints/daemon.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet --constraint constraints/daemon.txt -e '.[gcs,plot,campaign]'
+	$(BIN)/pip install --quiet --constraint constraints/daemon.txt -e '.[gcs,plot,campaign,jit]'
 	touch $@
 
 $(TEST_ENV): pyproject.toml constraints/test.txt
@@ -70,18 +72,20 @@ constraints:
 	CUSTOM_COMPILE_COMMAND="make constraints" $(TOOLS_VENV)/bin/pip-compile --quiet --upgrade --extra test \
 	    --strip-extras --no-emit-index-url --no-emit-find-links --output-file constraints/test.txt pyproject.toml
 	CUSTOM_COMPILE_COMMAND="make constraints" $(TOOLS_VENV)/bin/pip-compile --quiet --upgrade \
-	    --constraint constraints/test.txt --extra gcs --extra plot --extra campaign \
+	    --constraint constraints/test.txt --extra gcs --extra plot --extra campaign --extra jit \
 	    --strip-extras --no-emit-index-url --no-emit-find-links \
 	    --output-file constraints/daemon.txt pyproject.toml
 
-## wheels-check: does every core dependency (and theirs) have a wheel for a vehicle's platform?  pip
-## resolves and downloads them for WHEEL_ARCH (default aarch64) and glibc 2.17..2.36 (Debian 9..12), or
-## WHEEL_PLATFORMS as pip's --platform tags (e.g. "musllinux_1_2_aarch64"); needs the package index
+## wheels-check: does every core dependency (and theirs, and numba, which the kernels' build fetches) have a
+## wheel for a vehicle's platform?  pip resolves and downloads them for WHEEL_ARCH (default aarch64) and
+## glibc 2.17..2.36 (Debian 9..12), or WHEEL_PLATFORMS as pip's --platform tags (e.g.
+## "musllinux_1_2_aarch64"); needs the package index
 WHEEL_ARCH ?= aarch64
 WHEEL_PLATFORMS ?= $(foreach g,36 35 34 33 32 31 30 29 28 27 26 24 17,manylinux_2_$(g)_$(WHEEL_ARCH)) manylinux2014_$(WHEEL_ARCH)
 wheels-check:
 	mkdir -p build
-	$(PYTHON) -c 'import tomllib; print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]))' \
+	$(PYTHON) -c 'import tomllib; p = tomllib.load(open("pyproject.toml", "rb"))["project"]; \
+	    print("\n".join(p["dependencies"] + p["optional-dependencies"]["jit"]))' \
 	    > build/core-requirements.txt
 	$(PYTHON) -m pip download --quiet --dest build/wheels-$(WHEEL_ARCH) --only-binary=:all: --python-version 3.11 \
 	    $(foreach p,$(WHEEL_PLATFORMS),--platform $(p)) --constraint constraints/daemon.txt -r build/core-requirements.txt

@@ -3,17 +3,18 @@
 ``startup``: ``fcd --help``, and ``fcd run --sitl`` from its start to the first
 HEARTBEAT a client hears: cold (empty design, numba and kernels caches, so the
 start builds the ahead-of-time kernels, ``kernels_build_s``, and the six designs
-are made in the design process) and warm (every cache filled by the cold run);
+are made in the design process; in an environment without numba, a vehicle's,
+the kernels its install built) and warm (every cache filled by the cold run);
 then, in the warm run, the daemon's memory once a client has taken off and
-hovered (``rss_mb_sitl``), the same with numba's JIT (``FCD_KERNELS=jit``,
-``rss_mb_sitl_jit``), and the memory of ``fcd run`` with a hardware config
+hovered (``rss_mb_sitl``), the same with numba's JIT where numba is installed
+(``FCD_KERNELS=jit``, ``rss_mb_sitl_jit``), and the memory of ``fcd run`` with a hardware config
 (``[sensors] source = "hardware"`` reading an IMU and a barometer from an IIO
 tree laid out as the kernel's, :class:`sitl.iio_tree.IioTree`, and a gateway port
 nobody answers on: the process a vehicle runs, without the plant).
 
-``install-size``: the daemon-only install (``pip install fcd``, no extras) in the
-environment this runs in: the closure of fcd's requirements, each distribution's
-installed files summed, the largest named.
+``install-size``: the daemon-only install (``pip install fcd``, no extras, and the
+kernels its build compiled) in the environment this runs in: the closure of fcd's
+requirements, each distribution's installed files summed, the largest named.
 """
 
 from __future__ import annotations
@@ -90,14 +91,22 @@ def startup(seconds: float | None = None) -> dict:
         subprocess.run([sys.executable, "-m", "fcd", "--help"], capture_output=True, check=True)
         helps.append(time.perf_counter() - started)
     figures: dict = {"help_s_median": sorted(helps)[len(helps) // 2]}
+    from fcd.kernels import numba_installed
+
     with tempfile.TemporaryDirectory(prefix="fcd-bench-") as tmp:
         workdir = Path(tmp)
         env = {**os.environ, "FCD_CACHE_DIR": str(workdir / "designs"), "NUMBA_CACHE_DIR": str(workdir / "numba"),
-               "FCD_KERNELS_DIR": str(workdir / "kernels"), "FCD_KERNELS": "auto"}
+               "FCD_KERNELS": "auto"}
         jit = {**env, "FCD_KERNELS": "jit"}
-        # cold: every cache empty (the start builds the kernels); warm: as it left them; then numba's JIT,
-        # once to fill numba's cache with the entry points (the build compiled them for pycc only), once measured
-        for run, run_env in (("cold", env), ("warm", env), ("jit-cache", jit), ("jit", jit)):
+        # cold: every cache empty (the start builds the kernels, where numba is here to; a vehicle's install
+        # without numba flies the module its install built); warm: as it left them; then numba's JIT, once to
+        # fill numba's cache with the entry points (the build compiled them for pycc only), once measured
+        figures["numba_installed"] = numba_installed()
+        runs = [("cold", env), ("warm", env)]
+        if figures["numba_installed"]:
+            env["FCD_KERNELS_DIR"] = str(workdir / "kernels")
+            runs += [("jit-cache", jit), ("jit", jit)]
+        for run, run_env in runs:
             daemon, client, heartbeat_s = _first_heartbeat(_config(workdir, run), run_env)
             if run in ("cold", "warm"):
                 figures[f"first_heartbeat_s_{run}"] = heartbeat_s
@@ -178,7 +187,11 @@ def _installed_mb(dist: importlib.metadata.Distribution) -> float:
 
 @benchmark("install-size", "the daemon-only install (pip install fcd, no extras): its size and what takes it")
 def install_size(seconds: float | None = None) -> dict:
+    from fcd.kernels import built_module
+
     sizes = {dist.metadata["Name"]: _installed_mb(dist) for dist in _requirement_closure("fcd")}
+    module = built_module()  # the install's build, beside the distributions' files
+    sizes["fcd kernels"] = module.stat().st_size / 1e6 if module is not None else 0.0
     total = sum(sizes.values())
     figures: dict = {"distributions": len(sizes), "install_mb": round(total, 1)}
     for name, size in sorted(sizes.items(), key=lambda item: -item[1])[:8]:

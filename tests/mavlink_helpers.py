@@ -50,11 +50,13 @@ class VehicleProcess:
         The vehicle's MAVLink system id (``[links] sysid``).
     python_flags : sequence of str
         Interpreter options for the daemon's process (e.g. ``-X importtime``).
+    python : str
+        The interpreter the daemon runs in (default this one; another environment's for its install).
     """
 
     def __init__(self, state_dir, extra_links=(), extra_config: str = "", pacing=("--lockstep",),
                  source_system: int = 255, params: dict | None = None, client: bool = True,
-                 port: int | None = None, system_id: int = 1, python_flags=()) -> None:
+                 port: int | None = None, system_id: int = 1, python_flags=(), python: str = sys.executable) -> None:
         self.state_dir = state_dir
         self.port = free_udp_port() if port is None else port
         links = [f"udpout:127.0.0.1:{self.port}", *extra_links]
@@ -70,6 +72,7 @@ class VehicleProcess:
             (state_dir / "params.json").write_text(json.dumps({"format": "fcd-parameters/1", "values": params}))
         self.pacing = pacing
         self.python_flags = tuple(python_flags)
+        self.python = python
         self.source_system = source_system
         self.with_client = client
         self.process = None
@@ -87,7 +90,7 @@ class VehicleProcess:
         if self.with_client:
             self.client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=self.source_system)
         self.stderr = open(self.state_dir / "stderr.log", "a")
-        self.process = subprocess.Popen([sys.executable, *self.python_flags, "-m", "fcd", "run", "--sitl",
+        self.process = subprocess.Popen([self.python, *self.python_flags, "-m", "fcd", "run", "--sitl",
                                          *self.pacing, "--config",
                                          str(self.config)], stderr=self.stderr, stdout=subprocess.DEVNULL)
         if self.with_client and self.client.wait_heartbeat(timeout=60) is None:

@@ -43,8 +43,9 @@ def requirements(extras: tuple[str, ...]) -> list[Requirement]:
     return found
 
 
-#: The extras each constraints file covers: the daemon's is the vehicle's and the desk's (make demo, square).
-COVERED = {"daemon": ("gcs", "plot", "campaign"), "test": ("test",)}
+#: The extras each constraints file covers: the daemon's is the vehicle's (its kernels' build: jit) and the
+#: desk's (make demo, square).
+COVERED = {"daemon": ("gcs", "plot", "campaign", "jit"), "test": ("test",)}
 
 
 @pytest.mark.parametrize("environment", sorted(COVERED))
@@ -73,6 +74,6 @@ def test_the_readme_states_the_tested_versions():
 def test_the_makefile_installs_each_environment_through_its_constraints():
     makefile = (ROOT / "Makefile").read_text()
     assert "--constraint constraints/daemon.txt -e .\n" in makefile  # the vehicle's: fcd alone
-    assert "--constraint constraints/daemon.txt -e '.[gcs,plot,campaign]'" in makefile
+    assert "--constraint constraints/daemon.txt -e '.[gcs,plot,campaign,jit]'" in makefile
     assert "--constraint constraints/test.txt -e '.[test]'" in makefile
     assert re.search(r"^test: \$\(TEST_ENV\)", makefile, re.M) and re.search(r"^demo: \$\(DESK_ENV\)", makefile, re.M)

@@ -9,13 +9,18 @@ The mode comes from ``FCD_KERNELS``:
 
 ``auto`` (the default)
     The ahead-of-time module if one is built for exactly these kernel sources,
-    this numba, numpy and Python and this platform (:func:`digest`); numba's JIT
-    otherwise.
+    this numpy and Python and this platform (:func:`digest`); numba's JIT
+    otherwise, where numba is installed (the ``jit`` extra), or
+    :class:`KernelsUnavailable` where it is not.
 ``jit``
     numba's dispatchers with ``cache=True``, compiled on first call.
 ``aot``
     The ahead-of-time module, or :class:`KernelsUnavailable` at the first import
     of a kernel module.
+
+A vehicle's install has no numba: the module, once built, needs only numpy, and
+its build (:mod:`fcd.kernels.build`) fetches numba into a temporary folder when
+the environment lacks it.
 
 The ahead-of-time module's functions take what their declared types allow and
 do not check it: an array of the wrong layout or dtype would be read as the
@@ -55,7 +60,8 @@ from pathlib import Path
 from typing import Callable
 
 __all__ = ["MODES", "KERNEL_MODULES", "EXTENSION", "BUILD_TIMEOUT_S", "KernelsUnavailable", "Entry", "kernel",
-           "requested_mode", "mode", "entries", "digest", "kernel_dirs", "built_module", "ensure_built"]
+           "requested_mode", "numba_installed", "mode", "entries", "digest", "kernel_dirs", "built_module",
+           "ensure_built"]
 
 MODES = ("auto", "jit", "aot")
 #: Every module that defines kernels, callees before their callers.  The SITL plant's and
@@ -70,7 +76,7 @@ BUILD_TIMEOUT_S = 900.0
 
 
 class KernelsUnavailable(RuntimeError):
-    """``FCD_KERNELS`` is not a mode, or ``aot`` was asked for and no module is built."""
+    """``FCD_KERNELS`` is not a mode, or no module is built and ``aot`` was asked for or numba is missing."""
 
 
 @dataclass(frozen=True)
@@ -110,15 +116,15 @@ def _source_path(module: str) -> Path:
 def digest() -> str:
     """What an ahead-of-time module must be built from to be used: a hex digest.
 
-    It hashes the kernel modules' and this package's sources, the versions of
-    numba, llvmlite and numpy, Python's version and ABI, and the platform.
+    It hashes the kernel modules' and this package's sources, numpy's version,
+    Python's version and ABI, and the platform.  Not numba's: the module does not
+    use numba once built, and the vehicle that flies it has none.
     """
     h = hashlib.sha256()
     here = Path(__file__).parent
     for path in [*(_source_path(m) for m in KERNEL_MODULES), here / "__init__.py", here / "build.py"]:
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
-    for dist in ("numba", "llvmlite", "numpy"):
-        h.update(f"{dist}={importlib.metadata.version(dist)}\0".encode())
+    h.update(f"numpy={importlib.metadata.version('numpy')}\0".encode())
     h.update(f"{sys.version}\0{sys.implementation.cache_tag}\0{sysconfig.get_config_var('EXT_SUFFIX')}\0"
              f"{sysconfig.get_platform()}\0{platform.machine()}".encode())
     return h.hexdigest()[:20]
@@ -150,14 +156,23 @@ def _load(path: Path):
     return module
 
 
+def numba_installed() -> bool:
+    """Whether numba can be imported here (found without importing it)."""
+    return importlib.util.find_spec("numba") is not None
+
+
 def _resolve() -> dict:
     """Decide the mode, once per process, at the first kernel defined."""
     if not _resolved:
         requested = requested_mode()
         path = None if requested == "jit" else built_module()
-        if requested == "aot" and path is None:
-            raise KernelsUnavailable(f"FCD_KERNELS=aot: no ahead-of-time kernels built for this source "
-                                     f"(digest {digest()}); build them with: python -m fcd.kernels build")
+        if requested == "jit" and not numba_installed():
+            raise KernelsUnavailable("FCD_KERNELS=jit: numba is not installed (pip install 'fcd[jit]')")
+        if path is None and (requested == "aot" or not numba_installed()):
+            missing = "" if requested == "aot" else ", and no numba for the JIT"
+            raise KernelsUnavailable(f"{'FCD_KERNELS=aot: ' if requested == 'aot' else ''}no ahead-of-time "
+                                     f"kernels built for this source (digest {digest()}){missing}; build them "
+                                     f"with: python -m fcd.kernels build")
         _resolved.update(mode="aot" if path else "jit", module=_load(path) if path else None, path=path)
     return _resolved
 
@@ -271,10 +286,11 @@ def _build_failure(completed: subprocess.CompletedProcess) -> str:
 def ensure_built(before_build: Callable[[], None] | None = None) -> tuple[int, str] | None:
     """In ``auto`` mode, build the ahead-of-time module if it is missing, in a short-lived process.
 
-    Call it before any kernel module is imported.  A build that fails (no C
-    compiler, no Python headers) leaves the kernels to numba's JIT: it never
-    stops a flight.  ``aot`` without a module, or an unknown mode, raises
-    :class:`KernelsUnavailable`.
+    Call it before any kernel module is imported.  Where numba is installed, a
+    build that fails (no C compiler, no Python headers) leaves the kernels to
+    numba's JIT.  Where it is not (a vehicle's install), nothing is built here
+    (the daemon installs no packages): :class:`KernelsUnavailable` names the
+    build command, as it does for ``aot`` without a module or an unknown mode.
 
     Parameters
     ----------
@@ -289,7 +305,7 @@ def ensure_built(before_build: Callable[[], None] | None = None) -> tuple[int, s
     requested = requested_mode()
     if requested == "jit" or built_module() is not None:
         return None
-    if requested == "aot":
+    if requested == "aot" or not numba_installed():
         _resolve()  # raises, naming the build command
     if before_build is not None:
         before_build()

@@ -1,7 +1,9 @@
 """``python -m fcd.kernels build [--into DIR]``: build the ahead-of-time kernels (:mod:`fcd.kernels.build`).
 
 Prints the module's path and the seconds the build took; exit status 2 with one
-line naming the reason when it cannot be built here.
+line naming the reason when it cannot be built here.  Where numba is not
+installed, pip fetches it into a temporary folder for the build
+(:func:`fcd.kernels.build.fetch_numba`).
 """
 
 from __future__ import annotations
@@ -21,8 +23,11 @@ def main(argv: list[str] | None = None) -> int:
     build_parser.add_argument("--into", type=Path, metavar="DIR",
                               help="kernels folder (default: the first writable one fcd searches)")
     args = parser.parse_args(argv)
+    from fcd.kernels import numba_installed
     from fcd.kernels.build import BuildError, build
 
+    if not numba_installed():
+        print("fcd.kernels build: numba is not installed here: pip fetches it for this build alone", file=sys.stderr)
     started = time.monotonic()
     try:
         path = build(args.into)
