@@ -9,6 +9,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -79,6 +80,19 @@ def test_the_task_table_lists_every_periodic_task_with_rate_and_budget():
     for task in TASKS:
         assert task.name in text and task.budget_us > 0
     assert {t.thread for t in TASKS} == {"control", "io"}
+    rates = {line.split()[0]: line.split()[2] for line in text.splitlines()[1:]}
+    assert rates["estimator"] == "100" and rates["outputs"] == "50" and rates["watchdog"] == "off"
+    under_systemd = {line.split()[0]: line.split()[2] for line in format_tasks(400, 1.0).splitlines()[1:]}
+    assert under_systemd["mixer"] == "400" and under_systemd["watchdog"] == "1"  # WatchdogSec=2s: fed each second
+
+
+def test_docs_state_the_task_table_as_the_daemon_runs_it():
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "daemon.md").read_text()
+    rows = [line.strip("| ").split(" | ")[:4] for line in doc.splitlines()
+            if line.startswith("| ") and (" | control | " in line or " | io | " in line)]
+    assert rows == [
+        [t.name, t.thread, t.rate_hz if isinstance(t.rate_hz, str) else f"{t.rate_hz:g}", f"{t.budget_us:g}"]
+        for t in TASKS]
 
 
 async def test_calls_run_on_the_control_thread_and_answer_through_futures():

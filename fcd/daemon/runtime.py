@@ -59,7 +59,7 @@ from fcd.daemon.core import CoreOutput, FlightCore
 from fcd.daemon.hardware import Hardware
 from fcd.daemon.notify import Notifier, watchdog_interval_s
 from fcd.daemon.period import run_period
-from fcd.daemon.scheduler import PeriodStats, format_tasks
+from fcd.daemon.scheduler import PeriodStats, format_tasks, task_named
 
 __all__ = ["Daemon", "Pacing", "SWITCH_INTERVAL_S", "MAX_CALLS_PER_PERIOD", "LAND_ON_EXIT_TIMEOUT_S"]
 
@@ -292,7 +292,8 @@ class Daemon:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 loop.add_signal_handler(sig, self.request_stop, signal.Signals(sig).name)
                 installed.append(sig)
-        log.info("periodic tasks:\n%s", format_tasks(1.0 / self.core.period_s))
+        watchdog = watchdog_interval_s()
+        log.info("periodic tasks:\n%s", format_tasks(1.0 / self.core.period_s, watchdog))
         self.core.warm_up()
         # What start-up built (modules, designs, numba's caches) is moved out of the
         # collector's reach, so that a full collection during a period stays short.
@@ -301,13 +302,13 @@ class Daemon:
         self._thread = threading.Thread(target=self._control_loop, name="fcd-control", daemon=True)
         self._thread.start()
         extra = [asyncio.ensure_future(task(self)) for task in tasks]
-        watchdog = watchdog_interval_s()
         next_watchdog = time.monotonic()
-        next_status = time.monotonic() + 10.0
+        tick_s, status_s = task_named("outputs").period_s, task_named("status").period_s
+        next_status = time.monotonic() + status_s
         ready = False
         try:
             while not self._stop.is_set():
-                await asyncio.sleep(0.02)
+                await asyncio.sleep(tick_s)
                 await self._drain_outputs()
                 self._check_exit()
                 now = time.monotonic()
@@ -318,7 +319,7 @@ class Daemon:
                     self.notifier.watchdog()
                     next_watchdog = now + watchdog
                 if now >= next_status:
-                    next_status = now + 10.0
+                    next_status = now + status_s
                     s = self.stats.summary()
                     log.info("mode %s armed %s | periods %d overruns %d jitter p99 %.0f us",
                              self.latest.mode if self.latest else "-", self.latest.armed if self.latest else False,

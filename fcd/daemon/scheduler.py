@@ -12,44 +12,71 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Task", "TASKS", "format_tasks", "PeriodStats", "format_loop_statistics", "parse_loop_statistics"]
+__all__ = ["LOOP_RATE", "WATCHDOG_RATE", "Task", "TASKS", "task_named", "format_tasks", "PeriodStats",
+           "format_loop_statistics", "parse_loop_statistics"]
+
+#: A task's rate is the control loop's.
+LOOP_RATE = "loop"
+#: A task's rate is twice per systemd's ``WatchdogSec`` (:func:`fcd.daemon.notify.watchdog_interval_s`).
+WATCHDOG_RATE = "watchdog"
 
 
 @dataclass(frozen=True)
 class Task:
-    """One periodic task: where it runs, its rate (None: the loop rate) and its time budget."""
+    """One periodic task: where it runs, its rate and its time budget.
+
+    ``rate_hz`` is a rate [Hz], :data:`LOOP_RATE` or :data:`WATCHDOG_RATE`.
+    """
 
     name: str
     thread: str
-    rate_hz: float | None
+    rate_hz: float | str
     budget_us: float
     does: str
+
+    @property
+    def period_s(self) -> float:
+        """1 / ``rate_hz`` [s], for a task with a rate of its own."""
+        if isinstance(self.rate_hz, str):
+            raise ValueError(f"task {self.name!r} runs at the {self.rate_hz} rate, not one of its own")
+        return 1.0 / self.rate_hz
 
 
 #: In data-flow order (the control period's parts first).
 TASKS = (
-    Task("commands", "control", None, 50.0, "apply queued commands from the links (arm, mode, mission, ...)"),
-    Task("sensors", "control", None, 100.0, "read the samples that arrived since the last period"),
-    Task("estimator", "control", None, 150.0, "Kalman filter predict + fresh updates (eq. 4.47-4.53)"),
-    Task("failsafes", "control", None, 30.0, "failsafe monitor and its actions"),
-    Task("mode", "control", None, 60.0, "the flight mode's setpoint"),
-    Task("controller", "control", None, 40.0, "LQI or H-infinity period, leash, bumpless transfer"),
-    Task("mixer", "control", None, 20.0, "thrust compensation (eq. 2.49) and mixing to 0..255"),
-    Task("actuators", "control", None, 400.0, "motor frame to the ESC gateway and its telemetry read, both without "
-         "waiting (fcd.gateway.driver; measured p99 0.39 ms of CPU)"),
-    Task("flight-log", "io", 20.0, 2000.0, "queued periods written to the .tlog"),
-    Task("mavlink", "io", None, 2000.0, "links read and written (telemetry streams at their own rates)"),
-    Task("watchdog", "io", 2.0, 100.0, "systemd watchdog, fed only while the control loop is healthy"),
+    Task("commands", "control", LOOP_RATE, 50.0, "apply queued commands from the links (arm, mode, mission, ...)"),
+    Task("sensors", "control", LOOP_RATE, 100.0, "read the samples that arrived since the last period"),
+    Task("estimator", "control", LOOP_RATE, 150.0, "Kalman filter predict + fresh updates (eq. 4.47-4.53)"),
+    Task("failsafes", "control", LOOP_RATE, 30.0, "failsafe monitor and its actions"),
+    Task("mode", "control", LOOP_RATE, 60.0, "the flight mode's setpoint"),
+    Task("controller", "control", LOOP_RATE, 40.0, "LQI or H-infinity period, leash, bumpless transfer"),
+    Task("mixer", "control", LOOP_RATE, 20.0, "thrust compensation (eq. 2.49) and mixing to 0..255"),
+    Task("actuators", "control", LOOP_RATE, 400.0, "motor frame to the ESC gateway and its telemetry read, both "
+         "without waiting (fcd.gateway.driver; measured p99 0.39 ms of CPU)"),
+    Task("outputs", "io", 50.0, 2000.0, "the periods' outputs queued since the last tick to their consumers "
+         "(the .tlog, telemetry)"),
+    Task("mavlink", "io", LOOP_RATE, 2000.0, "links read and written (telemetry streams at their own rates)"),
+    Task("watchdog", "io", WATCHDOG_RATE, 100.0, "systemd watchdog, fed only while the control loop is healthy"),
     Task("status", "io", 0.1, 500.0, "a status line with the loop statistics in the log"),
 )
 
 
-def format_tasks(loop_rate_hz: float) -> str:
-    """The table as text, with the loop rate filled in."""
+def task_named(name: str) -> Task:
+    """The row of :data:`TASKS` named ``name`` (:class:`KeyError` if none is)."""
+    for row in TASKS:
+        if row.name == name:
+            return row
+    raise KeyError(name)
+
+
+def format_tasks(loop_rate_hz: float, watchdog_interval_s: float | None = None) -> str:
+    """The table as text, with the loop rate and the watchdog's (None: not under a watchdog) filled in."""
+    rates = {LOOP_RATE: f"{loop_rate_hz:g}",
+             WATCHDOG_RATE: "off" if watchdog_interval_s is None else f"{1.0 / watchdog_interval_s:g}"}
     rows = [f"{'task':<11} {'thread':<8} {'rate Hz':>8} {'budget us':>10}  does"]
     for t in TASKS:
-        rate = loop_rate_hz if t.rate_hz is None else t.rate_hz
-        rows.append(f"{t.name:<11} {t.thread:<8} {rate:>8g} {t.budget_us:>10g}  {t.does}")
+        rate = rates.get(t.rate_hz, t.rate_hz) if isinstance(t.rate_hz, str) else f"{t.rate_hz:g}"
+        rows.append(f"{t.name:<11} {t.thread:<8} {rate:>8} {t.budget_us:>10g}  {t.does}")
     return "\n".join(rows)
 
 

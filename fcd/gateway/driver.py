@@ -49,7 +49,7 @@ from fcd.gateway.codec import PULSE_MIN_US, Ack, FrameType, StatusFlags, Telemet
 from fcd.gateway.link import DEFAULT_BAUDRATE, GatewayLink
 from fcd.messages import BatterySample, SensorSample
 
-__all__ = ["LINK_TIMEOUT_S", "LinkState", "GatewayDriver", "GatewayHardware", "SensorSource"]
+__all__ = ["LINK_TIMEOUT_S", "LinkState", "GatewayDriver", "GatewayHardware", "SampleFeed"]
 
 log = logging.getLogger(__name__)
 
@@ -310,8 +310,9 @@ class GatewayDriver:
             self._retire()
 
 
-class SensorSource(Protocol):
-    """Where :class:`GatewayHardware` takes sensor samples from (the SITL plant, or real drivers)."""
+class SampleFeed(Protocol):
+    """Where :class:`GatewayHardware` takes sensor samples from: the SITL plant's sensors, or the real
+    devices' :class:`fcd.sensors.hub.SourceHub` (each device a :class:`fcd.sensors.source.SensorSource`)."""
 
     def read(self) -> list[SensorSample]:
         """The samples that arrived since the last call."""
@@ -328,7 +329,7 @@ class GatewayHardware:
 
     Parameters
     ----------
-    sensors : SensorSource
+    sensors : SampleFeed
         IMU, barometer, GNSS, ... samples; its clock is the daemon's.
     driver : GatewayDriver
         Built with ``clock=sensors.now_s``.
@@ -341,7 +342,7 @@ class GatewayHardware:
     when it falls silent.
     """
 
-    def __init__(self, sensors: SensorSource, driver: GatewayDriver) -> None:
+    def __init__(self, sensors: SampleFeed, driver: GatewayDriver) -> None:
         self.sensors = sensors
         self.driver = driver
 
