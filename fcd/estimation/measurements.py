@@ -35,6 +35,7 @@ from fcd.geodesy.projection import Projection
 from fcd.kernels import kernel
 from fcd.messages import AccelSample, AttitudeSample, BaroSample, GnssSample, GyroSample
 from fcd.models.rigid_body import rotation_body_to_world
+from fcd.models.state import DPHI, DPSI, DTHETA, DX, DY, DZ, PHI, PSI, THETA, X, Y, Z
 
 __all__ = [
     "X", "DX", "Y", "DY", "Z", "DZ", "PSI", "DPSI", "THETA", "DTHETA", "PHI", "DPHI",
@@ -49,9 +50,6 @@ __all__ = [
     "thesis_euler_rates",
     "world_acceleration",
 ]
-
-# Indices of the state vector x of eq. 2.30.
-X, DX, Y, DY, Z, DZ, PSI, DPSI, THETA, DTHETA, PHI, DPHI = range(12)
 
 #: The states measured directly, in the order of eq. 4.52: the non-zero columns of H (eq. 4.53).
 MEASURED_STATES = (X, Y, Z, PSI, THETA, PHI)

@@ -13,12 +13,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from fcd.models import rigid_body as rb
+from fcd.models.state import STATE_NAMES
 from fcd.models.vehicle import VehicleParameters
 
 __all__ = ["STATE_NAMES", "INPUT_NAMES", "LinearModel", "linearize", "thesis_matrices", "hover_input"]
 
-#: Eq. 2.30: the order of the thesis's state vector ("d" marks a time derivative).
-STATE_NAMES = ("x", "dx", "y", "dy", "z", "dz", "psi", "dpsi", "theta", "dtheta", "phi", "dphi")
 #: Eq. 2.24: the order of the inputs.
 INPUT_NAMES = ("T", "tau_psi", "tau_theta", "tau_phi")
 

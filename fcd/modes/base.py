@@ -16,13 +16,12 @@ from typing import Callable
 
 import numpy as np
 
+from fcd.models.state import DX, DY, DZ, PHI, PSI, THETA, X, Y, Z
 from fcd.params.registry import ParameterSet
 
 __all__ = ["PilotInput", "ModeInputs", "Setpoint", "FlightMode", "PositionMode", "ModeRequest",
            "X", "DX", "Y", "DY", "Z", "DZ", "PSI", "THETA", "PHI"]
 
-# Indices of the eq. 2.30 state vector.
-X, DX, Y, DY, Z, DZ, PSI, DPSI, THETA, DTHETA, PHI, DPHI = range(12)
 
 
 @dataclass(frozen=True, slots=True)
