@@ -11,7 +11,7 @@ __all__ = ["Benchmark", "benchmark", "registry", "percentile_us"]
 #: Modules whose import registers benchmarks; later issues append theirs here.
 BENCHMARK_MODULES = ("bench.plant", "bench.control", "bench.gateway", "bench.loop_jitter", "bench.mavlink",
                      "bench.campaign", "bench.sensors", "bench.ahrs_compare", "bench.gcs", "bench.footprint",
-                     "bench.fence")
+                     "bench.fence", "bench.ipc")
 
 
 @dataclass(frozen=True)
