@@ -34,7 +34,7 @@ import numpy as np
 
 from bench.registry import benchmark, percentile_us
 
-__all__ = ["MECHANISMS", "RATE_HZ", "RECORD_FLOATS", "pack_record"]
+__all__ = ["MECHANISMS", "RATE_HZ", "RECORD_FLOATS", "pack_record", "sample_output"]
 
 MECHANISMS = ("pickle-connection", "pickle-pipe", "record-pipe")
 #: The period the writer keeps: ArduCopter's main loop rate [Hz].
@@ -86,7 +86,7 @@ def _reader(mechanism: str, source, results) -> None:
     results.send(latencies)
 
 
-def _sample_output():
+def sample_output():
     """A real period's output: a SITL core's, on the ground after a second of filter alignment."""
     from fcd.daemon.core import FlightCore
     from fcd.params.registry import ParameterSet
@@ -146,7 +146,7 @@ def _fly_one(mechanism: str, out, periods: int) -> dict:
 @benchmark("ipc", "a period's output to another process at 400 Hz: pickle on a Connection or a pipe, or a fixed "
                   "record on a non-blocking pipe")
 def ipc(seconds: float | None = None) -> dict:
-    out = _sample_output()
+    out = sample_output()
     periods = int((5.0 if seconds is None else seconds) * RATE_HZ)
     figures: dict = {"periods": periods, "rate_hz": RATE_HZ,
                      "pickle_bytes": len(pickle.dumps((0.0, out), protocol=pickle.HIGHEST_PROTOCOL)),

@@ -2,11 +2,11 @@
 
 import numpy as np
 
-from bench.ipc import MECHANISMS, RECORD_FLOATS, _sample_output, ipc, pack_record
+from bench.ipc import MECHANISMS, RECORD_FLOATS, sample_output, ipc, pack_record
 
 
 def test_a_record_holds_the_output_s_numbers_in_their_places():
-    out = _sample_output()
+    out = sample_output()
     record = np.frombuffer(pack_record(out, np.empty(RECORD_FLOATS), 12.5), dtype=np.float64)
     assert record[0] == 12.5 and record[1:4].tolist() == [out.armed, out.saturated, out.landed]
     np.testing.assert_array_equal(record[4:8], out.motor_commands)
