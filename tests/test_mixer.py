@@ -75,12 +75,22 @@ def test_test_letters_go_clockwise_from_the_front_in_either_numbering(frame):
 
 @pytest.mark.parametrize("frame", FRAMES)
 @given(u=st.tuples(st.floats(10, 20), st.floats(-0.1, 0.1), st.floats(-0.5, 0.5), st.floats(-0.5, 0.5)))
-def test_the_numbering_moves_columns_not_the_inputs(frame, u):
-    """Either numbering achieves the same u; only which output drives which motor differs."""
-    by_order = {order: Mixer(VehicleParameters(frame=frame, motor_order=order)).mix(np.array(u))
-                for order in ORDERS}
-    np.testing.assert_allclose(by_order["ardupilot"].achieved_u, by_order["thesis"].achieved_u, atol=1e-12)
-    assert by_order["ardupilot"].saturated == by_order["thesis"].saturated
+def test_the_numbering_moves_columns_and_mirrors_the_spins_not_the_inputs(frame, u):
+    """Either numbering achieves the same u, saturated or not, once the yaw torque is mirrored.
+
+    The thesis's motors turn the other way round from ArduPilot's at the same places
+    (fcd.models.motors), so its vehicle is ArduPilot's with the yaw torque reversed: equal
+    achieved inputs unsaturated, and under saturation exactly when tau_psi is mirrored.
+    """
+    mirror = np.diag([1.0, -1.0, 1.0, 1.0])
+    ardupilot = Mixer(VehicleParameters(frame=frame, motor_order="ardupilot")).mix(mirror @ np.array(u))
+    thesis = Mixer(VehicleParameters(frame=frame, motor_order="thesis")).mix(np.array(u))
+    np.testing.assert_allclose(mirror @ ardupilot.achieved_u, thesis.achieved_u, atol=1e-12)
+    assert ardupilot.saturated == thesis.saturated
+    unsaturated = [Mixer(VehicleParameters(frame=frame, motor_order=o)).mix(np.array(u) * [1, 0.1, 0.1, 0.1])
+                   for o in ORDERS]
+    assert not any(r.saturated for r in unsaturated)
+    np.testing.assert_allclose(unsaturated[0].achieved_u, unsaturated[1].achieved_u, atol=1e-12)
 
 
 def test_x_frame_has_41_percent_more_tilt_torque():
