@@ -52,11 +52,11 @@ def record_flight(seconds: float = 40.0, seed: int = 0, noise: str = "gnss-modul
     from fcd.daemon.period import run_period
     from fcd.frames import quaternion_from_thesis_euler
     from fcd.messages import AccelSample, GyroSample, MagSample
-    from fcd.params.registry import ParameterSet
+    from fcd.parameter_table import vehicle_parameters
     from sitl.sensors import earth_field_enu_ut
     from sitl.vehicle import make_sitl_vehicle
 
-    core = FlightCore(ParameterSet())
+    core = FlightCore(vehicle_parameters())
     hardware = make_sitl_vehicle(core.vehicle, core.period_s, noise=noise, seed=seed)
     suite = hardware.simulation.sensors
     suite.earth_field_enu_ut = earth_field_enu_ut(declination_deg=0.0)
@@ -92,13 +92,13 @@ def _calibrated(samples, noise: str, seed: int):
     """The samples with the calibration a pilot would have done: gyro and level from the first 2.5 s at rest,
     the compass from turning the same simulated vehicle (:func:`sitl.compass_calibration.turned_compass_calibration`)."""
     from fcd.messages import AccelSample, GyroSample
-    from fcd.params.registry import ParameterSet
+    from fcd.parameter_table import vehicle_parameters
     from fcd.sensors.calibration import Corrections, accel_level, gyro_bias
     from sitl.compass_calibration import turned_compass_calibration
     from sitl.sensors import earth_field_enu_ut
 
     rest = [s for s in samples if s.t_s < 2.5]
-    params = ParameterSet()
+    params = vehicle_parameters()
     for axis, v in zip("XYZ", gyro_bias([s.rate_flu_rads for s in rest if type(s) is GyroSample])):
         params.set(f"INS_GYROFFS_{axis}", float(v))
     for axis, v in zip("XYZ", accel_level([s.accel_flu_mps2 for s in rest if type(s) is AccelSample])):

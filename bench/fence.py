@@ -16,9 +16,9 @@ VERTICES = (4, 32, 128)
 def fence_check(seconds: float | None = None) -> dict:
     from fcd.daemon.fence import FenceGeometry, FenceMonitor
     from fcd.mission.items import MissionItem
-    from fcd.params.registry import ParameterSet
+    from fcd.parameter_table import vehicle_parameters
 
-    params = ParameterSet({"FENCE_ENABLE": 1, "FENCE_TYPE": 15})
+    params = vehicle_parameters({"FENCE_ENABLE": 1, "FENCE_TYPE": 15})
     periods = int((2.0 if seconds is None else seconds) * 100)
     figures: dict = {"periods": periods}
     clock = time.perf_counter

@@ -94,11 +94,11 @@ def _one_rate(rate_hz: int, seconds: float, workdir: Path, flood_rate_hz: float)
     from pymavlink import mavutil
 
     from fcd.daemon.scheduler import parse_loop_statistics
-    from fcd.params.registry import ParameterSet
+    from fcd.parameter_table import vehicle_parameters
     from fcd.params.store import save_parameters
 
     port = free_udp_port()
-    params = ParameterSet()
+    params = vehicle_parameters()
     params.set("LOOP_RATE_HZ", rate_hz)
     save_parameters(params, workdir / f"params-{rate_hz}.json")
     config = workdir / f"fcd-{rate_hz}.toml"

@@ -63,7 +63,7 @@ def iio_and_ahrs_costs(runs: int = 2000) -> dict[str, dict]:
     from fcd.daemon.sensors import SensorFrontEnd
     from fcd.estimation.ahrs import AttitudeEstimator
     from fcd.messages import GyroSample
-    from fcd.params.registry import ParameterSet
+    from fcd.parameter_table import vehicle_parameters
     from fcd.sensors.iio import IioSource, _DeviceReader, decode_scans, discover, scan_layout
     from sitl.iio_tree import IioTree
 
@@ -121,7 +121,7 @@ def iio_and_ahrs_costs(runs: int = 2000) -> dict[str, dict]:
         ahrs.update(samples)
         times[k] = clock() - t0
     out["ahrs.step"] = _figures(times[10:], "control")
-    front = SensorFrontEnd(ParameterSet(), "ahrs", stuck_check=True)
+    front = SensorFrontEnd(vehicle_parameters(), "ahrs", stuck_check=True)
     for k in range(runs):
         samples = periods[1 + k]
         t0 = clock()

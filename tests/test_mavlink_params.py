@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from fcd.mavlink.params_protocol import ParamRefusal, ParamTable, ParamType, float32
-from fcd.params.registry import ParameterSet, declared
+from fcd.parameter_table import vehicle_parameters, vehicle_table
 from mavlink_helpers import VehicleProcess, mavutil
 
 #: How long a reply may take [s]: only a hung daemon takes that long.
@@ -21,11 +21,11 @@ TOOL_NAMES = ("FRAME_CLASS", "FRAME_TYPE", "PILOT_TKOFF_ALT", "WPNAV_SPEED", "RT
 
 @pytest.fixture(scope="module")
 def wire():
-    return ParamTable(declared(), system_id=7)
+    return ParamTable(vehicle_table(), system_id=7)
 
 
 def test_indices_are_stable_unique_and_names_fit_sixteen_characters(wire):
-    again = ParamTable(declared(), system_id=7)
+    again = ParamTable(vehicle_table(), system_id=7)
     assert [e.name for e in wire.entries] == [e.name for e in again.entries]
     names = [e.name for e in wire.entries]
     assert len(set(names)) == len(names) == len(wire)
@@ -35,7 +35,7 @@ def test_indices_are_stable_unique_and_names_fit_sixteen_characters(wire):
 
 
 def test_the_names_ground_tools_read_are_present_in_their_units(wire):
-    values = ParameterSet().values()
+    values = vehicle_parameters().values()
     shown = {v.name: v for v in wire.values(values)}
     assert set(TOOL_NAMES) <= set(shown)
     assert shown["FRAME_CLASS"].value == 1.0  # a quadrotor: QGroundControl shows a configured frame
@@ -48,10 +48,10 @@ def test_the_names_ground_tools_read_are_present_in_their_units(wire):
 
 
 def test_integers_travel_as_the_float_of_their_value_with_an_integer_type(wire):
-    values = ParameterSet().values()
+    values = vehicle_parameters().values()
     for value in wire.values(values):
         entry = wire.entries[value.index]
-        if entry.internal is not None and declared()[entry.internal].kind is int:
+        if entry.internal is not None and vehicle_table()[entry.internal].kind is int:
             assert value.param_type in (ParamType.INT8, ParamType.INT16, ParamType.INT32)
             assert value.value.is_integer()
         elif entry.internal is not None:
@@ -90,8 +90,8 @@ def test_impossible_sets_are_refused_with_a_reason(wire, name, value, words):
 
 def _names_in_a_fresh_process():
     # This process's table may hold names that tests declared (the registry's docstring example).
-    script = ("from fcd.params.registry import declared; from fcd.mavlink.params_protocol import ParamTable; "
-              "print(' '.join(e.name for e in ParamTable(declared()).entries))")
+    script = ("from fcd.parameter_table import vehicle_table; from fcd.mavlink.params_protocol import ParamTable; "
+              "print(' '.join(e.name for e in ParamTable(vehicle_table()).entries))")
     return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           check=True).stdout.split()
 
@@ -180,14 +180,15 @@ def test_mavlink_ftp_opens_the_parameter_file_at_once(tmp_path):
         assert int.from_bytes(data[12:16], "little") > 6  # the file's size: more than its header
 
 
-def test_every_declaring_module_is_in_the_table_whoever_imports_first():
-    """The wire table must not depend on which modules a process happened to import."""
+def test_the_parameter_table_lists_every_declaring_module():
+    """The wire table must hold every declared parameter, whichever modules the process imported."""
     import pathlib
 
     root = pathlib.Path(__file__).resolve().parent.parent
     modules = sorted(str(p.relative_to(root).with_suffix("")).replace("/", ".") for p in (root / "fcd").rglob("*.py")
                      if "\ndeclare(" in p.read_text() or "\n    declare(" in p.read_text())
-    script = ("from fcd.params.registry import declared; a = sorted(declared()); import importlib; "
+    script = ("from fcd.parameter_table import vehicle_table; from fcd.params.registry import declared; "
+              "a = sorted(vehicle_table()); import importlib; "
               f"[importlib.import_module(m) for m in {modules!r}]; b = sorted(declared()); print(a == b)")
     assert subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           check=True).stdout.strip() == "True"

@@ -20,7 +20,8 @@ from fcd.mavlink.dialect import ComponentMetadataMessage
 from fcd.mavlink.ftp_protocol import crc32
 from fcd.mavlink.param_metadata import GENERAL_URI, component_files, component_parameters, pdef_json
 from fcd.mavlink.params_protocol import ParamRefusal, ParamTable
-from fcd.params.registry import Parameter, ParameterSet, declare, declared
+from fcd.parameter_table import vehicle_parameters, vehicle_table
+from fcd.params.registry import Parameter, declare, declared
 from mavlink_helpers import VehicleProcess, free_udp_port, mavsdk_autopilot, mavutil
 
 M = mavutil.mavlink
@@ -36,7 +37,7 @@ COMPONENT_TYPES = {"Uint8", "Int8", "Uint16", "Int16", "Uint32", "Int32", "Float
 
 def _vehicle_table() -> ParamTable:
     """The vehicle's wire table: without the examples the registry's doctests declare in a test process."""
-    return ParamTable({name: p for name, p in declared().items() if not name.startswith("DOC_")})
+    return ParamTable({name: p for name, p in vehicle_table().items() if not name.startswith("DOC_")})
 
 
 @pytest.fixture(scope="module")
@@ -112,7 +113,7 @@ def test_documented_values_and_bits_are_enforced():
         declare("DOC_TEST_BAD", int, 0, "", 0, 2, "Bad.", values={0: "Off", 3: "Nowhere"})
     assert "DOC_TEST_BAD" not in declared()
     with pytest.raises(ParameterError, match="FS_GCS_ENABLE"):
-        ParameterSet().set("FS_GCS_ENABLE", 3)
+        vehicle_parameters().set("FS_GCS_ENABLE", 3)
     # a PARAM_SET is refused with the reason the STATUSTEXT carries
     wire = ParamTable({"DOC_TEST_ACTION": action, "DOC_TEST_KINDS": kinds})
     assert wire.decode_set("DOC_TEST_ACTION", 4.0) == ("DOC_TEST_ACTION", 4)

@@ -13,12 +13,13 @@ import time
 import pytest
 
 from fcd.errors import ParameterError
-from fcd.params.registry import NAME_MAX_CHARS, ParameterSet, declared
+from fcd.parameter_table import vehicle_parameters, vehicle_table
+from fcd.params.registry import NAME_MAX_CHARS
 from fcd.params.store import STORE_FORMAT, load_parameters, save_parameters
 
 
 def test_every_parameter_is_declared_with_a_short_name_unit_range_and_description():
-    table = declared()
+    table = vehicle_table()
     assert len(table) > 90
     for name, p in table.items():
         assert len(name) <= NAME_MAX_CHARS and name.isupper() or "_" in name
@@ -37,7 +38,7 @@ def test_every_parameter_is_declared_with_a_short_name_unit_range_and_descriptio
     ("NO_SUCH_PARAM", 1.0, "a declared parameter name"),
 ])
 def test_a_bad_value_is_refused_naming_the_parameter_and_nothing_changes(name, value, words):
-    params = ParameterSet()
+    params = vehicle_parameters()
     before = params.values()
     with pytest.raises(ParameterError, match=words.replace("(", r"\(").replace(".", r"\.")):
         params.set(name, value)
@@ -45,13 +46,13 @@ def test_a_bad_value_is_refused_naming_the_parameter_and_nothing_changes(name, v
 
 
 def test_the_store_keeps_only_changes_and_reads_them_back(tmp_path):
-    params = ParameterSet()
+    params = vehicle_parameters()
     params.set("RTL_ALT", 25.0)
     params.set("LOOP_RATE_HZ", 200)
     store = tmp_path / "params.json"
     save_parameters(params, store)
     assert json.loads(store.read_text()) == {"format": STORE_FORMAT, "values": {"LOOP_RATE_HZ": 200, "RTL_ALT": 25.0}}
-    fresh = ParameterSet()
+    fresh = vehicle_parameters()
     report = load_parameters(store, fresh)
     assert report.loaded == 2 and not report.problems
     assert fresh.values() == params.values()
@@ -60,18 +61,18 @@ def test_the_store_keeps_only_changes_and_reads_them_back(tmp_path):
 def test_a_corrupt_store_is_moved_aside_and_the_defaults_used(tmp_path):
     store = tmp_path / "params.json"
     store.write_text('{"format": "fcd-parameters/1", "values": {"RTL_ALT": 2')
-    params = ParameterSet()
+    params = vehicle_parameters()
     report = load_parameters(store, params)
     assert report.moved_aside_to is not None and report.moved_aside_to.exists()
     assert "unreadable" in report.problems[0] and not store.exists()
-    assert params.values() == ParameterSet().values()
+    assert params.values() == vehicle_parameters().values()
 
 
 def test_a_bad_value_in_the_store_is_skipped_alone(tmp_path):
     store = tmp_path / "params.json"
     store.write_text(json.dumps({"format": STORE_FORMAT, "values": {"RTL_ALT": 9999.0, "WP_SPEED": 3.0,
                                                                    "GONE_PARAM": 1}}))
-    params = ParameterSet()
+    params = vehicle_parameters()
     report = load_parameters(store, params)
     assert report.loaded == 1 and params["WP_SPEED"] == 3.0 and params["RTL_ALT"] == 15.0
     assert len(report.problems) == 2 and any("RTL_ALT" in p for p in report.problems)
@@ -79,9 +80,9 @@ def test_a_bad_value_in_the_store_is_skipped_alone(tmp_path):
 
 WRITER = textwrap.dedent("""
     import sys
-    from fcd.params.registry import ParameterSet
+    from fcd.parameter_table import vehicle_parameters
     from fcd.params.store import save_parameters
-    params = ParameterSet()
+    params = vehicle_parameters()
     i = 0
     while True:
         i += 1
@@ -111,11 +112,11 @@ def test_the_store_survives_a_kill_during_a_write(tmp_path):
         writer.wait()
         kills += 1
         assert store.exists()
-        params = ParameterSet()
+        params = vehicle_parameters()
         report = load_parameters(store, params)
         assert report.moved_aside_to is None and not report.problems, report.problems
         i = params["WLQ_G_Q1"] - 1.0  # every value of one write belongs together
         assert all(params[f"WLQ_G_Q{n}"] == i + n for n in range(1, 17))
     assert kills == 12 and store.exists()
-    load_parameters(store, ParameterSet())
+    load_parameters(store, vehicle_parameters())
     assert os.listdir(tmp_path) == ["params.json"]  # an interrupted write's temporary file is cleared

@@ -187,8 +187,8 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.geodesy.projection import HomeLocation
     from fcd.mission.fence import validate_fence, validate_rally
     from fcd.mission.store import list_store_path, load_mission
-    from fcd.params.registry import ParameterSet
     from fcd.params.store import load_parameters
+    from fcd.parameter_table import vehicle_parameters
     from fcd.models.vehicle import load_vehicle
     from fcd.mavlink.links import LinkError, open_links
     from sitl.vehicle import PROCESS_GATEWAYS, make_sitl_gateway_vehicle
@@ -204,7 +204,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         links = await open_links(config["links"]["mavlink"])
     except LinkError as error:
         return _fail(str(error))
-    params = ParameterSet()
+    params = vehicle_parameters()
     store = Path(config["params"]["path"])
     report = load_parameters(store, params)
     for problem in report.problems:

@@ -63,8 +63,8 @@ def pdef_json(table: ParamTable) -> dict:
 
     Examples
     --------
-    >>> from fcd.params.registry import declared
-    >>> pdef = pdef_json(ParamTable(declared()))
+    >>> from fcd.parameter_table import vehicle_table
+    >>> pdef = pdef_json(ParamTable(vehicle_table()))
     >>> pdef["json"], pdef["fcd"]["WPNAV_SPEED"]["Units"], pdef["fcd"]["WPNAV_SPEED"]["Range"]
     ({'version': 0}, 'cm/s', {'high': '2000', 'low': '10'})
     >>> pdef["fcd"]["FS_GCS_ENABLE"]["Values"]
@@ -103,8 +103,8 @@ def component_parameters(table: ParamTable) -> dict:
 
     Examples
     --------
-    >>> from fcd.params.registry import declared
-    >>> doc = component_parameters(ParamTable(declared()))
+    >>> from fcd.parameter_table import vehicle_table
+    >>> doc = component_parameters(ParamTable(vehicle_table()))
     >>> doc["version"], [p for p in doc["parameters"] if p["name"] == "RTL_ALT"][0]["default"]
     (1, 1500.0)
     """

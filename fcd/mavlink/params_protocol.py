@@ -2,7 +2,7 @@
 
 Pure: no sockets, no pymavlink, no asyncio; the endpoint turns its answers into
 PARAM_VALUE messages and sends them.  The wire table is built once from the
-declared parameters (:mod:`fcd.params.registry`), so indices are stable for the
+declared parameters (:mod:`fcd.parameter_table`), so indices are stable for the
 life of the process and the same on every start of the same release:
 
 * every declared parameter in the order of its name (declaration order would
@@ -167,14 +167,14 @@ class ParamTable:
     Parameters
     ----------
     table : dict of str to Parameter
-        The declared parameters (:func:`fcd.params.registry.declared`).
+        The declared parameters (the vehicle's: :func:`fcd.parameter_table.vehicle_table`).
     system_id : int
         Shown as ``SYSID_THISMAV``.
 
     Examples
     --------
-    >>> from fcd.params.registry import declared
-    >>> wire = ParamTable(declared(), system_id=1)
+    >>> from fcd.parameter_table import vehicle_table
+    >>> wire = ParamTable(vehicle_table(), system_id=1)
     >>> wire.value(wire.index_of("RTL_ALT"), {"RTL_ALT": 15.0}).value
     1500.0
     >>> wire.decode_set("WPNAV_SPEED", 250.0)
@@ -244,9 +244,10 @@ class ParamTable:
 
         Examples
         --------
-        >>> from fcd.params.registry import ParameterSet, declared
-        >>> wire = ParamTable(declared())
-        >>> data = wire.packed(ParameterSet().values())
+        >>> from fcd.parameter_table import vehicle_parameters
+        >>> params = vehicle_parameters()
+        >>> wire = ParamTable(params.table)
+        >>> data = wire.packed(params.values())
         >>> struct.unpack("<HHH", data[:6]) == (0x671b, len(wire), len(wire))
         True
         """

@@ -34,10 +34,10 @@ def _run(args: argparse.Namespace) -> int:
     from fcd.atomic_file import atomic_write_text
     from fcd.mavlink.param_metadata import component_parameters, encoded, pdef_json
     from fcd.mavlink.params_protocol import ParamTable
-    from fcd.params.registry import declared
+    from fcd.parameter_table import vehicle_table
 
     layout = pdef_json if args.format == "pdef" else component_parameters
-    text = encoded(layout(ParamTable(declared()))).decode()
+    text = encoded(layout(ParamTable(vehicle_table()))).decode()
     if args.out is None:
         sys.stdout.write(text)
         return 0

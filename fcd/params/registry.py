@@ -4,7 +4,8 @@ A module declares its parameters at import with :func:`declare` (name of at most
 16 characters, as MAVLink's PARAM_VALUE carries, type, default, unit, range and a
 description, as PX4's module YAML and ArduPilot's ``AP_Param`` tables do).  One
 table then serves the MAVLink parameter protocol, the ground station, the config
-file and the docs.  :class:`ParameterSet` holds the values of one vehicle and
+file and the docs.  The registry imports none of the declaring modules: the
+composition roots collect the whole table (:mod:`fcd.parameter_table`).  :class:`ParameterSet` holds the values of one vehicle and
 refuses an unknown name, a wrong type or a value out of range with
 :class:`fcd.errors.ParameterError`, naming the parameter and what it allows.
 """
@@ -169,23 +170,12 @@ def declare(name: str, kind: type, default, unit: str, minimum: float, maximum: 
 
 
 def declared() -> dict[str, Parameter]:
-    """Every declared parameter by name, in declaration order."""
-    _import_declaring_modules()
+    """Every parameter declared so far in this process by name, in declaration order.
+
+    The modules this process imported have declared theirs; the vehicle's whole table
+    is :func:`fcd.parameter_table.vehicle_table`.
+    """
     return dict(_TABLE)
-
-
-def _import_declaring_modules() -> None:
-    # The modules that declare parameters: importing them fills the table.
-    import fcd.daemon.arming  # noqa: F401
-    import fcd.daemon.core  # noqa: F401
-    import fcd.daemon.land_detector  # noqa: F401
-    import fcd.daemon.failsafe  # noqa: F401
-    import fcd.daemon.fence  # noqa: F401
-    import fcd.daemon.sensors  # noqa: F401
-    import fcd.sensors.calibration  # noqa: F401
-    import fcd.daemon.design_params  # noqa: F401
-    import fcd.modes  # noqa: F401
-    import fcd.sensors.gnss.stream  # noqa: F401
 
 
 class ParameterSet:
@@ -195,10 +185,13 @@ class ParameterSet:
     ----------
     values : mapping, optional
         Initial values by name (each checked); the rest take their defaults.
+    table : dict of str to Parameter, optional
+        The declarations it holds (default: :func:`declared`, what this process has
+        declared so far; the vehicle's: :func:`fcd.parameter_table.vehicle_parameters`).
 
     Examples
     --------
-    >>> params = ParameterSet()
+    >>> params = ParameterSet(table={"RTL_ALT": Parameter("RTL_ALT", float, 15.0, "m", 0, 300, "RTL altitude.")})
     >>> params["RTL_ALT"]
     15.0
     >>> params.set("RTL_ALT", 2000.0)
@@ -207,8 +200,8 @@ class ParameterSet:
     fcd.errors.ParameterError: RTL_ALT = 2000.0 is invalid: allowed a number in 0..300 m
     """
 
-    def __init__(self, values: dict | None = None) -> None:
-        self.table = declared()
+    def __init__(self, values: dict | None = None, table: dict[str, Parameter] | None = None) -> None:
+        self.table = declared() if table is None else dict(table)
         self._values = {name: p.default for name, p in self.table.items()}
         self._listeners: list[Callable[[str, float | int], None]] = []
         for name, value in (values or {}).items():
@@ -236,7 +229,7 @@ class ParameterSet:
 
     def copy(self) -> "ParameterSet":
         """An independent set with the same values and no listeners."""
-        return ParameterSet(self.changed_from_defaults())
+        return ParameterSet(self.changed_from_defaults(), self.table)
 
     def changed_from_defaults(self) -> dict[str, float | int]:
         return {n: v for n, v in self._values.items() if v != self.table[n].default}

@@ -60,8 +60,9 @@ def load_parameters(path: Path | str, params: ParameterSet) -> LoadReport:
     --------
     >>> import tempfile, pathlib
     >>> store = pathlib.Path(tempfile.mkdtemp()) / "params.json"
-    >>> p = ParameterSet(); _ = p.set("RTL_ALT", 30.0); save_parameters(p, store)
-    >>> fresh = ParameterSet(); load_parameters(store, fresh).loaded, fresh["RTL_ALT"]
+    >>> from fcd.parameter_table import vehicle_parameters
+    >>> p = vehicle_parameters(); _ = p.set("RTL_ALT", 30.0); save_parameters(p, store)
+    >>> fresh = vehicle_parameters(); load_parameters(store, fresh).loaded, fresh["RTL_ALT"]
     (1, 30.0)
     """
     path = Path(path)
