@@ -57,3 +57,97 @@ GCS_PURE = ("gcs_tui/link/state.py", "gcs_tui/map/canvas.py", "gcs_tui/map/local
 @pytest.mark.parametrize("name", GCS_PURE)
 def test_the_ground_stations_pure_parts_know_no_io_or_screen(name):
     assert not imported_modules(ROOT / name) & (FORBIDDEN | {"textual", "rich", "threading"})
+
+
+#: The packages whose imports among themselves must form no cycle.
+PACKAGES = ("fcd", "sitl", "gcs_tui", "bench")
+
+
+def module_files(packages=PACKAGES) -> dict[str, pathlib.Path]:
+    """Every module of ``packages`` by dotted name (a package by its own name)."""
+    modules = {}
+    for package in packages:
+        for path in (ROOT / package).rglob("*.py"):
+            parts = list(path.relative_to(ROOT).with_suffix("").parts)
+            modules[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return modules
+
+
+def import_graph(modules: dict[str, pathlib.Path]) -> dict[str, set[str]]:
+    """Which of ``modules`` each imports, at module level or inside a function alike.
+
+    ``from a.b import c`` imports ``a.b.c`` when that is a module, else ``a.b``; relative
+    imports count from the module's package; a module's import of its own enclosing
+    package (which Python runs first anyway) is not an edge.
+    """
+    def known(name: str) -> str | None:
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    graph = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        targets = []
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                targets += [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    parts = package.split(".")[:len(package.split(".")) - (node.level - 1)]
+                    base = ".".join(parts + ([base] if base else []))
+                targets += [base] + [f"{base}.{alias.name}" for alias in node.names]
+        graph[name] = {target for target in map(known, targets) if target is not None and target != name
+                       and not (modules[target].name == "__init__.py" and name.startswith(target + "."))}
+    return graph
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected sets of more than one module (Tarjan's algorithm, without recursion)."""
+    index, low, on_stack, stack, cycles = {}, {}, set(), [], []
+    for root in graph:
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, successors = work[-1]
+            for successor in successors:
+                if successor not in index:
+                    index[successor] = low[successor] = len(index)
+                    stack.append(successor)
+                    on_stack.add(successor)
+                    work.append((successor, iter(sorted(graph[successor]))))
+                    break
+                if successor in on_stack:
+                    low[node] = min(low[node], index[successor])
+            else:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[node])
+                if low[node] == index[node]:
+                    component = []
+                    while True:
+                        member = stack.pop()
+                        on_stack.discard(member)
+                        component.append(member)
+                        if member == node:
+                            break
+                    if len(component) > 1:
+                        cycles.append(sorted(component))
+    return cycles
+
+
+def test_the_cycle_finder_finds_a_cycle_and_only_cycles():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a", "d"}, "d": {"e"}, "e": set(), "f": {"f"}}
+    assert import_cycles(graph) == [["a", "b", "c"]]
+
+
+def test_no_import_cycle_anywhere():
+    """Lower layers never import higher ones, so no set of modules imports itself round (function-level
+    imports too: a cycle there is the same tangle, only deferred)."""
+    cycles = import_cycles(import_graph(module_files()))
+    assert not cycles, "; ".join(f"{len(c)} modules: {', '.join(c)}" for c in cycles)
