@@ -17,7 +17,7 @@ gnss-square     gnss      hover at (0, 0, 2); from 5 s the reference goes round 
                           (Fig. 4.12-4.17, 5.11)
 =============== ========= ====================================================================
 
-Figures: the 2 % settling time and overshoot of each step (:mod:`sitl.metrics`);
+Figures: the 2 % settling time and overshoot of each step (:mod:`fcd.control.step_metrics`);
 for a disturbance, the recovery time: from its start until the deviation from an
 identical run without that disturbance last exceeds the recovery band (0.01 rad
 for attitude, 0.05 m for position), the worst over the scenario's disturbances.
@@ -48,10 +48,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fcd.control.references import GNSS_SQUARE, GNSS_SQUARE_DURATION_S, GNSS_SQUARE_END_S, square_reference
 from fcd.models.linearization import STATE_NAMES
 from sitl.disturbances import Disturbances, Gusts, Push
 
-__all__ = ["Step", "ScenarioSpec", "SCENARIO_SPECS", "square_reference"]
+__all__ = ["Step", "ScenarioSpec", "SCENARIO_SPECS"]
 
 
 @dataclass(frozen=True)
@@ -97,39 +98,8 @@ class ScenarioSpec:
         return r
 
 
-def square_reference(t_s: float, start_s: float, side_m: float, speed_mps: float, pause_s: float,
-                     laps: int) -> tuple[float, float, float, float]:
-    """Reference (x, y, x', y') going round a square from the origin: east, north, west, south.
-
-    The reference moves corner to corner at ``speed_mps`` and waits ``pause_s`` at
-    each corner, for ``laps`` laps, then stays at the origin.
-
-    Examples
-    --------
-    >>> square_reference(0.0, 0.0, 2.0, 0.5, 2.0, 3)
-    (0.0, 0.0, 0.0, 0.0)
-    >>> square_reference(4.5, 0.0, 2.0, 0.5, 2.0, 3), square_reference(7.0, 0.0, 2.0, 0.5, 2.0, 3)
-    ((2.0, 0.0, 0.0, 0.0), (2.0, 0.5, 0.0, 0.5))
-    """
-    corners = ((0.0, 0.0), (side_m, 0.0), (side_m, side_m), (0.0, side_m))
-    move_s = side_m / speed_mps
-    leg_s = move_s + pause_s
-    t = t_s - start_s
-    if t <= 0.0 or t >= 4 * laps * leg_s:
-        return (0.0, 0.0, 0.0, 0.0)
-    leg, into = divmod(t, leg_s)
-    a, b = corners[int(leg) % 4], corners[(int(leg) + 1) % 4]
-    moving = into < move_s
-    frac = into / move_s if moving else 1.0
-    rate = speed_mps / side_m if moving else 0.0
-    return (a[0] + frac * (b[0] - a[0]), a[1] + frac * (b[1] - a[1]),
-            rate * (b[0] - a[0]), rate * (b[1] - a[1]))
-
-
-_SQUARE = {"start_s": 5.0, "side_m": 2.0, "speed_mps": 0.5, "pause_s": 2.0, "laps": 3}
-_SQUARE_END_S = _SQUARE["start_s"] + 4 * _SQUARE["laps"] * (_SQUARE["side_m"] / _SQUARE["speed_mps"] + _SQUARE["pause_s"])
-_GUST_STARTS = tuple(8.0 + 12.0 * k for k in range(int((_SQUARE_END_S - 8.0) // 12.0) + 1))
-assert _GUST_STARTS[-1] + 12.0 > _SQUARE_END_S
+_GUST_STARTS = tuple(8.0 + 12.0 * k for k in range(int((GNSS_SQUARE_END_S - 8.0) // 12.0) + 1))
+assert _GUST_STARTS[-1] + 12.0 > GNSS_SQUARE_END_S
 
 SCENARIO_SPECS: dict[str, ScenarioSpec] = {
     "stabilize-steps": ScenarioSpec(
@@ -148,10 +118,10 @@ SCENARIO_SPECS: dict[str, ScenarioSpec] = {
         disturbances=Disturbances(pushes=(Push(40.0, 1.0, force_enu_n=(0.0, 0.0, -5.0)),)),
         recovery_variables=("z",), recovery_band=0.05, disturbance_starts_s=(40.0,)),
     "gnss-square": ScenarioSpec(
-        name="gnss-square", mode="gnss", duration_s=_SQUARE_END_S + 5.0, hover_m=(0.0, 0.0, 2.0),
+        name="gnss-square", mode="gnss", duration_s=GNSS_SQUARE_DURATION_S, hover_m=(0.0, 0.0, 2.0),
         steps=(),
         disturbances=Disturbances(gusts=Gusts(peak_force_enu_n=(2.0, 0.0, 0.0), period_s=12.0,
-                                              duration_s=1.0, start_s=8.0, end_s=_SQUARE_END_S)),
+                                              duration_s=1.0, start_s=8.0, end_s=GNSS_SQUARE_END_S)),
         recovery_variables=("x", "y", "z"), recovery_band=0.05,
-        disturbance_starts_s=_GUST_STARTS, track_from_s=_SQUARE["start_s"], square=_SQUARE),
+        disturbance_starts_s=_GUST_STARTS, track_from_s=GNSS_SQUARE["start_s"], square=GNSS_SQUARE),
 }

@@ -15,12 +15,12 @@ from typing import Callable
 import numpy as np
 
 from fcd.control.runtime import LinearController
+from fcd.control.step_metrics import StepMetrics, step_metrics
 from fcd.errors import ParameterError
 from fcd.models.linearization import STATE_NAMES
 from fcd.models.vehicle import VehicleParameters
 from sitl.closed_loop import ClosedLoop, ClosedLoopLog, KalmanEstimator, TruthEstimator, kalman_config_for
 from sitl.disturbances import Disturbances
-from sitl.metrics import StepMetrics, step_metrics
 from sitl.pilot import ThrottlePilot
 from sitl.plant import Plant, PlantConfig
 from sitl.scenario_library import SCENARIO_SPECS, ScenarioSpec

@@ -23,7 +23,8 @@ from sitl.plant import Plant, PlantConfig
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
 
-__all__ = ["GATEWAYS", "REAL_TIME_GATEWAYS", "PROCESS_GATEWAYS", "make_sitl_vehicle", "make_sitl_gateway_vehicle", "fly"]
+__all__ = ["GATEWAYS", "REAL_TIME_GATEWAYS", "PROCESS_GATEWAYS", "check_sitl_config", "make_sitl_vehicle",
+           "make_sitl_gateway_vehicle", "fly"]
 
 #: The simulated gateways ``fcd run --sitl`` can fly behind (config ``sitl.gateway``):
 #: ``emulated`` the Python emulator in the daemon's process on a pty, in simulated time;
@@ -37,6 +38,36 @@ GATEWAYS = ("emulated", "simavr", "emulator-process", "serial", "in-process")
 REAL_TIME_GATEWAYS = ("simavr", "emulator-process", "serial")
 #: The simulated gateways in a process of their own, which outlives a killed daemon.
 PROCESS_GATEWAYS = ("simavr", "emulator-process")
+
+
+def check_sitl_config(section: dict) -> None:
+    """Check the names of a daemon config's ``[sitl]`` section against SITL's tables.
+
+    Parameters
+    ----------
+    section : dict
+        ``config["sitl"]`` of :func:`fcd.daemon.config.load_config`, which checks the rest.
+
+    Raises
+    ------
+    fcd.daemon.config.ConfigError
+        Naming ``sitl.noise`` (not a profile of :mod:`sitl.noise`) or ``sitl.gateway``
+        (not one of :data:`GATEWAYS`).
+
+    Examples
+    --------
+    >>> check_sitl_config({"noise": "loud", "gateway": "emulated"})
+    Traceback (most recent call last):
+    ...
+    fcd.daemon.config.ConfigError: config: sitl.noise: 'loud': one of ideal, thesis-phone, gnss-module
+    """
+    from fcd.daemon.config import ConfigError
+    from sitl.noise import PROFILES
+
+    if section["noise"] not in PROFILES:
+        raise ConfigError("sitl.noise", f"{section['noise']!r}: one of {', '.join(PROFILES)}")
+    if section["gateway"] not in GATEWAYS:
+        raise ConfigError("sitl.gateway", f"{section['gateway']!r}: one of {', '.join(GATEWAYS)}")
 
 
 def make_sitl_vehicle(vehicle: VehicleParameters, period_s: float, noise: str = "ideal", seed: int = 0,

@@ -26,16 +26,17 @@ def test_the_control_core_imports_no_io(path):
     assert not imported_modules(path) & FORBIDDEN
 
 
-#: The command line offers ``fcd sim``; the tuning procedure reads the scenarios' references, offline;
-#: ``fcd run --sitl`` builds the simulated vehicle, and its config checks the ``[sitl]`` section against
-#: sitl's own tables (the daemon's code below them never imports sitl).
-MAY_IMPORT_SITL = {"fcd/cli.py", "fcd/control/tuning.py", "fcd/daemon/cli.py", "fcd/daemon/config.py"}
+#: The simulation entry points, the only fcd modules that import sitl (lazily): the command line offers
+#: ``fcd sim`` and ``fcd campaign``; ``fcd run --sitl`` builds the simulated vehicle and checks the config's
+#: ``[sitl]`` names against sitl's tables.  The daemon's code below them never imports sitl: what it needs
+#: of the simulation (its truth, its sensor faults) comes through :mod:`fcd.daemon.hardware`'s protocols.
+SIMULATION_ENTRY_POINTS = {"fcd/cli.py", "fcd/daemon/cli.py"}
 
 
-def test_fcd_does_not_import_the_plant():
-    for path in (ROOT / "fcd").rglob("*.py"):
-        if str(path.relative_to(ROOT)) not in MAY_IMPORT_SITL:
-            assert "sitl" not in imported_modules(path), path
+def test_no_fcd_module_but_the_simulation_entry_points_imports_sitl():
+    importers = sorted(str(path.relative_to(ROOT)) for path in (ROOT / "fcd").rglob("*.py")
+                       if "sitl" in imported_modules(path))
+    assert set(importers) <= SIMULATION_ENTRY_POINTS, importers
 
 
 def test_the_gateway_codec_is_pure():

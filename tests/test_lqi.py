@@ -9,11 +9,11 @@ from fcd.control.design import DesignError, check_design, closed_loop_poles
 from fcd.control.designer import design_controller, weights_for
 from fcd.control.lqi import design_lqi
 from fcd.control.runtime import LinearController
+from fcd.control.step_metrics import step_metrics
 from fcd.control.weights import THESIS_LQI, THESIS_LQI_AS_PRINTED, LqiWeights
 from fcd.errors import ParameterError
 from fcd.models.reduced import MODES, reduced_model
 from fcd.models.vehicle import VehicleParameters
-from sitl.metrics import step_metrics
 
 
 @pytest.fixture(autouse=True)

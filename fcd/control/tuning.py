@@ -63,11 +63,12 @@ import scipy.linalg
 
 from fcd.control.design import ControllerDesign, DesignError, closed_loop_matrix, feedback_matrix
 from fcd.control.lqi import lqi_from_model
+from fcd.control.references import GNSS_SQUARE, GNSS_SQUARE_DURATION_S, square_reference
 from fcd.control.runtime import LinearController
+from fcd.control.step_metrics import step_metrics
 from fcd.control.weights import HinfWeights, LqiWeights, TwoDofHinfWeights
 from fcd.models.reduced import ModeModel, reduced_model
 from fcd.models.vehicle import VehicleParameters
-from sitl.metrics import step_metrics
 
 __all__ = ["LinearLoop", "TuningResult", "tune_lqi", "CANDIDATES", "HinfTuningResult", "tune_hinf",
            "HINF_CANDIDATES", "hinf_candidate_weights", "MIN_MODULUS_MARGIN", "MAX_TILT_PER_HALF_MPS_RAD",
@@ -150,12 +151,11 @@ def _tilt_per_position_jump(loop: LinearLoop, model: ModeModel, seconds: float =
 
 
 def _square_references(model: ModeModel) -> np.ndarray:
-    from sitl.scenario_library import SCENARIO_SPECS
-
-    spec = SCENARIO_SPECS["gnss-square"]
-    n = int(spec.duration_s / model.sample_time_s)
-    refs = np.array([spec.reference(k * model.sample_time_s) for k in range(n)])
-    refs[:, 4] = 0.0  # about the hover altitude
+    """The GNSS scenario's square (x, y and their rates), about the hover altitude."""
+    n = int(GNSS_SQUARE_DURATION_S / model.sample_time_s)
+    refs = np.zeros((n, 12))
+    for k in range(n):
+        refs[k, [0, 2, 1, 3]] = square_reference(k * model.sample_time_s, **GNSS_SQUARE)
     return refs
 
 

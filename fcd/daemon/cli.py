@@ -153,6 +153,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         config = load_config(args.config, sitl=args.sitl, overrides=overrides, instance=args.instance or 0,
                              extra_links=args.out)
+        from sitl.vehicle import check_sitl_config  # the entry point: [sitl] names sitl's tables
+
+        check_sitl_config(config["sitl"])
     except ConfigError as error:
         option = next((name for name, keys in _OPTION_KEYS.items()
                        if getattr(args, name[2:]) is not None and error.key.startswith(keys)), None)

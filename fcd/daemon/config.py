@@ -3,7 +3,9 @@
 Every key has a default, so no file is needed; ``fcd run --print-config`` prints
 the effective configuration.  An unknown key, a wrong type or an impossible value
 raises :class:`ConfigError` naming the key, and ``fcd run`` exits with status 2
-and that one line.
+and that one line.  The ``[sitl]`` names of profiles and gateways are sitl's: ``fcd run``
+checks them against its tables (:func:`sitl.vehicle.check_sitl_config`), so that this
+module, like the rest of the daemon, does not import sitl.
 
 Sections and keys (defaults in :data:`DEFAULTS`):
 
@@ -171,9 +173,7 @@ def _check_link(key: str, link: str) -> None:
 
 
 def _validate(config: dict) -> None:
-    from sitl.noise import PROFILES
-    from sitl.vehicle import GATEWAYS
-
+    # [sitl] noise and gateway name sitl's own tables: fcd run checks them (sitl.vehicle.check_sitl_config).
     def number(key, value, lo, hi, integer=False):
         kinds = (int,) if integer else (int, float)
         if isinstance(value, bool) or not isinstance(value, kinds) or not math.isfinite(value) \
@@ -190,13 +190,9 @@ def _validate(config: dict) -> None:
     _validate_sensors(config, number)
     if config["sitl"]["sensor_path"] not in SITL_SENSOR_PATHS:
         raise ConfigError("sitl.sensor_path", f"{config['sitl']['sensor_path']!r}: one of {', '.join(SITL_SENSOR_PATHS)}")
-    if config["sitl"]["noise"] not in PROFILES:
-        raise ConfigError("sitl.noise", f"{config['sitl']['noise']!r}: one of {', '.join(PROFILES)}")
     number("sitl.seed", config["sitl"]["seed"], 0, 2**32 - 1, integer=True)
     number("sitl.heading_deg", config["sitl"]["heading_deg"], 0, 360)
     number("loop.rt_priority", config["loop"]["rt_priority"], 0, 99, integer=True)
-    if config["sitl"]["gateway"] not in GATEWAYS:
-        raise ConfigError("sitl.gateway", f"{config['sitl']['gateway']!r}: one of {', '.join(GATEWAYS)}")
     if config["sitl"]["vehicle"]:
         from fcd.errors import ParameterError
         from fcd.models.vehicle import load_vehicle
