@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fcd.daemon.hardware import KnowsPlantTruth
 from fcd.gateway.codec import PULSE_MIN_US
 from fcd.messages import SensorSample
 from sitl.battery import Battery
@@ -49,7 +50,7 @@ def commands_of_pulses(pulse_us) -> np.ndarray:
     return np.clip((np.asarray(pulse_us, dtype=float) - PULSE_MIN_US) * 255.0 / 1000.0, 0.0, 255.0)
 
 
-class _PlantSource:
+class _PlantSource(KnowsPlantTruth):
     """What both sources share: the plant, its sensors, the battery and the failed-sensor set."""
 
     def __init__(self, simulation: Simulation, period_s: float, battery: Battery | None) -> None:

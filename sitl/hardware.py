@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fcd.daemon.hardware import KnowsPlantTruth
 from fcd.messages import BatterySample, SensorSample
 from sitl.battery import Battery
 from sitl.simulation import Simulation
@@ -21,8 +22,8 @@ __all__ = ["SitlHardware", "GATEWAY_TELEMETRY_HZ"]
 GATEWAY_TELEMETRY_HZ = 10.0
 
 
-class SitlHardware:
-    """The simulated vehicle.
+class SitlHardware(KnowsPlantTruth):
+    """The simulated vehicle (a :class:`~fcd.daemon.hardware.Hardware` that knows the plant's truth).
 
     Parameters
     ----------

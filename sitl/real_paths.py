@@ -59,6 +59,7 @@ import tty
 from datetime import timedelta
 from pathlib import Path
 
+from fcd.daemon.hardware import KnowsPlantTruth, ReportsSensorFaults
 from fcd.messages import GnssSample, SensorSample
 from fcd.sensors.iio import SysfsSchedule
 from sitl.iio_tree import IioTree
@@ -124,7 +125,7 @@ class GpsdOnPty:
                 pass
 
 
-class RealPathSensors:
+class RealPathSensors(KnowsPlantTruth, ReportsSensorFaults):
     """A SITL plant source whose samples reach the daemon through IIO and gpsd (module docstring).
 
     Parameters

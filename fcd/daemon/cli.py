@@ -261,7 +261,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     user = BenchUser(simulation.plant)
     core.sensors.on_position, core.sensors.on_turn = user.place, user.turn
     if gateway != "in-process":
-        process = getattr(getattr(hardware.sensors, "gateway", None), "pid", None)
+        process = hardware.sensors.gateway.pid if gateway in PROCESS_GATEWAYS else None
         log.info("%s gateway %s on %s%s%s", "real" if gateway == "serial" else "simulated", gateway,
                  hardware.driver.device,
                  f", pid {process}" if process else "", f", record {record}" if record else "")
@@ -269,7 +269,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         real = hardware.sensors
         log.info("SITL sensors through IIO at %s and gpsd on %s, port %s", real.tree.devices_dir,
                  real.gpsd.device if real.gpsd else "-", config["sensors"]["gnss"]["port"])
-    hub = getattr(hardware.sensors, "hub", None) if gateway != "in-process" else None
+    hub = hardware.sensors.hub if config["sitl"]["sensor_path"] == "iio-gpsd" else None  # the real sources
     return await _fly(config, args, core, hardware, store, mission_store, links, hub)
 
 
@@ -335,6 +335,7 @@ async def _fly(config: dict, args, core, hardware, store, mission_store, links, 
     from fcd.daemon.parameters import ParameterService
     from fcd.daemon.runtime import Daemon, Pacing
     from fcd.daemon.scheduler import format_loop_statistics
+    from fcd.gateway.driver import GatewayHardware
     from fcd.mavlink.endpoint import VehicleEndpoint
     from fcd.mavlink.tlog import FlightLog
     from fcd.sensors.hub import injection_source
@@ -370,8 +371,8 @@ async def _fly(config: dict, args, core, hardware, store, mission_store, links, 
     finally:
         flight_log.close()
         daemon.parameters.close()
-    driver = getattr(hardware, "driver", None)
-    if driver is not None:
+    if isinstance(hardware, GatewayHardware):
+        driver = hardware.driver
         log.info("gateway %s: %s", driver.device, ", ".join(f"{k} {v}" for k, v in driver.counters().items()))
     out = daemon.latest
     log.info("loop statistics: %s", format_loop_statistics(daemon.stats.summary()))

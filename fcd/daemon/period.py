@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fcd.daemon.core import CoreOutput, FlightCore
-from fcd.daemon.hardware import Hardware
+from fcd.daemon.hardware import Hardware, KnowsPlantTruth, ReportsSensorFaults, has_capability
 
 __all__ = ["run_period"]
 
@@ -11,10 +11,9 @@ __all__ = ["run_period"]
 def run_period(core: FlightCore, hardware: Hardware) -> CoreOutput:
     """Read the fresh samples, step the core, write the motors (stopped unless armed or testing)."""
     samples = hardware.read()
-    faults = getattr(hardware, "sensor_faults", None)
-    out = core.step(hardware.now_s(), samples, hardware.gateway_heard_s(), faults() if faults is not None else None)
+    faults = hardware.sensor_faults() if has_capability(hardware, ReportsSensorFaults) else None
+    out = core.step(hardware.now_s(), samples, hardware.gateway_heard_s(), faults)
     hardware.write(out.motor_commands, out.armed or core.motor_test_active)
-    truth = getattr(hardware, "truth", None)
-    if truth is not None:  # SITL: the plant's truth, for the flight log
-        out.sim_truth = truth()
+    if has_capability(hardware, KnowsPlantTruth):  # SITL: the plant's truth, for the flight log
+        out.sim_truth = hardware.truth()
     return out

@@ -45,6 +45,7 @@ from typing import Callable, Optional, Protocol
 import numpy as np
 import serial
 
+from fcd.daemon.hardware import KnowsPlantTruth, ReportsSensorFaults, has_capability
 from fcd.gateway.codec import PULSE_MIN_US, Ack, FrameType, StatusFlags, Telemetry, pulse_us_of_command
 from fcd.gateway.link import DEFAULT_BAUDRATE, GatewayLink
 from fcd.messages import BatterySample, SensorSample
@@ -323,7 +324,7 @@ class SensorSource(Protocol):
         """Release the source."""
 
 
-class GatewayHardware:
+class GatewayHardware(KnowsPlantTruth, ReportsSensorFaults):
     """The daemon's hardware with the motors and the battery behind the ESC gateway.
 
     Parameters
@@ -359,14 +360,18 @@ class GatewayHardware:
         return self.driver.heard_s
 
     def truth(self):
-        """In SITL, the plant's :class:`~fcd.messages.PlantTruth` (None on a vehicle)."""
-        truth = getattr(self.sensors, "truth", None)
-        return truth() if truth is not None else None
+        """In SITL, the plant's :class:`~fcd.messages.PlantTruth` (None on a vehicle).
+
+        :class:`~fcd.daemon.hardware.KnowsPlantTruth` when its sensor source is.
+        """
+        return self.sensors.truth() if has_capability(self.sensors, KnowsPlantTruth) else None
 
     def sensor_faults(self) -> dict[str, str]:
-        """What the sensor sources report by sensor kind (empty when the sensors report nothing)."""
-        faults = getattr(self.sensors, "sensor_faults", None)
-        return faults() if faults is not None else {}
+        """What the sensor sources report by sensor kind (empty when the sensors report nothing).
+
+        :class:`~fcd.daemon.hardware.ReportsSensorFaults` when its sensor source is.
+        """
+        return self.sensors.sensor_faults() if has_capability(self.sensors, ReportsSensorFaults) else {}
 
     def close(self) -> None:
         try:

@@ -14,14 +14,16 @@ import logging
 import time
 from typing import Callable
 
+from fcd.daemon.hardware import ReportsSensorFaults, has_capability
 from fcd.messages import SensorSample
+from fcd.sensors.source import ReportsFaultsByKind
 
 __all__ = ["SourceHub", "make_sources", "make_gnss_source", "injection_source"]
 
 log = logging.getLogger(__name__)
 
 
-class SourceHub:
+class SourceHub(ReportsSensorFaults):
     """Several sources read as one (module docstring).
 
     Parameters
@@ -66,15 +68,13 @@ class SourceHub:
         now = self.clock()
         out: dict[str, str] = {}
         for source in self.sources:
-            faults = getattr(source, "faults", None)
-            if faults is not None:
-                for kind, reason in faults(now).items():
+            if has_capability(source, ReportsFaultsByKind):
+                for kind, reason in source.faults(now).items():
                     out.setdefault(kind, reason)
                 continue
             status = source.status(now)
-            if not status.healthy:
-                for kind in getattr(source, "kinds", ("gnss",)):
-                    out.setdefault(kind, status.reason or f"{source.name} unhealthy")
+            if not status.healthy:  # a source judged whole: a GNSS receiver
+                out.setdefault("gnss", status.reason or f"{source.name} unhealthy")
         return out
 
     def close(self) -> None:

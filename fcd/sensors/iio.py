@@ -67,7 +67,7 @@ import numpy as np
 from fcd.messages import AccelSample, BaroSample, GyroSample, MagSample, SensorSample
 from fcd.sensors.plausibility import SensorMonitor
 from fcd.sensors.queue import SampleQueue
-from fcd.sensors.source import SourceStatus
+from fcd.sensors.source import ReportsFaultsByKind, SourceStatus
 
 __all__ = ["DEFAULT_ROOT", "SysfsSchedule", "ScanType", "parse_scan_type", "parse_mount_matrix", "rotation_matrix",
            "ROTATIONS", "IioChannel", "IioDevice", "discover", "ScanLayout", "scan_layout", "decode_scans", "IioSource", "IIO_KINDS",
@@ -570,7 +570,7 @@ class _DeviceReader:
                     log.info("iio %s: back at %s", self.device.name, self.device.path)
 
 
-class IioSource:
+class IioSource(ReportsFaultsByKind):
     """Inertial sensors and barometers of one or more IIO devices, as a :class:`~fcd.sensors.source.SensorSource`.
 
     Parameters

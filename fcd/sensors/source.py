@@ -11,11 +11,11 @@ wrong in one line, and the source recovers by itself when the device comes back.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 from fcd.messages import SensorSample
 
-__all__ = ["SensorSource", "SourceStatus"]
+__all__ = ["SensorSource", "SourceStatus", "ReportsFaultsByKind"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,3 +63,14 @@ class SensorSource(Protocol):
 
     def close(self) -> None:
         """Stop the reader and release the device."""
+
+
+@runtime_checkable
+class ReportsFaultsByKind(Protocol):
+    """A capability of a source of several sensor kinds (an IIO board): its health kind by kind.
+
+    A source without it is judged whole by :meth:`SensorSource.status`, as the GNSS it is.
+    """
+
+    def faults(self, now_s: float) -> dict[str, str]:
+        """Unhealthy sensor kinds ('gyro', 'baro', ...) of this source at ``now_s`` and why."""
