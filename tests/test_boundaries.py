@@ -152,3 +152,36 @@ def test_no_import_cycle_anywhere():
     imports too: a cycle there is the same tangle, only deferred)."""
     cycles = import_cycles(import_graph(module_files()))
     assert not cycles, "; ".join(f"{len(c)} modules: {', '.join(c)}" for c in cycles)
+
+
+#: What optional hardware and sensor sources may do, each a typed protocol (fcd.daemon.hardware, fcd.sensors.source).
+CAPABILITY_MEMBERS = {"truth", "sensor_faults", "faults", "kinds"}
+
+
+def test_optional_capabilities_are_typed_protocols_not_attribute_probes():
+    probes = []
+    for path in (ROOT / "fcd").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ("getattr", "hasattr") \
+                    and len(node.args) > 1 and isinstance(node.args[1], ast.Constant) \
+                    and node.args[1].value in CAPABILITY_MEMBERS:
+                probes.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert not probes, probes
+
+
+def test_the_simulated_hardware_implements_the_capabilities_the_loop_reads():
+    from fcd.daemon.core import FlightCore
+    from fcd.daemon.hardware import KnowsPlantTruth, ReportsSensorFaults, has_capability
+    from fcd.daemon.period import run_period
+    from fcd.parameter_table import vehicle_parameters
+    from fcd.sensors.hub import SourceHub
+    from sitl.real_paths import RealPathSensors
+    from sitl.vehicle import make_sitl_vehicle
+
+    core = FlightCore(vehicle_parameters())
+    hardware = make_sitl_vehicle(core.vehicle, core.period_s)
+    assert has_capability(hardware, KnowsPlantTruth) and not has_capability(hardware, ReportsSensorFaults)
+    out = run_period(core, hardware)
+    assert out.sim_truth is not None and out.sim_truth == hardware.truth()  # the plant's truth reaches the log
+    assert issubclass(RealPathSensors, KnowsPlantTruth) and issubclass(RealPathSensors, ReportsSensorFaults)
+    assert has_capability(SourceHub([]), ReportsSensorFaults) and SourceHub([]).sensor_faults() == {}
