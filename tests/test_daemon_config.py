@@ -44,6 +44,8 @@ def test_a_file_overrides_the_defaults(tmp_path):
     ("[links]\nmavlink = [\"udpout:localhost\"]\n", "links.mavlink[0]: 'udpout:localhost' is not udpout:HOST:PORT"),
     ("[links]\nmavlink = [\"carrier-pigeon:1\"]\n", "links.mavlink[0]"),
     ("[vehicle]\nframe = \"H\"\n", "vehicle.frame"),
+    ("[sitl]\nnoise = \"loud\"\n", "sitl.noise: 'loud': one of"),
+    ("[sitl]\ngateway = \"arduino\"\n", "sitl.gateway: 'arduino': one of emulated, simavr"),
     ("[sitl]\nvehicle = 3\n", "sitl.vehicle: 3 must be of type str"),
     ("[sitl]\nvehicle = \"no-such-vehicle.toml\"\n", "sitl.vehicle: vehicle file"),
     ("[logs]\nmax_files = true\n", "logs.max_files"),
@@ -51,10 +53,13 @@ def test_a_file_overrides_the_defaults(tmp_path):
     ("not toml at all", "file: "),
 ])
 def test_a_bad_config_is_refused_naming_the_key(tmp_path, text, key):
+    """As fcd run checks it: the config module, then sitl's own check of the [sitl] names."""
+    from sitl.vehicle import check_sitl_config
+
     path = tmp_path / "fcd.toml"
     path.write_text(text)
     with pytest.raises(ConfigError) as refused:
-        load_config(path)
+        check_sitl_config(load_config(path)["sitl"])
     assert key in str(refused.value) and "\n" not in str(refused.value)
 
 
@@ -67,21 +72,6 @@ def test_fcd_run_exits_2_with_one_line_for_a_bad_config(tmp_path, text, key):
     result = _fcd("run", "--sitl", "--config", str(path))
     lines = result.stderr.strip().splitlines()
     assert result.returncode == 2 and len(lines) == 1 and key in lines[0], result.stderr
-
-
-@pytest.mark.parametrize("text, key", [
-    ("[sitl]\nnoise = \"loud\"\n", "sitl.noise: 'loud': one of"),
-    ("[sitl]\ngateway = \"arduino\"\n", "sitl.gateway: 'arduino': one of emulated, simavr"),
-])
-def test_sitl_names_are_checked_against_sitls_tables_naming_the_key(tmp_path, text, key):
-    """The config module does not import sitl: fcd run checks [sitl]'s names with sitl's own check."""
-    from sitl.vehicle import check_sitl_config
-
-    path = tmp_path / "fcd.toml"
-    path.write_text(text)
-    with pytest.raises(ConfigError) as refused:
-        check_sitl_config(load_config(path)["sitl"])
-    assert key in str(refused.value) and "\n" not in str(refused.value)
 
 
 def test_bad_command_lines_exit_2():
