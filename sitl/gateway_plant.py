@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fcd.daemon.hardware import KnowsPlantTruth
+from fcd.capabilities import KnowsPlantTruth
 from fcd.gateway.codec import PULSE_MIN_US
 from fcd.messages import SensorSample
 from sitl.battery import Battery

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fcd.daemon.hardware import KnowsPlantTruth
+from fcd.capabilities import KnowsPlantTruth
 from fcd.messages import BatterySample, SensorSample
 from sitl.battery import Battery
 from sitl.simulation import Simulation

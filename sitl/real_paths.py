@@ -59,7 +59,7 @@ import tty
 from datetime import timedelta
 from pathlib import Path
 
-from fcd.daemon.hardware import KnowsPlantTruth, ReportsSensorFaults
+from fcd.capabilities import KnowsPlantTruth, ReportsSensorFaults
 from fcd.messages import GnssSample, SensorSample
 from fcd.sensors.iio import SysfsSchedule
 from sitl.iio_tree import IioTree

@@ -29,7 +29,7 @@ def test_the_control_core_imports_no_io(path):
 #: The simulation entry points, the only fcd modules that import sitl (lazily): the command line offers
 #: ``fcd sim`` and ``fcd campaign``; ``fcd run --sitl`` builds the simulated vehicle and checks the config's
 #: ``[sitl]`` names against sitl's tables.  The daemon's code below them never imports sitl: what it needs
-#: of the simulation (its truth, its sensor faults) comes through :mod:`fcd.daemon.hardware`'s protocols.
+#: of the simulation (its truth, its sensor faults) comes through :mod:`fcd.capabilities`.
 SIMULATION_ENTRY_POINTS = {"fcd/cli.py", "fcd/daemon/cli.py"}
 
 
@@ -154,7 +154,7 @@ def test_no_import_cycle_anywhere():
     assert not cycles, "; ".join(f"{len(c)} modules: {', '.join(c)}" for c in cycles)
 
 
-#: What optional hardware and sensor sources may do, each a typed protocol (fcd.daemon.hardware, fcd.sensors.source).
+#: What optional hardware and sensor sources may do, each a typed protocol (fcd.capabilities, fcd.sensors.source).
 CAPABILITY_MEMBERS = {"truth", "sensor_faults", "faults", "kinds"}
 
 
@@ -170,8 +170,8 @@ def test_optional_capabilities_are_typed_protocols_not_attribute_probes():
 
 
 def test_the_simulated_hardware_implements_the_capabilities_the_loop_reads():
+    from fcd.capabilities import KnowsPlantTruth, ReportsSensorFaults, has_capability
     from fcd.daemon.core import FlightCore
-    from fcd.daemon.hardware import KnowsPlantTruth, ReportsSensorFaults, has_capability
     from fcd.daemon.period import run_period
     from fcd.parameter_table import vehicle_parameters
     from fcd.sensors.hub import SourceHub

@@ -8,21 +8,18 @@ sends the motors through the ESC gateway and takes the sensors from a source
 (the SITL plant fed by a simulated gateway, in ``fcd run --sitl``).
 
 What only some hardware can do is a typed capability, not an attribute to probe
-for: :class:`ReportsSensorFaults` (sensor sources that know their devices' health)
-and :class:`KnowsPlantTruth` (SITL's plant, for the flight log).  The loop asks
-:func:`has_capability` once per period; the answer is decided once per class.
+for (:mod:`fcd.capabilities`): the health of its sensors, the plant's truth in SITL.
 """
 
 from __future__ import annotations
 
-import functools
-from typing import Protocol, runtime_checkable
+from typing import Protocol
 
 import numpy as np
 
-from fcd.messages import PlantTruth, SensorSample
+from fcd.messages import SensorSample
 
-__all__ = ["Hardware", "ReportsSensorFaults", "KnowsPlantTruth", "has_capability"]
+__all__ = ["Hardware"]
 
 
 class Hardware(Protocol):
@@ -42,41 +39,3 @@ class Hardware(Protocol):
 
     def close(self) -> None:
         """Stop every motor and release the hardware."""
-
-
-@runtime_checkable
-class ReportsSensorFaults(Protocol):
-    """A capability of hardware (or of its sensor source): the health of its sensors, read once per period."""
-
-    def sensor_faults(self) -> dict[str, str]:
-        """Unhealthy sensor kinds ('gyro', 'baro', ...) and why: a vanished device, a stuck register."""
-
-
-@runtime_checkable
-class KnowsPlantTruth(Protocol):
-    """A capability of simulated hardware (or of its sensor source): the plant's true state."""
-
-    def truth(self) -> PlantTruth | None:
-        """The plant's truth now, for the flight log (None where there is no plant to ask)."""
-
-
-def has_capability(hardware: object, capability: type) -> bool:
-    """Whether ``hardware`` (or a sensor source) implements the capability protocol ``capability``.
-
-    Decided from the class, once per class: a runtime-checkable protocol's ``isinstance``
-    costs microseconds, too much to pay twice in every control period.
-
-    Examples
-    --------
-    >>> class Plant:
-    ...     def truth(self):
-    ...         return None
-    >>> has_capability(Plant(), KnowsPlantTruth), has_capability(Plant(), ReportsSensorFaults)
-    (True, False)
-    """
-    return _implements(type(hardware), capability)
-
-
-@functools.cache
-def _implements(kind: type, capability: type) -> bool:
-    return issubclass(kind, capability)

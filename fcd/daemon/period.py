@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from fcd.capabilities import KnowsPlantTruth, ReportsSensorFaults, has_capability
 from fcd.daemon.core import CoreOutput, FlightCore
-from fcd.daemon.hardware import Hardware, KnowsPlantTruth, ReportsSensorFaults, has_capability
+from fcd.daemon.hardware import Hardware
 
 __all__ = ["run_period"]
 

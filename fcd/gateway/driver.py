@@ -45,7 +45,7 @@ from typing import Callable, Optional, Protocol
 import numpy as np
 import serial
 
-from fcd.daemon.hardware import KnowsPlantTruth, ReportsSensorFaults, has_capability
+from fcd.capabilities import KnowsPlantTruth, ReportsSensorFaults, has_capability
 from fcd.gateway.codec import PULSE_MIN_US, Ack, FrameType, StatusFlags, Telemetry, pulse_us_of_command
 from fcd.gateway.link import DEFAULT_BAUDRATE, GatewayLink
 from fcd.messages import BatterySample, SensorSample

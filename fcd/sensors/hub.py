@@ -14,7 +14,7 @@ import logging
 import time
 from typing import Callable
 
-from fcd.daemon.hardware import ReportsSensorFaults, has_capability
+from fcd.capabilities import ReportsSensorFaults, has_capability
 from fcd.messages import SensorSample
 from fcd.sensors.source import ReportsFaultsByKind
 
