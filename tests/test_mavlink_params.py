@@ -180,8 +180,8 @@ def test_mavlink_ftp_opens_the_parameter_file_at_once(tmp_path):
         assert int.from_bytes(data[12:16], "little") > 6  # the file's size: more than its header
 
 
-def test_the_parameter_table_lists_every_declaring_module():
-    """The wire table must hold every declared parameter, whichever modules the process imported."""
+def test_every_declaring_module_is_in_the_table_whoever_imports_first():
+    """The wire table must not depend on which modules a process happened to import."""
     import pathlib
 
     root = pathlib.Path(__file__).resolve().parent.parent
