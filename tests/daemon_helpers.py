@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fcd.daemon.core import FlightCore
+from fcd.parameter_table import vehicle_parameters
 from fcd.params.registry import ParameterSet
 from sitl.vehicle import fly, make_sitl_vehicle
 
@@ -17,7 +18,7 @@ def ready_vehicle(noise: str = "ideal", params: ParameterSet | None = None, seed
 
     ``plant_vehicle``: the vehicle the plant flies, when it is not the one the core is configured for.
     """
-    core = FlightCore(params or ParameterSet())
+    core = FlightCore(params or vehicle_parameters())  # the whole vehicle, as fcd run builds it
     hardware = make_sitl_vehicle(plant_vehicle or core.vehicle, core.period_s, noise=noise, seed=seed, **sitl)
     hardware.failed_sensors.update(failed_sensors)
     fly(core, hardware, settle_s)
