@@ -53,15 +53,19 @@ def test_a_file_overrides_the_defaults(tmp_path):
     ("not toml at all", "file: "),
 ])
 def test_a_bad_config_is_refused_naming_the_key(tmp_path, text, key):
+    """As fcd run checks it: the config module, then sitl's own check of the [sitl] names."""
+    from sitl.vehicle import check_sitl_config
+
     path = tmp_path / "fcd.toml"
     path.write_text(text)
     with pytest.raises(ConfigError) as refused:
-        load_config(path)
+        check_sitl_config(load_config(path)["sitl"])
     assert key in str(refused.value) and "\n" not in str(refused.value)
 
 
 @pytest.mark.parametrize("text, key", [("[links]\nmavlnk = []\n", "config: links.mavlnk: unknown key"),
-                                       ("[home]\nlat_deg = 91.0\n", "config: home.lat_deg")])
+                                       ("[home]\nlat_deg = 91.0\n", "config: home.lat_deg"),
+                                       ("[sitl]\nnoise = \"loud\"\n", "config: sitl.noise: 'loud': one of")])
 def test_fcd_run_exits_2_with_one_line_for_a_bad_config(tmp_path, text, key):
     path = tmp_path / "fcd.toml"
     path.write_text(text)

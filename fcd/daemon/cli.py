@@ -153,6 +153,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         config = load_config(args.config, sitl=args.sitl, overrides=overrides, instance=args.instance or 0,
                              extra_links=args.out)
+        from sitl.vehicle import check_sitl_config  # the entry point: [sitl] names sitl's tables
+
+        check_sitl_config(config["sitl"])
     except ConfigError as error:
         option = next((name for name, keys in _OPTION_KEYS.items()
                        if getattr(args, name[2:]) is not None and error.key.startswith(keys)), None)
@@ -187,8 +190,8 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     from fcd.geodesy.projection import HomeLocation
     from fcd.mission.fence import validate_fence, validate_rally
     from fcd.mission.store import list_store_path, load_mission
-    from fcd.params.registry import ParameterSet
     from fcd.params.store import load_parameters
+    from fcd.parameter_table import vehicle_parameters
     from fcd.models.vehicle import load_vehicle
     from fcd.mavlink.links import LinkError, open_links
     from sitl.vehicle import PROCESS_GATEWAYS, make_sitl_gateway_vehicle
@@ -204,7 +207,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         links = await open_links(config["links"]["mavlink"])
     except LinkError as error:
         return _fail(str(error))
-    params = ParameterSet()
+    params = vehicle_parameters()
     store = Path(config["params"]["path"])
     report = load_parameters(store, params)
     for problem in report.problems:
@@ -258,7 +261,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
     user = BenchUser(simulation.plant)
     core.sensors.on_position, core.sensors.on_turn = user.place, user.turn
     if gateway != "in-process":
-        process = getattr(getattr(hardware.sensors, "gateway", None), "pid", None)
+        process = hardware.sensors.gateway.pid if gateway in PROCESS_GATEWAYS else None
         log.info("%s gateway %s on %s%s%s", "real" if gateway == "serial" else "simulated", gateway,
                  hardware.driver.device,
                  f", pid {process}" if process else "", f", record {record}" if record else "")
@@ -266,7 +269,7 @@ async def _serve(config: dict, args: argparse.Namespace) -> int:
         real = hardware.sensors
         log.info("SITL sensors through IIO at %s and gpsd on %s, port %s", real.tree.devices_dir,
                  real.gpsd.device if real.gpsd else "-", config["sensors"]["gnss"]["port"])
-    hub = getattr(hardware.sensors, "hub", None) if gateway != "in-process" else None
+    hub = hardware.sensors.hub if config["sitl"]["sensor_path"] == "iio-gpsd" else None  # the real sources
     return await _fly(config, args, core, hardware, store, mission_store, links, hub)
 
 
@@ -332,6 +335,7 @@ async def _fly(config: dict, args, core, hardware, store, mission_store, links, 
     from fcd.daemon.parameters import ParameterService
     from fcd.daemon.runtime import Daemon, Pacing
     from fcd.daemon.scheduler import format_loop_statistics
+    from fcd.gateway.driver import GatewayHardware
     from fcd.mavlink.endpoint import VehicleEndpoint
     from fcd.mavlink.tlog import FlightLog
     from fcd.sensors.hub import injection_source
@@ -367,8 +371,8 @@ async def _fly(config: dict, args, core, hardware, store, mission_store, links, 
     finally:
         flight_log.close()
         daemon.parameters.close()
-    driver = getattr(hardware, "driver", None)
-    if driver is not None:
+    if isinstance(hardware, GatewayHardware):
+        driver = hardware.driver
         log.info("gateway %s: %s", driver.device, ", ".join(f"{k} {v}" for k, v in driver.counters().items()))
     out = daemon.latest
     log.info("loop statistics: %s", format_loop_statistics(daemon.stats.summary()))

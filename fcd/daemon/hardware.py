@@ -6,6 +6,9 @@ hardware would).  Commands are the thesis's 0..255 motor units; the gateway
 driver turns them into pulse widths: :class:`fcd.gateway.driver.GatewayHardware`
 sends the motors through the ESC gateway and takes the sensors from a source
 (the SITL plant fed by a simulated gateway, in ``fcd run --sitl``).
+
+What only some hardware can do is a typed capability, not an attribute to probe
+for (:mod:`fcd.capabilities`): the health of its sensors, the plant's truth in SITL.
 """
 
 from __future__ import annotations
@@ -36,6 +39,3 @@ class Hardware(Protocol):
 
     def close(self) -> None:
         """Stop every motor and release the hardware."""
-
-    # Optional: ``sensor_faults() -> dict[str, str]``, what the hardware's sensor sources report by
-    # sensor kind ('gyro', 'baro', ...: a vanished device, a stuck register); read once per period.
