@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import os
 
+import pytest
+
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from bench.mavlink_flood import frame_mix  # noqa: E402
+
+pytestmark = pytest.mark.unit
 
 
 def test_the_flood_mixes_valid_and_invalid_frames_one_to_one():

@@ -5,6 +5,8 @@ import pathlib
 
 import pytest
 
+pytestmark = pytest.mark.unit
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 CORE = ("fcd/models", "fcd/control", "fcd/estimation", "fcd/mixing", "fcd/geodesy", "fcd/identify")
 FORBIDDEN = {"asyncio", "socket", "pymavlink", "serial", "selectors"}

@@ -18,6 +18,8 @@ from fcd.sensors.calibration import ACCEL_POSITIONS
 from mavlink_helpers import MavProxy, VehicleProcess, free_udp_port, mavsdk_autopilot, mavutil
 from sitl.sensors import SensorSuite
 
+pytestmark = pytest.mark.e2e
+
 M = mavutil.mavlink
 NOISE, SEED = "gnss-module", 7  # seed 7: accelerometer biases up to 0.12 m/s^2, hard iron up to 1.9 uT
 SITL = f'[sitl]\nnoise = "{NOISE}"\nseed = {SEED}\n'

@@ -17,6 +17,8 @@ from sitl.campaign.sampling import jobs
 from sitl.campaign.spec import load_spec
 from sitl.campaign.store import ResultStore
 
+pytestmark = pytest.mark.e2e
+
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 SPEC = """\

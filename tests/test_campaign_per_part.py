@@ -8,6 +8,8 @@ from sitl.campaign.sampling import PER_PART_INPUTS, draw_samples, jobs
 from sitl.campaign.spec import SpecError, parse_spec
 from sitl.scenarios import ScenarioResult
 
+pytestmark = pytest.mark.unit
+
 BASE = {"scenarios": ["althold-step"], "controllers": ["lqi", "hinf"], "designs": ["tuned"], "samples": 5,
         "seed": 3}
 BUILT = {"motor_thrust_spread": 0.1, "motor_time_constant_each_s": {"low": 0.02, "high": 0.05},
@@ -86,6 +88,7 @@ def test_bad_values_are_refused_naming_the_key_and_range(uncertainty, key, says)
     assert says in str(err.value)
 
 
+@pytest.mark.scenario
 def test_a_run_flies_the_drawn_motors_and_mount_and_the_bias_switch():
     (job, *_) = jobs(spec_of({**BUILT, "sensor_biases": False}, samples=1))
     inputs = dict(job.inputs)
@@ -106,6 +109,7 @@ def test_a_run_flies_the_drawn_motors_and_mount_and_the_bias_switch():
     assert "vehicle" not in seen   # the controller keeps the thesis's prototype: four equal motors
 
 
+@pytest.mark.scenario
 def test_biases_are_on_unless_switched_off():
     (job, *_) = jobs(spec_of({}, samples=1))
     seen = {}
@@ -115,6 +119,7 @@ def test_biases_are_on_unless_switched_off():
     assert seen["plant_vehicle"].motor_thrust_scale == (1.0,) * 4
 
 
+@pytest.mark.scenario
 def test_a_drawn_vehicle_really_flies():
     """A short closed-loop flight of a drawn vehicle, end to end through the runner and the real plant."""
     spec = spec_of({"motor_thrust_spread": 0.1, "imu_offset_m": 0.03, "imu_misalignment_deg": 1.0},

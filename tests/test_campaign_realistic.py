@@ -14,6 +14,8 @@ from sitl.campaign.runner import run_job
 from sitl.campaign.sampling import jobs
 from sitl.campaign.spec import SPECS_DIR, load_spec
 
+pytestmark = pytest.mark.scenario
+
 SPEC = SPECS_DIR / "realistic.toml"
 HARDEST_SAMPLES = {"gnss-square": (27, 190), "althold-step": (71, 77)}
 

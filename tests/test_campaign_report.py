@@ -3,9 +3,13 @@
 import csv
 import json
 
+import pytest
+
 from fcd.cli import main
 from sitl.campaign.report import paired_comparison, rank_biserial
 from sitl.campaign.runner import row_columns
+
+pytestmark = pytest.mark.unit
 
 
 def write_campaign(folder, samples=10):

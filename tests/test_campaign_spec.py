@@ -10,6 +10,8 @@ from sitl.campaign.sampling import draw_samples, jobs
 from sitl.campaign.spec import SpecError, parse_spec
 from sitl.scenarios import ScenarioResult
 
+pytestmark = pytest.mark.scenario
+
 BASE = {"scenarios": ["althold-step"], "controllers": ["lqi", "hinf"], "designs": ["tuned"], "samples": 5,
         "seed": 3}
 
@@ -18,6 +20,7 @@ def spec_of(campaign=None, uncertainty=None):
     return parse_spec({"campaign": {**BASE, **(campaign or {})}, "uncertainty": uncertainty or {}})
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("text, key", [
     ('[campaign]\nscenarios=["althold-step"]\ncontrollers=["lqi"]\ndesigns=["tuned"]\nsamples=0\n',
      "campaign.samples"),
@@ -51,6 +54,7 @@ def test_a_bad_spec_exits_2_with_one_line_naming_the_key(tmp_path, capsys, text,
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.unit
 def test_lhs_samples_are_stratified_reproducible_and_within_bounds():
     spec = spec_of({"samples": 10}, {"mass_kg": {"relative": 0.3}, "motor_time_constant_s": {"low": 0.0, "high": 0.05},
                                      "noise": ["ideal", "thesis-phone"]})
@@ -65,11 +69,13 @@ def test_lhs_samples_are_stratified_reproducible_and_within_bounds():
         draw_samples(spec_of({"samples": 10}, {"mass_kg": {"relative": 0.3}}))
 
 
+@pytest.mark.unit
 def test_random_sampling_is_reproducible_too():
     spec = spec_of({"sampling": "random"}, {"mass_kg": {"relative": 0.3}})
     assert draw_samples(spec) == draw_samples(spec)
 
 
+@pytest.mark.unit
 def test_every_controller_flies_the_same_samples_with_the_same_noise_seed():
     spec = spec_of({"designs": ["thesis", "tuned"]}, {"mass_kg": {"relative": 0.3}, "gust_scale": {"low": 0.5, "high": 2.0}})
     all_jobs = jobs(spec)

@@ -15,6 +15,8 @@ import pytest
 from fcd.models.vehicle import VehicleParameters
 from sitl.scenarios import DEFAULT_ESTIMATOR, run_scenario
 
+pytestmark = pytest.mark.scenario
+
 DIAGONALS_DEG = (45, 135, 225, 315)
 
 

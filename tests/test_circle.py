@@ -13,6 +13,8 @@ from daemon_helpers import airborne, fly, truth_position
 from fcd.modes.base import PilotInput
 from mavlink_helpers import MavProxy, VehicleProcess, free_udp_port, mavsdk_autopilot, mavutil
 
+pytestmark = pytest.mark.scenario
+
 M = mavutil.mavlink
 
 
@@ -108,6 +110,7 @@ async def _upstream_do_orbit(port: int) -> dict:
         return {"center": (north, position.longitude_deg), "mode": mode.name}
 
 
+@pytest.mark.e2e
 def test_mavsdk_do_orbit_flies_circle_round_its_centre(tmp_path):
     port = free_udp_port()
     with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"],
@@ -125,6 +128,7 @@ def test_mavsdk_do_orbit_flies_circle_round_its_centre(tmp_path):
     assert settled and max(abs(d - 10.0) for d in settled) < 1.5
 
 
+@pytest.mark.e2e
 def test_mavproxy_mode_circle(tmp_path):
     port = free_udp_port()
     with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"], params={"FS_GCS_ENABLE": 0}) as vehicle:

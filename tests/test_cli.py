@@ -9,6 +9,8 @@ import pytest
 
 from fcd.cli import main
 
+pytestmark = pytest.mark.unit
+
 
 def test_bench_lists_its_benchmarks(capsys):
     assert main(["bench", "--list"]) == 0
@@ -41,6 +43,7 @@ def test_bad_usage_exits_2_with_one_line(capsys, argv, message):
     assert message in err and len(err.splitlines()) == 1
 
 
+@pytest.mark.scenario
 def test_sim_flies_a_scenario_and_writes_a_plot(tmp_path, capsys):
     plot = tmp_path / "square.png"
     assert main(["sim", "gnss-square", "--json", "--plot", str(plot), "--seed", "3"]) == 0
@@ -51,6 +54,7 @@ def test_sim_flies_a_scenario_and_writes_a_plot(tmp_path, capsys):
     assert plot.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.scenario
 def test_sim_table_for_people(capsys):
     assert main(["sim", "althold-step", "--model", "euler-lagrange", "--frame", "+"]) == 0
     out = capsys.readouterr().out
@@ -62,6 +66,7 @@ def _script(name: str) -> str:
     return path
 
 
+@pytest.mark.e2e
 def test_console_scripts_are_installed():
     out = subprocess.run([_script("fcd"), "--version"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.startswith("fcd ")
@@ -122,6 +127,7 @@ def test_control_benchmarks_report_figures_with_units(capsys, tmp_path, monkeypa
     assert design["cached_total_ms"] > 0 and isinstance(design["met"], bool)
 
 
+@pytest.mark.e2e
 def test_the_gateway_benchmark_reports_codec_round_trip_size_and_simavr_speed(capsys):
     assert main(["bench", "gateway", "--json", "--seconds", "0.2"]) == 0
     figures = json.loads(capsys.readouterr().out)["gateway"]

@@ -12,6 +12,8 @@ from sitl.disturbances import Disturbances, Gusts, Push
 from sitl.scenario_library import SCENARIO_SPECS
 from sitl.scenarios import _flight, fly_with_calm_twin, run_scenario, shortened
 
+pytestmark = pytest.mark.scenario
+
 LOG_FIELDS = tuple(ClosedLoopLog.__dataclass_fields__)
 
 

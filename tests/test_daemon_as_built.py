@@ -12,6 +12,8 @@ from fcd.models.vehicle import VehicleParameters
 from fcd.modes.base import PilotInput
 from fcd.params.registry import ParameterSet
 
+pytestmark = pytest.mark.scenario
+
 #: One motor (the third) gives 85 % of the thrust its curve says; every motor lags by 30 ms.  Numbered as
 #: the thesis numbers them (the third is the rear-right, counter-clockwise), as the figures here were measured.
 WEAK_MOTOR = dataclasses.replace(VehicleParameters(), motor_order="thesis", motor_thrust_scale=(1.0, 1.0, 0.85, 1.0),

@@ -10,6 +10,8 @@ import pytest
 
 from fcd.daemon.config import DEFAULTS, SITL_LINKS, STATE_PATHS, ConfigError, format_config, load_config, state_paths
 
+pytestmark = pytest.mark.e2e
+
 
 def _fcd(*args, **kwargs):
     return subprocess.run([sys.executable, "-m", "fcd", *args], capture_output=True, text=True, timeout=120, **kwargs)
@@ -26,6 +28,7 @@ def test_print_config_shows_every_default_and_reads_back_unchanged(tmp_path):
     assert load_config(None, sitl=True)["links"]["mavlink"] == SITL_LINKS
 
 
+@pytest.mark.unit
 def test_a_file_overrides_the_defaults(tmp_path):
     path = tmp_path / "fcd.toml"
     path.write_text('[links]\nmavlink = ["udpin:0.0.0.0:14551"]\n[home]\nlat_deg = 45\n[vehicle]\nframe = "+"\n')
@@ -35,6 +38,7 @@ def test_a_file_overrides_the_defaults(tmp_path):
     assert "lat_deg = 45.0" in format_config(config)
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("text, key", [
     ("[links]\nmavlnk = []\n", "links.mavlnk: unknown key"),
     ("[radio]\nx = 1\n", "radio: unknown section"),
@@ -86,6 +90,7 @@ def test_a_real_time_gateway_refuses_lockstep_and_speedup(tmp_path):
     assert load_config(None, sitl=True)["sitl"]["gateway"] == "emulated"
 
 
+@pytest.mark.unit
 def test_a_bad_sitl_vehicle_file_is_refused_naming_its_key(tmp_path):
     vehicle = tmp_path / "quad.toml"
     vehicle.write_text("[vehicle]\nmass_kg = -1.0\n")
@@ -107,6 +112,7 @@ def test_print_config_writes_no_state_path_of_the_machine_it_runs_on(tmp_path):
         assert f'[{section}]' in printed and f'{key} = ""' in printed
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("environ, state, logs", [
     ({"STATE_DIRECTORY": "/var/lib/fcd", "LOGS_DIRECTORY": "/var/log/fcd"}, "/var/lib/fcd", "/var/log/fcd"),
     ({"STATE_DIRECTORY": "/var/lib/fcd:/var/lib/other"}, "/var/lib/fcd", "/var/lib/fcd/logs"),
@@ -121,6 +127,7 @@ def test_empty_paths_follow_the_service_manager_then_xdg(environ, state, logs):
     assert paths["signing"]["key_path"] == f"{state}/signing.key"
 
 
+@pytest.mark.unit
 def test_a_path_the_config_names_is_kept(tmp_path):
     path = tmp_path / "fcd.toml"
     path.write_text('[params]\npath = "/data/params.json"\n[logs]\ndirectory = "/data/logs"\n')

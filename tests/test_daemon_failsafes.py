@@ -17,6 +17,8 @@ from fcd.daemon.commands import CommandResult
 from fcd.messages import GnssSample
 from fcd.modes.base import PilotInput
 
+pytestmark = pytest.mark.scenario
+
 
 def _fired_at(core, name):
     times = [t for t, action in core.failsafes.fired if action.failsafe == name]

@@ -20,6 +20,8 @@ import pytest
 
 from mavlink_helpers import VehicleProcess, mavutil
 
+pytestmark = pytest.mark.e2e
+
 GUIDED, LAND = 4, 9
 #: Packages a vehicle's process must never load.
 NEVER_IN_FLIGHT = ("matplotlib", "dask", "distributed", "textual", "textual_plotext", "control", "slycot",

@@ -13,7 +13,7 @@ from fcd.messages import GnssSample
 from fcd.mission.items import MissionCommand as C, MissionItem
 from fcd.modes.base import PilotInput
 
-pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+pytestmark = [pytest.mark.scenario, pytest.mark.filterwarnings("ignore::DeprecationWarning")]
 
 
 def _hover_pilot(core, hardware):

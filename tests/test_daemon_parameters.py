@@ -8,6 +8,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 
 from daemon_helpers import airborne, truth_position
 from fcd.daemon import parameters
@@ -15,6 +16,8 @@ from fcd.daemon.commands import CommandResult
 from fcd.daemon.core import CoreOutput, design_bank
 from fcd.daemon.parameters import ParameterService
 from fcd.daemon.runtime import Daemon, Pacing
+
+pytestmark = pytest.mark.e2e
 
 
 async def _flying_daemon(tmp_path):

@@ -20,6 +20,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from sitl.loopback import free_udp_port
 
+pytestmark = pytest.mark.e2e
+
 ARM, TAKEOFF, SET_MODE = 400, 22, 176
 GUIDED = 4
 #: How long an answer is waited for [s]: only a hang takes this long, a loaded machine does not.

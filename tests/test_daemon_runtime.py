@@ -19,6 +19,8 @@ from fcd.daemon.notify import Notifier
 from fcd.daemon.runtime import Daemon, Pacing
 from fcd.daemon.scheduler import TASKS, format_tasks
 
+pytestmark = pytest.mark.e2e
+
 
 class Faulty:
     """SITL hardware that hangs or raises on demand."""
@@ -75,6 +77,7 @@ async def until(condition, what: str, timeout_s: float = 30.0) -> None:
         await asyncio.sleep(0.01)
 
 
+@pytest.mark.unit
 def test_the_task_table_lists_every_periodic_task_with_rate_and_budget():
     text = format_tasks(100)
     for task in TASKS:

@@ -7,6 +7,8 @@ import pkgutil
 
 import pytest
 
+pytestmark = pytest.mark.unit
+
 PACKAGES = ("fcd", "sitl", "bench", "gcs_tui")
 
 

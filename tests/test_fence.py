@@ -22,6 +22,8 @@ from fcd.mission.store import list_store_path, load_mission, save_mission
 from fcd.modes.rtl import return_point
 from fcd.params.registry import ParameterSet
 
+pytestmark = pytest.mark.unit
+
 INC, EXC, CIN, CEX, RET, RALLY_POINT = 5001, 5002, 5003, 5004, 5000, 5100
 LAT, LON = 47.0, 8.0
 
@@ -225,6 +227,7 @@ def _fence_around_home(core, half_m=20.0, command=FenceCommand.POLYGON_VERTEX_IN
     return items
 
 
+@pytest.mark.scenario
 @pytest.mark.parametrize("action, mode", [(1, "rtl"), (2, "land"), (4, "brake")])
 def test_a_polygon_breach_takes_the_action_in_the_period_it_is_seen(action, mode):
     core, hw = airborne(5.0)
@@ -250,6 +253,7 @@ def test_a_polygon_breach_takes_the_action_in_the_period_it_is_seen(action, mode
         assert np.hypot(*stop.estimate[[1, 3]]) < 0.2 and stop.estimate[0] < 25.0  # stopped near the fence
 
 
+@pytest.mark.scenario
 def test_an_altitude_breach_in_a_climb_acts_at_once_and_rtl_then_stays_under_the_ceiling():
     core, hw = ready_vehicle()
     for name, value in (("FENCE_ENABLE", 1), ("FENCE_ALT_MAX", 10.0), ("RTL_ALT", 15.0)):
@@ -261,6 +265,7 @@ def test_an_altitude_breach_in_a_climb_acts_at_once_and_rtl_then_stays_under_the
     assert not landed.armed and np.hypot(*truth_position(hw)[:2]) < 1.0
 
 
+@pytest.mark.scenario
 def test_arming_outside_an_enabled_fence_is_refused_with_its_reason():
     core, hw = ready_vehicle()
     assert core.set_fence(_fence_around_home(core, half_m=10.0, east_m=50.0)).ok  # home outside it
@@ -276,6 +281,7 @@ def test_arming_outside_an_enabled_fence_is_refused_with_its_reason():
     assert core.arm().ok  # the fence was the only reason
 
 
+@pytest.mark.scenario
 def test_rtl_lands_at_the_nearest_rally_point():
     core, hw = airborne(5.0)
     rally = []
@@ -292,6 +298,7 @@ def test_rtl_lands_at_the_nearest_rally_point():
     assert np.hypot(*(truth_position(hw)[:2] - [30.0, 0.0])) < 1.0, truth_position(hw)
 
 
+@pytest.mark.scenario
 def test_a_bad_fence_or_rally_list_changes_nothing_in_the_core():
     core, hw = ready_vehicle()
     good = _fence_around_home(core)

@@ -23,6 +23,8 @@ from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync  # noqa: E402
 from mavsdk.plugins.geofence import Circle, FenceType, GeofenceData, Point, Polygon  # noqa: E402
 from mavsdk.plugins.mission_raw import MissionItem  # noqa: E402
 
+pytestmark = pytest.mark.e2e
+
 M = mavutil.mavlink
 #: How long an answer is waited for [s]: only a hang takes this long, a loaded machine does not.
 ANSWER_S = 30.0

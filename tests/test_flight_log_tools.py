@@ -19,6 +19,8 @@ import pytest
 from mavlink_helpers import BIN, VehicleProcess, mavutil
 from pymavlink.mavextra import distance_two
 
+pytestmark = pytest.mark.e2e
+
 M = mavutil.mavlink
 #: mavflighttime.py's "in the air" threshold for this flight [m/s] (its default, 3, is above WP_SPEED).
 GROUNDSPEED_MPS = 1.0

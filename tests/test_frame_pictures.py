@@ -5,6 +5,10 @@ import importlib.util
 import re
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.unit
+
 ROOT = Path(__file__).resolve().parent.parent
 _spec = importlib.util.spec_from_file_location("make_frame_pictures", ROOT / "docs" / "make_frame_pictures.py")
 pictures = importlib.util.module_from_spec(_spec)

@@ -18,6 +18,8 @@ from fcd.mavlink.ftp_protocol import (BURST_PACKETS, DATA_BYTES, MAX_SESSIONS, F
                                       FtpResponder, Opcode, crc32)
 from mavlink_helpers import MavProxy, VehicleProcess, free_udp_port, mavsdk_autopilot, mavutil
 
+pytestmark = pytest.mark.e2e
+
 M = mavutil.mavlink
 
 
@@ -40,6 +42,7 @@ def _error(reply) -> int:
     return reply.data[0]
 
 
+@pytest.mark.unit
 def test_list_open_read_burst_crc_and_terminate(responder):
     ftp, logs = responder
     [root] = ftp.handle(_op(Opcode.LIST_DIRECTORY, b"/"))
@@ -74,6 +77,7 @@ def test_list_open_read_burst_crc_and_terminate(responder):
     assert _error(ftp.handle(_op(Opcode.READ_FILE, session=session))[0]) == FtpError.INVALID_SESSION
 
 
+@pytest.mark.unit
 def test_the_parameter_file_and_every_refusal(responder):
     ftp, _ = responder
     [plain] = ftp.handle(_op(Opcode.OPEN_FILE_RO, b"@PARAM/param.pck", session=0))

@@ -3,7 +3,11 @@
 import re
 import subprocess
 
+import pytest
+
 from sitl.gateway_mcu import build_firmware
+
+pytestmark = pytest.mark.e2e
 
 
 def test_the_c_codec_passes_every_vector_and_the_fuzz_under_asan_and_ubsan():

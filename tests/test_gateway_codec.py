@@ -11,6 +11,8 @@ from fcd.gateway.codec import (MAX_FRAME, Ack, Arm, Disarm, FrameError, Led, Mot
                                StatusFlags, StreamDecoder, Telemetry, crc16_ccitt_false, decode_frame,
                                encode)
 
+pytestmark = pytest.mark.unit
+
 VECTORS = json.loads((pathlib.Path(__file__).resolve().parent.parent
                       / "protocols" / "esc_gateway_vectors.json").read_text())
 KINDS = {"motor": MotorCommand, "arm": Arm, "disarm": Disarm, "led": Led, "ping": Ping,

@@ -26,6 +26,8 @@ from fcd.params.registry import ParameterSet
 from sitl.gateway_emulator import GatewayEmulator, PtyGateway, battery_adc_of_volts, battery_mv_of_adc
 from sitl.vehicle import make_sitl_gateway_vehicle
 
+pytestmark = pytest.mark.e2e
+
 
 def gateway_vehicle(link_path=None, settle_s=3.0):
     """A core on the ground behind the driver and the emulator, after ``settle_s`` (linked, aligned)."""
@@ -62,6 +64,7 @@ def vehicle():
 # -- the emulator alone ----------------------------------------------------------------------------
 
 
+@pytest.mark.unit
 def test_the_emulator_keeps_the_minimum_until_armed_and_a_motor_frame_follows():
     gw = GatewayEmulator()
     gw.receive(encode(MotorCommand(0, (1500,) * 4)), now_ms=0)
@@ -73,6 +76,7 @@ def test_the_emulator_keeps_the_minimum_until_armed_and_a_motor_frame_follows():
     assert gw.pulse_us == (1200, 1300, 1400, 1500)
 
 
+@pytest.mark.unit
 def test_the_emulator_failsafe_trips_at_100_ms_and_needs_a_rearm_and_a_fresh_frame():
     gw = GatewayEmulator()
     gw.receive(encode(Arm(0)) + encode(MotorCommand(1, (1600,) * 4)), now_ms=0)
@@ -89,6 +93,7 @@ def test_the_emulator_failsafe_trips_at_100_ms_and_needs_a_rearm_and_a_fresh_fra
     assert gw.pulse_us == (1600,) * 4
 
 
+@pytest.mark.unit
 def test_the_emulator_counts_what_it_throws_away_and_reports_it_at_20_hz():
     gw = GatewayEmulator()
     good = encode(MotorCommand(1, (1000,) * 4))
@@ -104,6 +109,7 @@ def test_the_emulator_counts_what_it_throws_away_and_reports_it_at_20_hz():
     assert t.dropped_frames == 4  # sequences 1..4 never came
 
 
+@pytest.mark.unit
 def test_battery_voltage_goes_through_the_documented_divider():
     assert battery_adc_of_volts(16.8) == round(4200 * 1023 / 5000)
     assert battery_mv_of_adc(1023) == 20000

@@ -30,6 +30,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from sitl.loopback import free_udp_port
 
+pytestmark = pytest.mark.e2e
+
 #: Long enough that only a hang reaches it, on a loaded machine [s].
 TIMEOUT_S = 20.0
 

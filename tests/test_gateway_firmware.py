@@ -10,6 +10,8 @@ from fcd.gateway.codec import (Ack, Arm, Disarm, FrameType, Led, MotorCommand, P
                                StreamDecoder, Telemetry, encode)
 from sitl.gateway_mcu import ScriptedMcu, build_firmware
 
+pytestmark = pytest.mark.e2e
+
 MIN_US = 1000
 FRAME_US = 16 * 10 / 115200 * 1e6  # a motor frame's time on the wire at 115200 8N1 [us]
 

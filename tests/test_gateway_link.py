@@ -19,6 +19,8 @@ from fcd.gateway.link import GatewayLink
 from sitl.gateway_emulator import FAILSAFE_TIMEOUT_MS
 from sitl.gateway_mcu import FAILSAFE_BOUND_US, PtyMcu, build_firmware, drop_after_last_rx
 
+pytestmark = pytest.mark.e2e
+
 #: Long enough that only a hang reaches it, on a loaded machine [s].
 TIMEOUT_S = 20.0
 

@@ -27,6 +27,8 @@ from gcs_tui.link.vehicle import Vehicle  # noqa: E402
 from gcs_tui.map.canvas import HEADING_ARROWS, MapLayers, MapView, ZOOM_RANGE_M  # noqa: E402
 from gcs_tui.map.local_frame import LocalFrame  # noqa: E402
 
+pytestmark = pytest.mark.unit
+
 M = mavlink
 
 
@@ -138,6 +140,7 @@ def test_parameter_checks_type_and_metadata_range():
         check_param_value(real, "1e9", ParamInfo(10.0, 2000.0, 100.0, "cm/s"))
 
 
+@pytest.mark.e2e
 def test_metadata_from_fcd_and_bad_files(tmp_path):
     path, component = tmp_path / "pdef.json", tmp_path / "parameter.json"
     subprocess.run([sys.executable, "-m", "fcd", "params-metadata", "--out", str(path)], check=True)
@@ -184,6 +187,7 @@ def test_bad_link_strings_are_refused(address):
         parse_address(address)
 
 
+@pytest.mark.e2e
 def test_cli_refuses_bad_arguments_with_status_2(tmp_path):
     for args, problem in ((["--connect", "bogus:1"], "the link must start with"),
                           (["--sysid", "0"], "a system id is 1..255"),

@@ -23,6 +23,8 @@ from gcs_tui.screens.params import ParamsScreen
 from gcs_tui.widgets.panels import LinkBanner
 from mavlink_helpers import VehicleProcess, free_udp_port, mavutil
 
+pytestmark = pytest.mark.e2e
+
 M = mavutil.mavlink
 SIZE = (140, 44)
 #: The daemon's pace: simulated seconds per wall second.

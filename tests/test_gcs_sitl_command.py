@@ -13,6 +13,10 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.e2e
+
 ROWS, COLUMNS = 44, 140
 
 

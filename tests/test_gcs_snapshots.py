@@ -12,6 +12,8 @@ import math
 import os
 import time
 
+import pytest
+
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
@@ -26,6 +28,8 @@ from gcs_tui.screens.confirm import ConfirmScreen  # noqa: E402
 from gcs_tui.screens.fly import FlyScreen  # noqa: E402
 from gcs_tui.screens.params import ParamsScreen  # noqa: E402
 from gcs_tui.screens.plots import PlotsScreen  # noqa: E402
+
+pytestmark = pytest.mark.unit
 
 SIZE = (140, 44)
 NOW_S = 1000.0

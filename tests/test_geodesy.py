@@ -22,6 +22,8 @@ from fcd.geodesy import (
     pressure_from_altitude_hpa,
 )
 
+pytestmark = pytest.mark.unit
+
 WGS84 = Geod(ellps="WGS84")
 lats = st.floats(-90.0, 90.0, allow_nan=False)
 lons = st.floats(-180.0, 180.0, allow_nan=False)

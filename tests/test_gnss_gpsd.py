@@ -26,6 +26,8 @@ from fcd.sensors.gnss.stream import Backoff, FixWatch, horizontal_accuracy_m
 from sitl.loopback import free_tcp_port, stop_process
 from sitl.nmea_log import flight_nmea_log
 
+pytestmark = pytest.mark.unit
+
 # gpsfake feeds one sentence per CYCLE_S: four per epoch, so 5 fixes a second.
 CYCLE_S = 0.05
 # NMEA's six decimals of a minute (1.9 mm) and gpsd's nine decimals of a degree.
@@ -123,6 +125,7 @@ def _samples_until_utc(source, utc_s: float, timeout_s: float) -> list:
     return samples
 
 
+@pytest.mark.e2e
 def test_gpsd_through_gpsfake_positions_loss_and_recovery(flight_log):
     log, path = flight_log
     port = free_tcp_port()

@@ -22,6 +22,8 @@ from fcd.sensors.gnss.ubx import UbxDecoder, UbxSource, nav_pvt_configuration
 from sitl.nmea_log import DEFAULT_START_UTC, epoch_sentences, nmea_sentence
 from gnss_helpers import Receiver, SteppedClock, wait_status
 
+pytestmark = pytest.mark.e2e
+
 #: Longest wait for the reader thread and the pty [s]: only a hang reaches it.
 HANG_S = 20.0
 
@@ -52,6 +54,7 @@ BAD_NMEA = [
 ]
 
 
+@pytest.mark.unit
 def test_nmea_decoder_refuses_each_bad_sentence_and_reads_the_good_ones():
     d = NmeaDecoder()
     fixes = _fixes(3)
@@ -71,6 +74,7 @@ def test_nmea_decoder_refuses_each_bad_sentence_and_reads_the_good_ones():
     assert samples[1].time_utc_s == DEFAULT_START_UTC.timestamp() + 1.0
 
 
+@pytest.mark.unit
 def test_nmea_no_fix_and_midnight():
     d = NmeaDecoder()
     d.feed(nmea_sentence("GPRMC,235959.50,A,0322.5,N,07632.0,W,0.0,0.0,161226,,,A").encode(), 1.0)
@@ -143,6 +147,7 @@ def _bad_ubx() -> list[bytes]:
     ]
 
 
+@pytest.mark.unit
 def test_ubx_decoder_refuses_bad_frames_skips_nmea_and_ignores_other_messages():
     d = UbxDecoder()
     fixes = _fixes(3)

@@ -27,6 +27,8 @@ from fcd.sensors.gnss.ubx import UbxDecoder
 from fcd.sensors.injection import InjectionDecoder
 from sitl.nmea_log import DEFAULT_START_UTC, epoch_sentences
 
+pytestmark = pytest.mark.unit
+
 #: 3 m/s east, 4 m/s north: 5 m/s on a course of 36.87 deg.
 EAST_MPS, NORTH_MPS = 3.0, 4.0
 SPEED_MPS, COURSE_DEG = 5.0, math.degrees(math.atan2(3.0, 4.0))
@@ -81,6 +83,7 @@ def test_gps_input_and_hil_gps_give_the_velocity_unless_it_is_flagged_unknown():
     assert math.isnan(unknown.ground_speed_mps) and math.isnan(unknown.course_deg)
 
 
+@pytest.mark.scenario
 @pytest.mark.parametrize("noise, sigma_mps", [("ideal", 0.0), ("gnss-module", 0.1)])
 def test_the_sitl_receiver_reports_the_plants_velocity_with_its_profiles_noise(noise, sigma_mps):
     from daemon_helpers import fly, ready_vehicle, truth_position
@@ -109,6 +112,7 @@ def test_the_sitl_receiver_reports_the_plants_velocity_with_its_profiles_noise(n
     assert max(abs(e[1]) for e in errors) <= math.degrees(4 * sigma_mps / speed) + 1.0
 
 
+@pytest.mark.scenario
 def test_gps_raw_int_carries_the_receivers_speed_and_course_or_says_unknown():
     from daemon_helpers import ready_vehicle
 

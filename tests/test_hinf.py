@@ -12,6 +12,8 @@ from fcd.control.hinf import (GAMMA_RTOL, REGULARIZATION_EPS_RADS, THESIS_GAMMAS
 from fcd.control.weights import THESIS_HINF
 from fcd.models.reduced import MODES, reduced_model
 
+pytestmark = pytest.mark.unit
+
 REPORT_KEYS = (
     "gamma_initial", "gamma_normalized", "regularization_eps", "full_order", "reduced_order",
     "thesis_full_order", "thesis_reduced_order", "hsv", "discretization", "design_time_s",

@@ -23,6 +23,8 @@ from fcd.errors import ParameterError
 from fcd.models.reduced import MODES, reduced_model
 from sitl.scenarios import run_scenario
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture(scope="module")
 def designs():
@@ -197,6 +199,7 @@ def test_the_generalized_plant_with_measured_rates_and_input_sensitivity_has_the
 
 # --- the procedure -----------------------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", list(MODES))
 def test_the_procedure_picks_the_stored_tuned_weights(mode):
     result = tune_hinf(mode)
@@ -243,6 +246,7 @@ def test_tuned_hinf_reads_the_kalman_filters_rates(designs, mode):
 
 # --- the flights (non-linear plant, true state) ------------------------------------------------
 
+@pytest.mark.scenario
 def test_tuned_hinf_althold_settles_within_4_s_with_at_most_5_percent_and_recovers_the_pull():
     result = flown("althold-step")
     z = result.steps["z"]
@@ -253,6 +257,7 @@ def test_tuned_hinf_althold_settles_within_4_s_with_at_most_5_percent_and_recove
     assert result.saturation_s == 0.0
 
 
+@pytest.mark.scenario
 def test_tuned_hinf_gnss_square_mean_error_at_most_0_15_m_and_recovers_from_gusts_within_2_8_s():
     result = flown("gnss-square")
     assert result.position_error_mean_m <= 0.15
@@ -261,6 +266,7 @@ def test_tuned_hinf_gnss_square_mean_error_at_most_0_15_m_and_recovers_from_gust
     assert result.saturation_s == 0.0
 
 
+@pytest.mark.scenario
 @pytest.mark.parametrize("variable", ["psi", "theta", "phi"])
 def test_tuned_hinf_stabilize_beats_the_thesis_simulation(variable):
     """Thesis 4.3: H-infinity settles within 1.1 s with under 3 % overshoot."""

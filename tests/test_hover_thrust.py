@@ -15,6 +15,8 @@ from fcd.models.vehicle import VehicleParameters
 from fcd.modes.base import PilotInput
 from fcd.params.registry import ParameterSet
 
+pytestmark = pytest.mark.unit
+
 DT_S = 0.01
 
 
@@ -119,6 +121,7 @@ def _hovering_heavy(params=None, seconds=30.0):
     return core, hw
 
 
+@pytest.mark.scenario
 def test_a_heavier_vehicle_is_learned_in_flight_centres_stabilize_and_is_saved_at_disarm():
     """20 % heavier than configured: Guided teaches the core the thrust the vehicle it flies hovers at.
 
@@ -144,6 +147,7 @@ def test_a_heavier_vehicle_is_learned_in_flight_centres_stabilize_and_is_saved_a
     assert core.hover.thrust_n == pytest.approx(core.params["MOT_THST_HOVER"] * core.hover.full_thrust_n)
 
 
+@pytest.mark.scenario
 def test_without_learning_the_heavier_vehicle_cannot_climb_to_its_altitude_in_guided():
     """MOT_HOVER_LEARN = 0: the configured m g, 20 % short, and the GNSS loop's z integrator, which runs only
     within 0.2 m of the reference (the z step's overshoot needs it), does not trim the sag: the vehicle

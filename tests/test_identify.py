@@ -30,6 +30,8 @@ from fcd.identify.thrust_fit import (
 )
 from fcd.models.thrust import ThrustCurve
 
+pytestmark = pytest.mark.unit
+
 G = THESIS_GRAVITY_MPS2
 EQ_3_5 = (5.441e-5, 0.01586, 0.014808)  # F = a PWM^2 + b PWM + c [N]
 EQ_3_6 = (-1.983, 47.84, 3.835)  # PWM = a F^2 + b F + c
@@ -346,6 +348,7 @@ def test_fcd_main_identify(capsys):
     assert "--mass" in capsys.readouterr().err
 
 
+@pytest.mark.e2e
 def test_installed_console_script_inertia_json():
     script = shutil.which("fcd", path=str(Path(sys.executable).parent)) or shutil.which("fcd")
     assert script is not None, "the fcd console script is not installed"

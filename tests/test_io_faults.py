@@ -20,6 +20,8 @@ from mavlink_helpers import VehicleProcess, mavutil
 from test_mavlink_mission import _upload
 from test_mavlink_params import _set
 
+pytestmark = pytest.mark.e2e
+
 m = mavutil.mavlink
 ARM, TAKEOFF, LAND, SET_MODE = 400, 22, 21, 176
 GUIDED = 4
@@ -138,6 +140,7 @@ def test_a_full_filesystem_in_flight_stops_logging_refuses_store_writes_and_the_
 # -- each path alone, in process ----------------------------------------------------------------------------
 
 
+@pytest.mark.unit
 def test_stores_that_cannot_be_read_at_start_are_reported_and_the_daemon_starts_on_defaults(tmp_path):
     from fcd.mission.store import load_mission
     from fcd.params.registry import ParameterSet
@@ -167,6 +170,7 @@ def test_a_signing_key_that_cannot_be_read_at_start_is_exit_2_with_one_line(tmp_
         f"fcd run: config: signing.key_path: cannot read {blocker / 'signing.key'} (Not a directory)"]
 
 
+@pytest.mark.scenario
 def test_a_period_that_cannot_be_encoded_is_dropped_and_counted_and_the_log_goes_on(tmp_path):
     import dataclasses
 
@@ -239,6 +243,7 @@ async def test_a_telemetry_builder_that_raises_loses_its_message_not_the_link(mo
         client.close()
 
 
+@pytest.mark.unit
 def test_a_sensor_source_whose_poll_raises_loses_its_samples_not_the_period():
     from fcd.messages import BaroSample
     from fcd.sensors.hub import SourceHub

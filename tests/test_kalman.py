@@ -24,6 +24,8 @@ from sitl.noise import get_profile
 from sitl.plant import Plant, PlantConfig
 from sitl.sensors import SensorSuite
 
+pytestmark = pytest.mark.unit
+
 VEHICLE = VehicleParameters()
 PERIOD_S = 0.01
 GROUND_HPA = pressure_from_altitude_hpa(THESIS_HOME.alt_amsl_m)

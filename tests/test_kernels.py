@@ -21,6 +21,8 @@ import pytest
 
 from fcd import kernels
 
+pytestmark = pytest.mark.e2e
+
 TESTS = Path(__file__).resolve().parent
 
 _FLIGHT = """
@@ -127,6 +129,7 @@ def test_a_missing_module_is_built_at_start_or_its_reason_told(tmp_path, monkeyp
     assert kernels.ensure_built() is None  # built: nothing to do
 
 
+@pytest.mark.unit
 def test_checked_ahead_of_time_kernels_refuse_arguments_they_would_misread():
     """The suite runs with FCD_KERNELS_CHECK=1 (conftest): a strided, read-only, mistyped or misshaped array,
     or a float for an integer, is refused naming the argument, where the unchecked module would misread it."""

@@ -8,6 +8,8 @@ import pytest
 from fcd.daemon.land_detector import LandDetector
 from fcd.params.registry import ParameterSet
 
+pytestmark = pytest.mark.unit
+
 PERIOD_S = 0.01
 
 

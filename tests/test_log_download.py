@@ -12,9 +12,13 @@ import re
 import time
 from pathlib import Path
 
+import pytest
+
 from mavlink_helpers import MavProxy, VehicleProcess, free_udp_port, mavsdk_autopilot, mavutil
 
 from mavsdk.asyncio.plugins.log_files import LogFilesAsync  # noqa: E402  (a test dependency: never skipped)
+
+pytestmark = pytest.mark.e2e
 
 M = mavutil.mavlink
 

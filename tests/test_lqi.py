@@ -15,6 +15,8 @@ from fcd.models.reduced import MODES, reduced_model
 from fcd.models.vehicle import VehicleParameters
 from sitl.metrics import step_metrics
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture(autouse=True)
 def private_cache(tmp_path, monkeypatch):

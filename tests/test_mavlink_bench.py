@@ -6,7 +6,11 @@ machine's timings are its own.  Only the structure is checked here.
 
 import math
 
+import pytest
+
 from bench.registry import registry
+
+pytestmark = pytest.mark.e2e
 
 
 def _timings(figures: dict, *keys: str) -> None:

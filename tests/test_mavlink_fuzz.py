@@ -22,6 +22,8 @@ from mavlink_helpers import VehicleProcess, free_udp_port, mavutil
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common  # noqa: E402
 
+pytestmark = pytest.mark.e2e
+
 M = mavutil.mavlink
 #: How long a reply may take [s]: only a hung daemon takes that long.
 REPLY_S = 30.0

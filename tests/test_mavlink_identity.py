@@ -12,9 +12,13 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from fcd.mavlink.telemetry import CAPABILITIES
 from mavlink_helpers import VehicleProcess, mavutil
 from pymavlink.dialects.v20 import ardupilotmega
+
+pytestmark = pytest.mark.e2e
 
 M = mavutil.mavlink
 #: How long a reply may take on the wall clock [s]: only a hang takes that long.

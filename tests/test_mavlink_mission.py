@@ -14,6 +14,8 @@ from fcd.mission.items import MissionCommand, MissionItem
 from fcd.mission.store import load_mission, save_mission
 from mavlink_helpers import VehicleProcess, mavutil
 
+pytestmark = pytest.mark.unit
+
 REL = mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 #: How long a reply may take [s]: only a hung daemon takes that long.
 REPLY_S = 30.0
@@ -181,6 +183,7 @@ def _download(vehicle, order=None):
     return [got[i] for i in range(count)]
 
 
+@pytest.mark.e2e
 def test_upload_download_refusals_clear_and_restart(tmp_path):
     with VehicleProcess(tmp_path) as vehicle:
         home = vehicle.recv("GLOBAL_POSITION_INT", timeout=REPLY_S)
@@ -240,6 +243,7 @@ def test_upload_download_refusals_clear_and_restart(tmp_path):
         assert len(_download(vehicle)) == 1  # home only
 
 
+@pytest.mark.e2e
 def test_a_mission_flies_with_current_and_reached_reports(tmp_path):
     with VehicleProcess(tmp_path, extra_config="") as vehicle:
         home = vehicle.recv("GLOBAL_POSITION_INT", timeout=REPLY_S)
@@ -285,6 +289,7 @@ def _fields(m):
     return (m.frame, m.command, m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z, m.autocontinue)
 
 
+@pytest.mark.e2e
 def test_every_item_downloads_as_it_was_uploaded_also_after_a_restart(tmp_path):
     with VehicleProcess(tmp_path) as vehicle:
         here = vehicle.recv("GLOBAL_POSITION_INT", timeout=REPLY_S)

@@ -13,6 +13,8 @@ from fcd.mavlink.params_protocol import ParamRefusal, ParamTable, ParamType, flo
 from fcd.params.registry import ParameterSet, declared
 from mavlink_helpers import VehicleProcess, mavutil
 
+pytestmark = pytest.mark.unit
+
 #: How long a reply may take [s]: only a hung daemon takes that long.
 REPLY_S = 30.0
 TOOL_NAMES = ("FRAME_CLASS", "FRAME_TYPE", "PILOT_TKOFF_ALT", "WPNAV_SPEED", "RTL_ALT", "FS_GCS_ENABLE",
@@ -133,6 +135,7 @@ def _set(vehicle, name, value, kind=mavutil.mavlink.MAV_PARAM_TYPE_REAL32, texts
     return vehicle.recv(["PARAM_VALUE", "STATUSTEXT"], echo, REPLY_S)
 
 
+@pytest.mark.e2e
 def test_a_ground_station_lists_reads_and_sets_parameters(tmp_path):
     with VehicleProcess(tmp_path) as vehicle:
         listed = _download(vehicle)
@@ -166,6 +169,7 @@ def test_a_ground_station_lists_reads_and_sets_parameters(tmp_path):
         assert _read(vehicle, "WPNAV_SPEED").param_value == 250.0
 
 
+@pytest.mark.e2e
 def test_mavlink_ftp_opens_the_parameter_file_at_once(tmp_path):
     with VehicleProcess(tmp_path) as vehicle:
         # OpenFileRO "@PARAM/param.pck", as MAVProxy asks first (tests/test_ftp.py reads it through)
@@ -180,6 +184,7 @@ def test_mavlink_ftp_opens_the_parameter_file_at_once(tmp_path):
         assert int.from_bytes(data[12:16], "little") > 6  # the file's size: more than its header
 
 
+@pytest.mark.e2e
 def test_every_declaring_module_is_in_the_table_whoever_imports_first():
     """The wire table must not depend on which modules a process happened to import."""
     import pathlib

@@ -11,6 +11,8 @@ from fcd.mavlink.signing import (SignatureChecker, Verdict, key_from_passphrase,
                                  store_key)
 from mavlink_helpers import VehicleProcess, mavutil
 
+pytestmark = pytest.mark.unit
+
 M = mavutil.mavlink
 KEY = key_from_passphrase("correct horse battery staple")
 #: How long a reply may take [s]: only a hung daemon takes that long.
@@ -61,6 +63,7 @@ def _signed_client(vehicle, key=KEY):
     vehicle.client.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=lambda *a: True)
 
 
+@pytest.mark.e2e
 def test_a_daemon_that_requires_signing(tmp_path):
     config = f'[signing]\nkey_path = "{tmp_path / "signing.key"}"\nrequire = true\n'
     with VehicleProcess(tmp_path, extra_config=config) as vehicle:

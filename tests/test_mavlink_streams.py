@@ -15,9 +15,12 @@ from fcd.mavlink.dialect import mavlink
 from fcd.mavlink.telemetry import CAPABILITIES, flight_sw_version
 from mavlink_helpers import VehicleProcess, free_udp_port, mavutil
 
+pytestmark = pytest.mark.e2e
+
 M = mavutil.mavlink
 
 
+@pytest.mark.unit
 def test_the_schedule_keeps_default_rates_and_obeys_requests():
     s = StreamSchedule()
     assert s.interval_us(MESSAGE_IDS["ATTITUDE"]) == 100_000
@@ -33,6 +36,7 @@ def test_the_schedule_keeps_default_rates_and_obeys_requests():
     assert not s.set_group(99, 1.0, True)
 
 
+@pytest.mark.unit
 def test_a_stream_is_sent_at_its_rate_by_a_50_hz_loop():
     """The schedule on given times, no clock: 10 Hz from a 50 Hz loop is one send every fifth tick."""
     s = StreamSchedule()
@@ -40,6 +44,7 @@ def test_a_stream_is_sent_at_its_rate_by_a_50_hz_loop():
     assert len(sent) == 100 and set(b - a for a, b in zip(sent, sent[1:])) == {5}
 
 
+@pytest.mark.unit
 def test_capabilities_are_honest():
     for bit in (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT, M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
                 M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT, M.MAV_PROTOCOL_CAPABILITY_MAVLINK2, M.MAV_PROTOCOL_CAPABILITY_FTP,
@@ -192,6 +197,7 @@ def test_garbage_and_broken_frames_are_dropped_and_the_vehicle_still_answers(tmp
         assert vehicle.recv("HEARTBEAT", timeout=ANSWER_S) is not None
 
 
+@pytest.mark.unit
 def test_the_hosts_own_battery_is_a_second_instance(tmp_path):
     from fcd.mavlink.telemetry import host_battery
 
@@ -297,6 +303,7 @@ def test_rc_override_is_pilot_input(tmp_path):
         assert not [text for text in texts if "failsafe" in text], texts
 
 
+@pytest.mark.scenario
 def test_gps_raw_int_is_the_receivers_fix_not_the_estimate():
     from daemon_helpers import ready_vehicle
     from fcd.mavlink.telemetry import gps_raw_int

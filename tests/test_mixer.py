@@ -11,6 +11,8 @@ from fcd.mixing import Mixer, compensate_thrust, input_matrix
 from fcd.models.motors import motor_for_test, motor_table
 from fcd.models.vehicle import VehicleParameters
 
+pytestmark = pytest.mark.unit
+
 FRAMES = ("+", "X")
 ORDERS = ("ardupilot", "thesis")
 force = st.floats(min_value=0.05, max_value=7.5)

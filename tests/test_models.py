@@ -14,6 +14,8 @@ from fcd.models.reduced import MODES, SAMPLE_TIME_S, all_reduced_models, reduced
 from fcd.models.thrust import ThrustCurve
 from fcd.models.vehicle import VehicleParameters
 
+pytestmark = pytest.mark.unit
+
 MODELS = ("newton-euler", "euler-lagrange")
 
 

@@ -17,6 +17,8 @@ from fcd.models.vehicle import VehicleParameters
 from fcd.params.registry import ParameterSet
 from sitl.plant import Plant, PlantConfig
 
+pytestmark = pytest.mark.scenario
+
 #: motor number -> (position, spin seen from above), as ArduPilot's documentation shows them.
 ARDUPILOT_DOCS = {
     "X": {1: ("front-right", "CCW"), 2: ("rear-left", "CCW"), 3: ("front-left", "CW"), 4: ("rear-right", "CW")},
@@ -50,6 +52,7 @@ def drops_and_turns(vehicle: VehicleParameters, weak: int) -> tuple[str, str]:
     return "-".join(p for p in (along, across) if p), ("CCW" if yaw_rate > 0 else "CW")
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("frame", ["X", "+"])
 def test_the_plants_motors_sit_and_turn_where_arducopters_docs_show_them(frame):
     vehicle = VehicleParameters(frame=frame)

@@ -13,6 +13,8 @@ import pytest
 from fcd.mavlink.dialect import mavlink as M
 from mavlink_helpers import VehicleProcess
 
+pytestmark = pytest.mark.e2e
+
 ANSWER_S = 30.0
 #: test letter -> the output (servoN) that drives the motor at that place.
 OUTPUT_OF_LETTER = {

@@ -23,6 +23,8 @@ from fcd.mavlink.params_protocol import ParamRefusal, ParamTable
 from fcd.params.registry import Parameter, ParameterSet, declare, declared
 from mavlink_helpers import VehicleProcess, free_udp_port, mavsdk_autopilot, mavutil
 
+pytestmark = pytest.mark.unit
+
 M = mavutil.mavlink
 #: The fields ArduPilot's generator writes from a parameter's @ tags (Tools/autotest/param_metadata).
 PDEF_FIELDS = {"DisplayName", "Description", "User", "Units", "Range", "Increment", "Values", "Bitmask",
@@ -122,6 +124,7 @@ def test_documented_values_and_bits_are_enforced():
         wire.decode_set("DOC_TEST_KINDS", 8.0)
 
 
+@pytest.mark.e2e
 def test_the_command_writes_both_layouts(tmp_path):
     pdef, component = tmp_path / "apm.pdef.json", tmp_path / "parameter.json"
     for fmt, path in (("pdef", pdef), ("component", component)):
@@ -133,6 +136,7 @@ def test_the_command_writes_both_layouts(tmp_path):
     assert pdef.read_text().startswith('{\n  "fcd": {')  # indent 2, keys sorted, as ArduPilot writes it
 
 
+@pytest.mark.e2e
 def test_component_metadata_message_over_pymavlink(tmp_path):
     with VehicleProcess(tmp_path) as vehicle:
         vehicle.drain()
@@ -168,6 +172,7 @@ async def _mavsdk_parameter_metadata(port: int) -> str:
             waiting = asyncio.ensure_future(updates.__anext__())
 
 
+@pytest.mark.e2e
 def test_mavsdk_reads_fcds_parameter_documentation(tmp_path):
     port = free_udp_port()
     with VehicleProcess(tmp_path, extra_links=[f"udpout:127.0.0.1:{port}"]):

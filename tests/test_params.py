@@ -16,6 +16,8 @@ from fcd.errors import ParameterError
 from fcd.params.registry import NAME_MAX_CHARS, ParameterSet, declared
 from fcd.params.store import STORE_FORMAT, load_parameters, save_parameters
 
+pytestmark = pytest.mark.unit
+
 
 def test_every_parameter_is_declared_with_a_short_name_unit_range_and_description():
     table = declared()
@@ -94,6 +96,7 @@ WRITER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.e2e
 def test_the_store_survives_a_kill_during_a_write(tmp_path):
     """SIGKILL a process that rewrites the store continuously: every read after finds a whole store.
 

@@ -6,6 +6,8 @@ import pytest
 from fcd.errors import ParameterError
 from sitl.pilot import HOVER_STICK, ThrottlePilot
 
+pytestmark = pytest.mark.unit
+
 
 def test_the_stick_never_moves_faster_than_its_rate_bound():
     rng = np.random.default_rng(7)

@@ -11,6 +11,8 @@ from fcd.models.vehicle import VehicleParameters
 from sitl.disturbances import Disturbances, Gusts, Push
 from sitl.plant import Plant, PlantConfig
 
+pytestmark = pytest.mark.unit
+
 MODELS = ("newton-euler", "euler-lagrange")
 G = 9.807
 

@@ -21,6 +21,8 @@ from sitl.plant import Plant, PlantConfig
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
 
+pytestmark = pytest.mark.unit
+
 MODELS = ("newton-euler", "euler-lagrange")
 G = 9.807
 
@@ -168,6 +170,7 @@ def _flight(vehicle: VehicleParameters, model: str) -> np.ndarray:
     return np.array(rows)
 
 
+@pytest.mark.scenario
 @pytest.mark.parametrize("model", MODELS)
 def test_nominal_motors_and_mount_fly_bit_for_bit_as_the_plant_without_them(model):
     explicit = VehicleParameters(motor_thrust_scale=[1, 1, 1, 1], motor_time_constant_s=0,

@@ -16,6 +16,8 @@ from fcd.models.vehicle import VehicleParameters, load_vehicle
 from sitl.disturbances import Disturbances, Gusts, Push
 from sitl.plant import Plant, PlantConfig
 
+pytestmark = pytest.mark.unit
+
 REFERENCE = Path(__file__).resolve().parent / "data" / "plant_reference.npz"
 CASES = (("newton-euler", "X", 0.0), ("newton-euler", "+", 0.02), ("euler-lagrange", "X", 0.02),
          ("euler-lagrange", "+", 0.0))
@@ -158,6 +160,7 @@ def test_a_cg_offset_does_not_change_the_controller_design(tmp_path, monkeypatch
     assert np.array_equal(first.d_c, offset.d_c)
 
 
+@pytest.mark.scenario
 def test_althold_lqi_trims_a_forward_cg_out_with_the_moment_balance_r_x_f_asks_for():
     """The transient pitches the nose down; then the theta integrator holds it level, with the front
     motors carrying more: F_front (L_x - c) = F_rear (L_x + c), so the thrust's moment about the CG is zero."""

@@ -16,6 +16,8 @@ from sitl.disturbances import Push
 from sitl.scenario_library import SCENARIO_SPECS
 from sitl.scenarios import run_scenario
 
+pytestmark = pytest.mark.scenario
+
 
 @functools.lru_cache(maxsize=None)
 def flown(name, controller, design, noise="ideal"):

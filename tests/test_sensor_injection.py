@@ -21,6 +21,8 @@ from fcd.messages import AccelSample, BaroSample, GnssSample, GyroSample, MagSam
 from fcd.models.rigid_body import rotation_body_to_world
 from fcd.sensors.injection import GPS_UTC_LEAP_S, InjectionDecoder, InjectionSource, gnss_sample_from_position
 
+pytestmark = pytest.mark.unit
+
 NAN = float("nan")
 ALL_FIELDS = 0x1FFF
 ZERO21 = [0.0] * 21
@@ -124,6 +126,7 @@ def test_the_source_reports_a_silent_kind():
     assert status.samples == 5 and len(source.poll(10.6)) == 5 and source.poll(10.6) == []
 
 
+@pytest.mark.e2e
 async def test_a_pymavlink_client_injects_through_the_vehicle_endpoint():
     core, hardware = ready_vehicle(settle_s=0.1)
     daemon = Daemon(core, hardware, Pacing(lockstep=True))

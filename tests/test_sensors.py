@@ -26,6 +26,8 @@ from sitl.noise import GNSS_MODULE, PROFILE_NAMES, THESIS_PHONE, get_profile
 from sitl.plant import Plant
 from sitl.sensors import EARTH_FIELD_ENU_UT, SensorRates, SensorSuite
 
+pytestmark = pytest.mark.unit
+
 LOCAL = make_projection("local", THESIS_HOME)  # shared: saves building PROJ pipelines per suite
 
 

@@ -25,6 +25,8 @@ from mavlink_helpers import VehicleProcess, mavutil
 from sitl.bench_user import BenchUser
 from sitl.sensors import earth_field_enu_ut
 
+pytestmark = pytest.mark.unit
+
 
 def _sphere(n, radius_ut, rng):
     d = rng.normal(size=(n, 3))
@@ -79,6 +81,7 @@ def test_the_six_position_fit_recovers_offsets_and_scales_from_positions_a_littl
         fit_accel_six(np.array([g * np.array(up) / 1.5 for up in POSITION_UP_FLU]), g)
 
 
+@pytest.mark.scenario
 def test_the_bench_user_stands_the_plant_where_each_position_has_its_up():
     core, hw = ready_vehicle(settle_s=0.1)
     user = BenchUser(hw.simulation.plant)
@@ -91,6 +94,7 @@ def test_the_bench_user_stands_the_plant_where_each_position_has_its_up():
     assert np.allclose(hw.simulation.plant.truth().specific_force_flu_mps2, (0.0, 0.0, core.vehicle.gravity_mps2))
 
 
+@pytest.mark.scenario
 def test_the_six_position_calibration_finds_the_sitl_accelerometer_biases_and_applies_them():
     core, hw = ready_vehicle(noise="gnss-module", seed=7)
     core.sensors.on_position = BenchUser(hw.simulation.plant).place
@@ -123,6 +127,7 @@ def test_the_six_position_calibration_finds_the_sitl_accelerometer_biases_and_ap
     assert np.allclose(core.sensors.corrections.apply(raw).accel_flu_mps2, truth, atol=0.02)
 
 
+@pytest.mark.scenario
 def test_a_position_the_vehicle_is_not_in_fails_the_six_position_calibration_and_stores_nothing():
     core, hw = ready_vehicle(noise="gnss-module", seed=7)  # nobody turns it
     assert core.calibrate("accel6").ok
@@ -141,6 +146,7 @@ def test_a_position_the_vehicle_is_not_in_fails_the_six_position_calibration_and
     assert not any("calibration" in reason for reason in core.prearm_failures())
 
 
+@pytest.mark.scenario
 def test_a_compass_calibration_the_bench_user_turns_for_waits_to_be_accepted_and_finds_the_hard_iron():
     core, hw = ready_vehicle(noise="gnss-module", seed=7)
     user = BenchUser(hw.simulation.plant)
@@ -241,6 +247,7 @@ def test_a_bad_sensors_config_is_refused_naming_the_key(tmp_path, text, key):
     assert key in str(refused.value) and "\n" not in str(refused.value)
 
 
+@pytest.mark.e2e
 def test_fcd_run_exits_2_naming_a_bad_sensors_key(tmp_path):
     path = tmp_path / "fcd.toml"
     path.write_text('[sensors.gnss]\nkind = "glonass"\n')
@@ -257,6 +264,7 @@ def _statustext(v, condition, timeout_s: float = 30.0) -> str:
     return m.text
 
 
+@pytest.mark.e2e
 def test_preflight_calibration_from_a_ground_station_is_stored_reported_and_refused_armed(tmp_path):
     calibration = mavutil.mavlink.MAV_CMD_PREFLIGHT_CALIBRATION
     with VehicleProcess(tmp_path, extra_config='[sitl]\nnoise = "gnss-module"\n', params={"FS_GCS_ENABLE": 0}) as v:

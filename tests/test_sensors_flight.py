@@ -18,12 +18,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from fcd.frames import quaternion_from_thesis_euler
 from fcd.geodesy.projection import HomeLocation, make_projection
 from mavlink_helpers import VehicleProcess, free_tcp_port, mavutil
 from sitl.compass_calibration import turned_compass_calibration
 from sitl.sensors import EARTH_FIELD_DECLINATION_DEG
+
+pytestmark = pytest.mark.e2e
 
 SEED = 3
 #: Targets (issue 8): attitude RMS error over the flight (from lift-off to the end of the hold window; the

@@ -19,6 +19,8 @@ import sys
 import threading
 import time
 
+import pytest
+
 from fcd.models.vehicle import VehicleParameters
 from mavlink_helpers import free_udp_port, mavutil
 from sitl.iio_tree import IioTree
@@ -26,6 +28,8 @@ from sitl.loopback import stop_process
 from sitl.plant import Plant
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
+
+pytestmark = pytest.mark.e2e
 
 GYRO = mavutil.mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
 ACCEL = mavutil.mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL

@@ -21,6 +21,8 @@ from fcd.sensors.plausibility import SensorMonitor, implausible
 from sitl.sensors import EARTH_FIELD_DECLINATION_DEG
 from sitl.vehicle import fly, make_sitl_vehicle
 
+pytestmark = pytest.mark.scenario
+
 ALL = ("gyro", "accel", "mag", "baro", "gnss")
 
 
@@ -54,6 +56,7 @@ class Injecting:
         return getattr(self.hardware, name)
 
 
+@pytest.mark.unit
 def test_implausible_samples_each_have_their_reason():
     nan = math.nan
     assert implausible(AccelSample(0.0, (0.0, 0.0, 200.0))).startswith("specific force 200")
@@ -64,6 +67,7 @@ def test_implausible_samples_each_have_their_reason():
     assert implausible(GyroSample(nan, (0.0, 0.0, 0.0))) == "non-finite time stamp"
 
 
+@pytest.mark.unit
 def test_the_monitor_finds_stale_stuck_and_implausible_sensors_and_forgets_them_when_they_recover():
     monitor = SensorMonitor(expected=("baro",), stuck_after_s=1.0)
     assert monitor.faults(0.0) == {"baro": "no samples yet"}

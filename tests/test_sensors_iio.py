@@ -31,6 +31,8 @@ from sitl.plant import Plant
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
 
+pytestmark = pytest.mark.e2e
+
 KINDS = (AccelSample, GyroSample, MagSample, BaroSample)
 #: The bench's period [s].
 PERIOD_S = 0.01
@@ -124,6 +126,7 @@ def test_discovery_finds_the_parts_by_name_with_their_channels_scales_and_buffer
     assert discover(tmp_path / "nowhere") == []
 
 
+@pytest.mark.unit
 def test_scan_types_and_the_kernel_alignment_of_a_scan():
     assert parse_scan_type("le:s12/16>>4").bits == 12
     with pytest.raises(ValueError, match="not an IIO scan type"):
@@ -233,6 +236,7 @@ def test_the_sensors_benchmark_reports_every_source_and_the_ahrs():
         assert result[f"{name}_p50_us"] > 0 and result[f"{name}_p99_us"] >= result[f"{name}_p50_us"], name
 
 
+@pytest.mark.unit
 def test_offsets_per_channel_and_a_device_without_a_complete_vector(tmp_path):
     device = tmp_path / "iio:device3"
     device.mkdir()

@@ -11,6 +11,8 @@ from sitl.plant import Plant, PlantConfig
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
 
+pytestmark = pytest.mark.unit
+
 
 def gusty_hover(seed: int, profile: str = "thesis-phone") -> Simulation:
     vehicle = VehicleParameters()

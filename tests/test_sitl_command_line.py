@@ -21,6 +21,8 @@ from fcd.daemon.config import sitl_links
 from mavlink_helpers import free_tcp_port, free_udp_port, mavutil
 from sitl.loopback import stop_process
 
+pytestmark = pytest.mark.e2e
+
 M = mavutil.mavlink
 #: ArduPilot SITL's CMAC field, sim_vehicle.py's default location (lat, lon, alt AMSL, heading).
 CMAC = (-35.363261, 149.165230, 584.0, 353.0)

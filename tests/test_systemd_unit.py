@@ -21,6 +21,8 @@ from fcd.daemon.runtime import LAND_ON_EXIT_TIMEOUT_S
 from mavlink_helpers import mavutil
 from sitl.loopback import free_udp_port
 
+pytestmark = pytest.mark.e2e
+
 UNIT = Path(__file__).resolve().parents[1] / "systemd" / "fcd.service"
 
 
@@ -35,6 +37,7 @@ def _seconds(value: str) -> float:
     return float(value.removesuffix("s"))
 
 
+@pytest.mark.unit
 def test_the_unit_waits_for_the_loop_watches_it_and_restarts_only_what_a_restart_can_fix():
     service = _service()
     assert service["Type"] == "notify" and service["NotifyAccess"] == "main"

@@ -20,7 +20,10 @@ from fcd.daemon.design_params import CONTROLLER_KINDS
 from fcd.daemon.land_detector import LandDetector
 from fcd.params.registry import ParameterSet
 
+pytestmark = pytest.mark.scenario
 
+
+@pytest.mark.unit
 def test_a_take_off_is_on_the_skids_until_it_has_climbed_the_lift_off_height():
     params, detector = ParameterSet(), LandDetector()
     assert not detector.on_skids(0.0, params)  # landed, no take-off asked for

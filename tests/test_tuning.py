@@ -11,7 +11,10 @@ from fcd.control.weights import TUNED_LQI
 from fcd.models.reduced import reduced_model
 from fcd.models.vehicle import VehicleParameters
 
+pytestmark = pytest.mark.unit
 
+
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["stabilize", "althold", "gnss"])
 def test_the_procedure_picks_the_stored_tuned_weights(mode):
     result = tune_lqi(mode)

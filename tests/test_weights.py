@@ -9,6 +9,8 @@ from fcd.control.weights import THESIS_HINF, THESIS_LQI, TUNED_HINF, HinfWeights
 from fcd.errors import ParameterError
 from fcd.models.reduced import reduced_model
 
+pytestmark = pytest.mark.unit
+
 _HINF = {"ws_rads": 1e-4, "ms": 1e-4, "ck": 1e3, "mk": 20.0, "wk_rads": 20.0}  # eq. 4.38
 _Q = (1, .1, 1, .1, 1, .1, 10, 40, 40)  # eq. 4.32
 
