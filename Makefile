@@ -14,7 +14,7 @@ DESK_ENV   = $(VENV)/.installed-desk
 TEST_ENV   = $(VENV)/.installed-test
 TOOLS_VENV = .venv-tools
 
-.PHONY: demo square test bench thesis-comparison constraints wheels-check clean
+.PHONY: demo square test test-fast bench thesis-comparison constraints wheels-check clean
 
 $(DAEMON_ENV): pyproject.toml constraints/daemon.txt
 	$(PYTHON) -m venv $(VENV)
@@ -53,6 +53,12 @@ test: $(TEST_ENV) toolchain
 	$(MAKE) firmware
 	$(BIN)/python -m fcd.kernels build
 	$(BIN)/python -m pytest -q -n auto --maxprocesses $(TEST_WORKERS) --dist loadfile
+
+## test-fast: set up, then run the fast layer for everyday work: the unit tests but the slow ones (README,
+## "Tests"), a test per worker as it frees
+test-fast: $(TEST_ENV) toolchain
+	$(BIN)/python -m fcd.kernels build
+	$(BIN)/python -m pytest -q -m "unit and not slow" -n auto --maxprocesses $(TEST_WORKERS) --dist worksteal
 
 ## bench: every benchmark, as a table
 bench: $(TEST_ENV) toolchain
