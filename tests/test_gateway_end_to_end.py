@@ -151,20 +151,20 @@ def test_sigkill_in_flight_makes_the_simulated_gateway_stop_every_motor_within_i
                               stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         assert client.wait_heartbeat(timeout=60) is not None
-        deadline = time.time() + 60
+        deadline = time.monotonic() + 60
         while _command(client, 176, 1, 4) != 0:  # Guided, once the control loop answers (a cold design cache)
-            assert time.time() < deadline, "Guided never accepted"
+            assert time.monotonic() < deadline, "Guided never accepted"
             time.sleep(0.2)
         while _command(client, 400, 1) != 0:  # arm, once the filter has aligned
-            assert time.time() < deadline, "never ready to arm"
+            assert time.monotonic() < deadline, "never ready to arm"
             time.sleep(0.2)
         assert _command(client, 22, 0, 0, 0, 0, 0, 0, 3.0) == 0  # take off to 3 m
-        deadline = time.time() + 60
+        deadline = time.monotonic() + 60
         while True:
             m = client.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=1.0)
             if m is not None and m.relative_alt > 2000:
                 break
-            assert time.time() < deadline, "never climbed"
+            assert time.monotonic() < deadline, "never climbed"
         os.kill(daemon.pid, signal.SIGKILL)
         daemon.wait(timeout=10)
         # The gateway, orphaned, runs on for ORPHAN_LINGER_S of wall time: its record shows the fall.
@@ -240,21 +240,21 @@ def test_fcd_run_sitl_flies_a_gateway_on_a_serial_port_and_ignores_its_corrupt_f
                                   stderr=subprocess.PIPE, text=True)
         try:
             assert client.wait_heartbeat(timeout=60) is not None
-            deadline = time.time() + 10  # the first SYS_STATUS may precede the board's first telemetry
+            deadline = time.monotonic() + 10  # the first SYS_STATUS may precede the board's first telemetry
             while (battery := client.recv_match(type="SYS_STATUS", blocking=True, timeout=1.0)) is None \
                     or battery.voltage_battery in (0, 65535):
-                assert time.time() < deadline, "no battery voltage from the board"
+                assert time.monotonic() < deadline, "no battery voltage from the board"
             assert abs(battery.voltage_battery - 11600) <= 30
             assert _command(client, 176, 1, 4) == 0
-            deadline = time.time() + 60
+            deadline = time.monotonic() + 60
             while _command(client, 400, 1) != 0:
-                assert time.time() < deadline, "never ready to arm"
+                assert time.monotonic() < deadline, "never ready to arm"
                 time.sleep(0.2)
             assert _command(client, 22, 0, 0, 0, 0, 0, 0, 3.0) == 0
             altitude_mm = lambda: client.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=2.0)
-            deadline = time.time() + 60
+            deadline = time.monotonic() + 60
             while (m := altitude_mm()) is None or m.relative_alt < 2800:
-                assert time.time() < deadline, "never climbed"
+                assert time.monotonic() < deadline, "never climbed"
             lie = Telemetry(99, uptime_ms=1, battery_mv=5000, battery_adc=256, flags=StatusFlags(0), last_sequence=0,
                             crc_errors=0, header_errors=0, rejected_frames=0, dropped_frames=0, rx_overruns=0,
                             pulse_us=(1000,) * 4)
@@ -265,8 +265,8 @@ def test_fcd_run_sitl_flies_a_gateway_on_a_serial_port_and_ignores_its_corrupt_f
                           b"\xa5\x5a\x09\x81\x00\x00\x00\x00"):
                 board.command(f"inject {chunk.hex()}")
                 time.sleep(0.2)
-            end = time.time() + 2.0
-            while time.time() < end:
+            end = time.monotonic() + 2.0
+            while time.monotonic() < end:
                 m = altitude_mm()
                 assert m is not None and 2500 < m.relative_alt < 3500, m
             heartbeat = client.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0)

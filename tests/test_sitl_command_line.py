@@ -58,13 +58,21 @@ def _heard(client, kind, condition=lambda m: True, timeout_s=START_S):
     return None
 
 
-def _systems_heard(client, seconds: float) -> set[int]:
-    """The system ids of the HEARTBEATs ``client`` hears in ``seconds``."""
-    heard, deadline = set(), time.monotonic() + seconds
-    while (left := deadline - time.monotonic()) > 0:
-        m = client.recv_match(type="HEARTBEAT", blocking=True, timeout=left)
+def _systems_heard(client, system: int, beats: int) -> set[int]:
+    """The system ids of the HEARTBEATs ``client`` hears until ``beats`` more of ``system``'s own.
+
+    The window is counted in the vehicle's own heartbeats (1 Hz of its stream loop), not in seconds of
+    this process: a pause of either on a loaded machine shortens no window. Only a hang reaches
+    :data:`START_S`.
+    """
+    heard, count, deadline = set(), 0, time.monotonic() + START_S
+    while count < beats:
+        left = deadline - time.monotonic()
+        assert left > 0, f"fewer than {beats} heartbeats of system {system} in {START_S} s"
+        m = client.recv_match(type="HEARTBEAT", blocking=True, timeout=min(left, 0.5))
         if m is not None:
             heard.add(m.get_srcSystem())
+            count += m.get_srcSystem() == system
     return heard
 
 
@@ -245,7 +253,7 @@ async def test_two_instances_are_two_vehicles_to_pymavlink_mavsdk_and_gcs_tui(tw
         for n, listener in enumerate(listeners):
             first = _heard(listener, "HEARTBEAT")
             assert first is not None, (folder / str(n) / "stderr.log").read_text()[-2000:]
-            assert _systems_heard(listener, 3.0) | {first.get_srcSystem()} == {n + 1}
+            assert _systems_heard(listener, first.get_srcSystem(), 3) | {first.get_srcSystem()} == {n + 1}
     finally:
         for listener in listeners:
             listener.close()
