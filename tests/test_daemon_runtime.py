@@ -89,6 +89,7 @@ def test_the_task_table_lists_every_periodic_task_with_rate_and_budget():
     assert under_systemd["mixer"] == "400" and under_systemd["watchdog"] == "1"  # WatchdogSec=2s: fed each second
 
 
+@pytest.mark.unit
 def test_docs_state_the_task_table_as_the_daemon_runs_it():
     doc = (Path(__file__).resolve().parent.parent / "docs" / "daemon.md").read_text()
     rows = [line.strip("| ").split(" | ")[:4] for line in doc.splitlines()

@@ -18,6 +18,8 @@ import pytest
 
 from mavlink_helpers import VehicleProcess
 
+pytestmark = pytest.mark.e2e
+
 ROOT = Path(__file__).resolve().parent.parent
 GUIDED, LAND = 4, 9
 #: Issue 16's target for the vehicle's environment [MB].
