@@ -114,6 +114,7 @@ def test_design_exits_1_with_one_line_when_the_design_fails(capsys, tmp_path, mo
     assert err[0].startswith("fcd design: lqi design for gnss failed: the augmented system is not stabilizable")
 
 
+@pytest.mark.slow  # every mode's and controller's design, cold
 def test_control_benchmarks_report_figures_with_units(capsys, tmp_path, monkeypatch):
     monkeypatch.setenv("FCD_CACHE_DIR", str(tmp_path))
     assert main(["bench", "control-step", "design", "--json", "--seconds", "0.2"]) == 0
