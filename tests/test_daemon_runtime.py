@@ -19,6 +19,8 @@ from fcd.daemon.notify import Notifier
 from fcd.daemon.runtime import Daemon, Pacing
 from fcd.daemon.scheduler import TASKS, format_tasks
 
+pytestmark = pytest.mark.e2e
+
 
 class Faulty:
     """SITL hardware that hangs or raises on demand."""
@@ -75,6 +77,7 @@ async def until(condition, what: str, timeout_s: float = 30.0) -> None:
         await asyncio.sleep(0.01)
 
 
+@pytest.mark.unit
 def test_the_task_table_lists_every_periodic_task_with_rate_and_budget():
     text = format_tasks(100)
     for task in TASKS:
@@ -86,6 +89,7 @@ def test_the_task_table_lists_every_periodic_task_with_rate_and_budget():
     assert under_systemd["mixer"] == "400" and under_systemd["watchdog"] == "1"  # WatchdogSec=2s: fed each second
 
 
+@pytest.mark.unit
 def test_docs_state_the_task_table_as_the_daemon_runs_it():
     doc = (Path(__file__).resolve().parent.parent / "docs" / "daemon.md").read_text()
     rows = [line.strip("| ").split(" | ")[:4] for line in doc.splitlines()

@@ -15,6 +15,8 @@ from fcd.errors import ParameterError
 from fcd.models.reduced import MODES, reduced_model
 from fcd.models.vehicle import VehicleParameters
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture(autouse=True)
 def private_cache(tmp_path, monkeypatch):
