@@ -1,8 +1,11 @@
 """``fcd bench ipc``: a period's output handed to another process, by each mechanism, arrives whole."""
 
 import numpy as np
+import pytest
 
-from bench.ipc import MECHANISMS, RECORD_FLOATS, sample_output, ipc, pack_record
+from bench.ipc import MECHANISMS, RECORD_FLOATS, ipc, pack_record, sample_output
+
+pytestmark = pytest.mark.scenario  # a second of a SITL core, for a real output
 
 
 def test_a_record_holds_the_output_s_numbers_in_their_places():
@@ -15,6 +18,7 @@ def test_a_record_holds_the_output_s_numbers_in_their_places():
     np.testing.assert_array_equal(record[32:36], out.u)
 
 
+@pytest.mark.e2e  # a second, real process
 def test_every_mechanism_delivers_every_period_it_did_not_drop():
     figures = ipc(seconds=0.25)
     assert figures["periods"] == 100
