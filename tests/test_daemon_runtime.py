@@ -221,15 +221,15 @@ assert not core.armed
 _WARM_UP_BEFORE_THE_FIRST_PERIOD = """
 import numpy as np
 from fcd.daemon.core import FlightCore
-from fcd.estimation.kalman import _step_kernel
+from fcd.estimation.kalman_kernels import step_kernel
 from fcd.params.registry import ParameterSet
 from sitl.plant import _step_n
 from sitl.vehicle import make_sitl_vehicle
 core = FlightCore(ParameterSet())  # not a period yet
-assert not _step_kernel.signatures
+assert not step_kernel.signatures
 before = core.kalman.state.copy()
 core.warm_up()
-assert len(_step_kernel.signatures) == 1  # one compiled form: a read-only du no longer makes a second
+assert len(step_kernel.signatures) == 1  # one compiled form: a read-only du no longer makes a second
 assert np.array_equal(core.kalman.state, before)  # the filter warmed was a copy
 make_sitl_vehicle(core.vehicle, core.period_s)
 assert _step_n.signatures  # the plant's kernel, compiled as the first plant was built

@@ -58,7 +58,7 @@ ENTRY_POINTS = {
     "fcd.models.thrust": {"command_from_fit", "command_from_root"},
     "fcd.control.runtime": {"_step"},
     "fcd.mixing.mixer": {"_mix"},
-    "fcd.estimation.kalman": {"_step_kernel", "_fill_output"},
+    "fcd.estimation.kalman_kernels": {"step_kernel", "fill_output"},
     "fcd.estimation.ahrs": {"_triad", "_step"},
     "sitl.plant": {"_step_n", "_truth_row", "_step_recording"},
     "sitl.sensors": {"_take_due", "_take_due_on_grid"},

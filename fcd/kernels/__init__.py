@@ -67,7 +67,7 @@ MODES = ("auto", "jit", "aot")
 #: Every module that defines kernels, callees before their callers.  The SITL plant's and
 #: sensors' are here too: a SITL flight runs them, and the build only names them.
 KERNEL_MODULES = ("fcd.models.rigid_body", "fcd.models.thrust", "fcd.estimation.measurements",
-                  "fcd.estimation.kalman", "fcd.estimation.ahrs", "fcd.control.runtime", "fcd.mixing.mixer",
+                  "fcd.estimation.kalman_kernels", "fcd.estimation.ahrs", "fcd.control.runtime", "fcd.mixing.mixer",
                   "sitl.plant", "sitl.sensors")
 #: The extension module's name (its file: this plus the interpreter's extension suffix).
 EXTENSION = "_fcd_kernels"
