@@ -8,7 +8,7 @@ W_s = (w_s / M_s) / (s + w_s) on every output, and
 W_k = (c_k / M_k) (s + w_k) / (s + c_k w_k) on every input.
 
 Our tuned H-infinity designs pose a larger problem, the two-degree-of-freedom
-signal-based one of :mod:`fcd.control.hinf` (reference model, input disturbances,
+signal-based one of :mod:`fcd.control.hinf_two_dof` (reference model, input disturbances,
 measurement noise); :class:`TwoDofHinfWeights` holds its weights, with the
 thesis's W_s and W_k forms inside.
 """
@@ -83,10 +83,10 @@ class HinfWeights:
 
 @dataclass(frozen=True)
 class TwoDofHinfWeights:
-    """Weights of the two-degree-of-freedom signal-based problem (:mod:`fcd.control.hinf`).
+    """Weights of the two-degree-of-freedom signal-based problem (:mod:`fcd.control.hinf_two_dof`).
 
     Per-output tuples follow the mode's weighted outputs
-    (:data:`fcd.control.hinf.WEIGHTED_OUTPUTS`) or all its outputs, per-input
+    (:data:`fcd.control.hinf_synthesis.WEIGHTED_OUTPUTS`) or all its outputs, per-input
     tuples the four inputs [T, tau_psi, tau_theta, tau_phi] (an input the mode's
     model cannot move, stabilize's T, is left out of the synthesis).
 
@@ -114,14 +114,14 @@ class TwoDofHinfWeights:
         W_n's corner [rad/s]: below it, an error in y is a bias the loop must follow, not noise.
     rate_leak_rads : float
         The controller sees positions and heading through e and through the leaky
-        integral of their rates, with this leak [rad/s] (:mod:`fcd.control.hinf`).
+        integral of their rates, with this leak [rad/s] (:mod:`fcd.control.hinf_two_dof`).
     hsv_tolerance : float
         Balanced truncation of the controller's modes faster than
-        :data:`fcd.control.hinf.SLOW_MODE_RADS` keeps 2 * sum(dropped HSVs) <= this * the largest.
+        :data:`fcd.control.hinf_two_dof.SLOW_MODE_RADS` keeps 2 * sum(dropped HSVs) <= this * the largest.
     rate_lead : tuple of bool, optional
         Per weighted output: whether the controller follows r + tau r', r' the
         reference's own rate and tau = (1 - kappa) q / omega_m the lag of its
-        reference model on a ramp (:mod:`fcd.control.hinf`, "rate lead"); the model
+        reference model on a ramp (:mod:`fcd.control.hinf_two_dof`, "rate lead"); the model
         then needs no lead of its own, so a step of r or of the estimate gets none.
         ``None``: no output leads.
     rate_noise_scale : tuple of float, optional
@@ -129,13 +129,13 @@ class TwoDofHinfWeights:
         controller then also measures the Kalman filter's rate estimates (the
         output's rate among the mode's states, as the LQI does) with this noise, so
         that the attitude loop can be stiff on an angle and its rate while the
-        position and velocity feedback stays gentle (:mod:`fcd.control.hinf`,
+        position and velocity feedback stays gentle (:mod:`fcd.control.hinf_two_dof`,
         "Measured rates").  ``None``: the controller measures the outputs only.
     input_sensitivity_weight : tuple of float, optional
         Per input [T, tau_psi, tau_theta, tau_phi], w_i >= 0 on the plant's whole
         input u + W_d d scaled by 1 / W_d, which bounds the input sensitivity
         |(S_i)_jj| <= gamma / w_i, hence each input's loop-at-a-time modulus margin
-        (:mod:`fcd.control.hinf`, "Measured rates"); 0 leaves an input out.
+        (:mod:`fcd.control.hinf_two_dof`, "Measured rates"); 0 leaves an input out.
         ``None``: no such weight.
     """
 
@@ -231,7 +231,7 @@ TUNED_LQI: dict[str, LqiWeights] = {
     "gnss": LqiWeights((0.1, 1.0) * 3 + (1.0, 0.1) * 3 + (0.01,) * 4, (0.3, 0.3, 0.3, 0.3),
                        integrate=("x", "y", "z", "psi"), feedforward=True, integration_band=(0.2, 0.2, 0.2, 0.1)),
 }
-#: Ours: the two-degree-of-freedom problem of :mod:`fcd.control.hinf` with the weights
+#: Ours: the two-degree-of-freedom problem of :mod:`fcd.control.hinf_two_dof` with the weights
 #: :func:`fcd.control.tuning.tune_hinf` picks (a grid of 8, 12 and 8 candidates judged on
 #: the linear loop; tests/test_hinf_tuned.py re-runs it and checks it still picks these).
 #: W_k is the thesis's per mode; W_s keeps the thesis's form with its pole at 1e-3 rad/s.
