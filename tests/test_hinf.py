@@ -121,7 +121,7 @@ def test_plain_problem_fails_as_documented(monkeypatch):
     def no_synthesis(*args, **kwargs):
         raise AssertionError("SB10AD was called")
 
-    monkeypatch.setattr("fcd.control.hinf_mixed_sensitivity.sb10ad", no_synthesis)
+    monkeypatch.setattr("fcd.control.hinf_synthesis.sb10ad", no_synthesis)
     with pytest.raises(DesignError) as info:
         design_hinf("stabilize", regularization=0.0)
     assert info.value.mode == "stabilize" and info.value.controller == "hinf"
@@ -143,7 +143,7 @@ def test_more_weighted_gnss_outputs_than_inputs_are_refused_before_any_synthesis
     def no_synthesis(*args, **kwargs):
         raise AssertionError("SB10AD was called")
 
-    monkeypatch.setattr("fcd.control.hinf_mixed_sensitivity.sb10ad", no_synthesis)
+    monkeypatch.setattr("fcd.control.hinf_synthesis.sb10ad", no_synthesis)
     with pytest.raises(DesignError) as info:
         design_hinf("gnss", weighted_outputs=weighted)
     assert (info.value.mode, info.value.controller) == ("gnss", "hinf")

@@ -29,7 +29,7 @@ stated where they are made:
    10 eps, gamma_initial changes by 0 and 3e-8 (relative) in stabilize and althold,
    by 3e-4 in the GNSS modes.
    SB10AD's rank conditions (these two at omega = 0, D12 of full column rank and D21
-   of full row rank) are tested by :func:`synthesis_conditions` before any synthesis,
+   of full row rank) are tested by :func:`~fcd.control.hinf_synthesis.synthesis_conditions` before any synthesis,
    by the same ratios and tolerances, so that a problem they rule out is refused with
    the same reason on every machine, whatever path SLICOT's arithmetic takes.
    The controller keeps an internal model of the shifted plant, so the loop closed
@@ -53,7 +53,7 @@ stated where they are made:
    gamma_initial * (1 + ``backoff``) and the second synthesis computes the central
    suboptimal controller at gamma = 1 (``SB10AD`` job 4); ``gamma_normalized`` is
    the norm that controller achieves with the normalized weights, evaluated
-   independently of the solver (:func:`hinf_norm`).  The thesis's pairs
+   independently of the solver (:func:`~fcd.control.hinf_synthesis.hinf_norm`).  The thesis's pairs
    (0.0150 -> 0.8542, 0.5976 -> 0.9939, 0.5976 -> 0.999) fit this: their products,
    0.01281, 0.5940 and 0.5970, are the optima its first syntheses overshot by 17 %,
    0.6 % and 0.1 %; ours are 0.01277, 0.6022 and 0.5930.
@@ -65,7 +65,7 @@ stated where they are made:
    the truncated controller destabilize the discrete loop, states are put back one
    at a time (``report``: ``hsv_rule_order`` and ``reduced_order``).
 5. **Discretization** of the reduced controller for the control period by Tustin
-   (bilinear, :data:`DISCRETIZATION`): a stable controller stays stable and keeps
+   (bilinear, :data:`~fcd.control.hinf_synthesis.DISCRETIZATION`): a stable controller stays stable and keeps
    its gain at DC.
 6. **Check**: the loop with the mode's unshifted discrete model must have every pole
    strictly inside the unit circle (:func:`fcd.control.design.check_design`).
@@ -85,7 +85,7 @@ Two structural choices differ from a literal reading of the thesis:
   and is refused before any synthesis; left to SLICOT, the first synthesis returned
   9998 on one machine and 9999.9997 on another, and the normalized one failed on the
   first and was accepted (gamma 0.9915) on the second.  W_s weights x, y, z and psi
-  (:data:`WEIGHTED_OUTPUTS`), the outputs
+  (:data:`~fcd.control.hinf_synthesis.WEIGHTED_OUTPUTS`), the outputs
   four inputs can hold at independent references; the full order is then
   12 + 4 + 4 = 20, the thesis's, and gamma_initial 0.5930 is near its 0.5976.  The
   LQI drops the same two integrals for the same reason (:mod:`fcd.control.weights`).
@@ -114,21 +114,8 @@ import control
 import numpy as np
 from slycot.exceptions import SlycotError, SlycotResultWarning
 
+from fcd.control import hinf_synthesis as synthesis
 from fcd.control.design import ControllerDesign, DesignError, check_design, closed_loop_poles
-from fcd.control.hinf_synthesis import (
-    DISCRETIZATION,
-    GAMMA_RTOL,
-    THESIS_GAMMAS,
-    THESIS_ORDERS,
-    WEIGHTED_OUTPUTS,
-    hinf_norm,
-    normalized_synthesis,
-    sb10ad,
-    single_threaded_blas,
-    slycot_reason,
-    split_hankel,
-    synthesis_conditions,
-)
 from fcd.control.weights import HinfWeights
 from fcd.models.reduced import ModeModel
 
@@ -196,7 +183,7 @@ def check_weighting_bound(mode: str, gamma_initial: float, weights: HinfWeights)
     """Refuse a first gamma that no controller improves on: at the bound 1 / M_s (step 3).
 
     On the shifted (stable) plant K = 0 achieves ||[W_s S; W_k K S]||_inf = 1 / M_s,
-    so the optimum is at most that; within :data:`GAMMA_RTOL` of it, or above it (a
+    so the optimum is at most that; within :data:`~fcd.control.hinf_synthesis.GAMMA_RTOL` of it, or above it (a
     synthesis that did not find the optimum), the weighting is meaningless.
 
     Raises
@@ -214,8 +201,8 @@ def check_weighting_bound(mode: str, gamma_initial: float, weights: HinfWeights)
     fcd.control.design.DesignError: hinf design for gnss failed: gamma_initial = 9999.9997 is at the bound 1 / M_s = 10000 that K = 0 attains: no controller reduces the weighted sensitivity, the weighting is meaningless
     """
     bound = 1.0 / weights.ms
-    if gamma_initial >= (1.0 - GAMMA_RTOL) * bound:
-        where = "at" if gamma_initial <= (1.0 + GAMMA_RTOL) * bound else "above"
+    if gamma_initial >= (1.0 - synthesis.GAMMA_RTOL) * bound:
+        where = "at" if gamma_initial <= (1.0 + synthesis.GAMMA_RTOL) * bound else "above"
         raise DesignError(mode, "hinf", f"gamma_initial = {gamma_initial:.8g} is {where} the bound 1 / M_s = "
                                         f"{bound:.6g} that K = 0 attains: no controller reduces the weighted "
                                         "sensitivity, the weighting is meaningless")
@@ -236,7 +223,7 @@ def _dc_rank(a: np.ndarray, b: np.ndarray, c: np.ndarray, rows: list[int]) -> in
 
 def _hankel_order(k: control.StateSpace, tolerance: float) -> tuple[int, list[float], int]:
     """The HSV rule's order for K: (order, HSVs of the stable part, unstable modes)."""
-    return split_hankel(k, tolerance, 0.0)
+    return synthesis.split_hankel(k, tolerance, 0.0)
 
 
 def _truncate(k: control.StateSpace, order: int) -> control.StateSpace:
@@ -249,7 +236,7 @@ def _truncate(k: control.StateSpace, order: int) -> control.StateSpace:
 def _pack(k: control.StateSpace, model: ModeModel, active: list[int]) -> ControllerDesign:
     """Discretize K (inputs e over the active inputs) into the common form, zeros elsewhere."""
     n_x, n_y, n_u = model.n_states, len(model.output_names), model.continuous.ninputs
-    k_d = control.c2d(k, model.sample_time_s, method=DISCRETIZATION)
+    k_d = control.c2d(k, model.sample_time_s, method=synthesis.DISCRETIZATION)
     n_c = k_d.nstates
     c_c = np.zeros((n_u, n_c))
     d_c = np.zeros((n_u, n_y + n_x))
@@ -278,7 +265,7 @@ def _posed_problem(model: ModeModel, weights: HinfWeights, weighted: tuple[str, 
     a_shifted = a - regularization * np.eye(n_x)
 
     plant = mixed_sensitivity_plant(a_shifted, b_active, c, weights, rows)
-    unposable = synthesis_conditions(plant, n_y, len(active))
+    unposable = synthesis.synthesis_conditions(plant, n_y, len(active))
     if unposable:
         raise fail(f"SB10AD cannot pose the problem with eps = {regularization:g} rad/s: {unposable}")
     reachable = _dc_rank(a_shifted, b_active, c, rows)
@@ -293,11 +280,12 @@ def _first_gamma(plant: control.StateSpace, n_meas: int, n_con: int, regularizat
     """Step 3's first synthesis: SB10AD's own bisection (job 1) to the optimal gamma."""
     for start in _GAMMA_STARTS:
         try:
-            gamma_initial, _ = sb10ad(plant, n_meas, n_con, start, job=1)
+            gamma_initial, _ = synthesis.sb10ad(plant, n_meas, n_con, start, job=1)
             return gamma_initial
         except SlycotError as exc:
             if getattr(exc, "info", None) != 12 or start == _GAMMA_STARTS[-1]:  # 12: none admissible
-                raise fail(f"synthesis with eps = {regularization:g} rad/s failed: {slycot_reason(exc)}") from exc
+                reason = synthesis.slycot_reason(exc)
+                raise fail(f"synthesis with eps = {regularization:g} rad/s failed: {reason}") from exc
 
 
 def _reduced(k_full: control.StateSpace, model: ModeModel, active: list[int], reduce: bool, hsv_tolerance: float,
@@ -315,7 +303,7 @@ def _reduced(k_full: control.StateSpace, model: ModeModel, active: list[int], re
             if np.abs(closed_loop_poles(design, model)).max() < 1.0 - 1e-9:
                 break
     except (SlycotError, ValueError, np.linalg.LinAlgError) as exc:
-        raise fail(f"order reduction of the {n_full}-state controller failed: {slycot_reason(exc)}") from exc
+        raise fail(f"order reduction of the {n_full}-state controller failed: {synthesis.slycot_reason(exc)}") from exc
     return design, k_reduced, order_hsv, hsv, n_unstable
 
 
@@ -341,7 +329,7 @@ def mixed_sensitivity_from_model(model: ModeModel, weights: HinfWeights, regular
     def fail(reason: str) -> DesignError:
         return DesignError(mode, "hinf", reason)
 
-    weighted = tuple(weighted_outputs or WEIGHTED_OUTPUTS.get(mode, model.output_names))
+    weighted = tuple(weighted_outputs or synthesis.WEIGHTED_OUTPUTS.get(mode, model.output_names))
     if regularization is None:
         regularization = REGULARIZATION_EPS_RADS.get(mode, max(REGULARIZATION_EPS_RADS.values()))
     unknown = [name for name in weighted if name not in model.output_names]
@@ -352,21 +340,21 @@ def mixed_sensitivity_from_model(model: ModeModel, weights: HinfWeights, regular
                    f"{regularization}, {backoff}, {hsv_tolerance}")
     rows, a, b_active, c, active, a_shifted, plant = _posed_problem(model, weights, weighted, regularization, fail)
     n_y = c.shape[0]
-    with single_threaded_blas():
+    with synthesis.single_threaded_blas():
         gamma_initial = _first_gamma(plant, n_y, len(active), regularization, fail)
         check_weighting_bound(mode, gamma_initial, weights)
         divisor = gamma_initial * (1.0 + backoff)
-        _, k_full, gamma_normalized = normalized_synthesis(
+        _, k_full, gamma_normalized = synthesis.normalized_synthesis(
             lambda scale: mixed_sensitivity_plant(a_shifted, b_active, c, weights, rows, scale=scale),
             divisor, n_y, len(active), fail)
         design, k_reduced, order_hsv, hsv, n_unstable = _reduced(k_full, model, active, reduce, hsv_tolerance, fail)
     poles = check_design(design, model)
     plant_unshifted = mixed_sensitivity_plant(a, b_active, c, weights, rows, scale=divisor)
-    gamma_unshifted_full = hinf_norm(plant_unshifted.lft(k_full))
-    gamma_unshifted_reduced = (hinf_norm(plant_unshifted.lft(k_reduced)) if k_reduced is not k_full
+    gamma_unshifted_full = synthesis.hinf_norm(plant_unshifted.lft(k_full))
+    gamma_unshifted_reduced = (synthesis.hinf_norm(plant_unshifted.lft(k_reduced)) if k_reduced is not k_full
                                else gamma_unshifted_full)
-    thesis_full, thesis_reduced = THESIS_ORDERS.get(mode, (None, None))
-    thesis_g1, thesis_g2 = THESIS_GAMMAS.get(mode, (None, None))
+    thesis_full, thesis_reduced = synthesis.THESIS_ORDERS.get(mode, (None, None))
+    thesis_g1, thesis_g2 = synthesis.THESIS_GAMMAS.get(mode, (None, None))
     report = {
         "gamma_initial": gamma_initial,
         "gamma_normalized": gamma_normalized,
@@ -385,7 +373,7 @@ def mixed_sensitivity_from_model(model: ModeModel, weights: HinfWeights, regular
         "thesis_gamma_normalized": thesis_g2,
         "hsv": hsv,
         "hsv_tolerance": hsv_tolerance if reduce else None,
-        "discretization": DISCRETIZATION,
+        "discretization": synthesis.DISCRETIZATION,
         "synthesis_inputs": [model.continuous.input_labels[j] for j in active],
         "weighted_outputs": list(weighted),
         "closed_loop_pole_max_abs": float(np.abs(poles).max()),

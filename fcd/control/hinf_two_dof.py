@@ -36,14 +36,14 @@ T1. **Plant** (:func:`two_dof_plant`).  No regularization: with d entering where
     (``regularization_eps`` 0; in the GNSS modes only with the horizontal-force
     channel, without which SB10AD still refuses it).
 T2. **Gamma**: the smallest admissible gamma by geometric bisection on ``SB10AD``'s
-    job 4 to :data:`GAMMA_RTOL` (``gamma_initial``); deterministic and about 15
-    Riccati pairs; the rank conditions are tested first (:func:`synthesis_conditions`),
+    job 4 to :data:`~fcd.control.hinf_synthesis.GAMMA_RTOL` (``gamma_initial``); deterministic and about 15
+    Riccati pairs; the rank conditions are tested first (:func:`~fcd.control.hinf_synthesis.synthesis_conditions`),
     so a failure the bisection sees is a gamma SB10AD does not admit.  (SLICOT's BLAS
     runs single-threaded meanwhile, in both problems' syntheses, see
     :func:`~fcd.control.hinf_synthesis.single_threaded_blas`: on a loaded two-core machine its threads made one
     30-state synthesis take 1.5 s instead of 10 ms.)
 T3. **Normalization** as the thesis's step 3, backed off by :data:`TWO_DOF_BACKOFF`;
-    ``gamma_normalized`` is evaluated independently (:func:`hinf_norm`).
+    ``gamma_normalized`` is evaluated independently (:func:`~fcd.control.hinf_synthesis.hinf_norm`).
 T4. **Reduction**: the controller's modes slower than :data:`SLOW_MODE_RADS` (its
     integral action, poles near -w_s) are kept as they are; the HSV rule
     (``hsv_tolerance``) reduces the rest.  The slow modes' HSVs are 1e3-1e4 times
@@ -142,21 +142,8 @@ import numpy as np
 import slycot
 from slycot.exceptions import SlycotError, SlycotResultWarning
 
+from fcd.control import hinf_synthesis as synthesis
 from fcd.control.design import ControllerDesign, DesignError, check_design, closed_loop_poles
-from fcd.control.hinf_synthesis import (
-    DISCRETIZATION,
-    GAMMA_RTOL,
-    THESIS_GAMMAS,
-    THESIS_ORDERS,
-    WEIGHTED_OUTPUTS,
-    hinf_norm,
-    normalized_synthesis,
-    sb10ad,
-    single_threaded_blas,
-    slycot_reason,
-    split_hankel,
-    synthesis_conditions,
-)
 from fcd.control.weights import TwoDofHinfWeights
 from fcd.models.reduced import ModeModel
 
@@ -373,7 +360,7 @@ def two_dof_plant(a: np.ndarray, b: np.ndarray, c: np.ndarray, weights: TwoDofHi
 def _admissible(plant: control.StateSpace, n_meas: int, n_con: int, gamma: float) -> bool:
     """Whether SB10AD designs a controller at ``gamma``; its other errors propagate."""
     try:
-        sb10ad(plant, n_meas, n_con, gamma, job=4)
+        synthesis.sb10ad(plant, n_meas, n_con, gamma, job=4)
         return True
     except SlycotError as exc:
         if getattr(exc, "info", None) in _NOT_ADMISSIBLE:
@@ -381,7 +368,7 @@ def _admissible(plant: control.StateSpace, n_meas: int, n_con: int, gamma: float
         raise
 
 
-def _gamma_optimum(plant: control.StateSpace, n_meas: int, n_con: int, rtol: float = GAMMA_RTOL) -> float:
+def _gamma_optimum(plant: control.StateSpace, n_meas: int, n_con: int, rtol: float = synthesis.GAMMA_RTOL) -> float:
     """The smallest admissible gamma within ``rtol`` (an admissible one), by geometric bisection.
 
     SB10AD's own bisection (job 1) runs a variable number of Riccati pairs down to an
@@ -455,7 +442,7 @@ def _pack_two_dof(k: control.StateSpace, model: ModeModel, active: list[int], we
         d_c[:, n_y:] += d_k[:, n_w + n_y:] @ c_rate
     for i, j in enumerate(relative):
         b_c[n_k + i, n_y + names.index("d" + outputs[j])] = 1.0
-    k_d = control.c2d(control.ss(a_c, b_c, c_c, d_c), model.sample_time_s, method=DISCRETIZATION)
+    k_d = control.c2d(control.ss(a_c, b_c, c_c, d_c), model.sample_time_s, method=synthesis.DISCRETIZATION)
     n_c = n_k + n_r
     c_full = np.zeros((model.continuous.ninputs, n_c))
     d_full = np.zeros((model.continuous.ninputs, n_y + n_x))
@@ -548,7 +535,7 @@ def _with_motor_lag(a: np.ndarray, b_u: np.ndarray, c: np.ndarray, b_disturbance
 def _outputs(model: ModeModel, weights: TwoDofHinfWeights, weighted_outputs: tuple[str, ...] | None, fail):
     """(weighted output names, their rows, the rows of RELATIVE_OUTPUTS), checked against the weights."""
     mode = model.mode
-    weighted_names = tuple(weighted_outputs or WEIGHTED_OUTPUTS.get(mode, model.output_names))
+    weighted_names = tuple(weighted_outputs or synthesis.WEIGHTED_OUTPUTS.get(mode, model.output_names))
     unknown = [name for name in weighted_names if name not in model.output_names]
     if unknown:
         raise fail(f"cannot weight {', '.join(unknown)}: the outputs are {', '.join(model.output_names)}")
@@ -566,13 +553,14 @@ def _synthesis(plant: control.StateSpace, make_plant, n_meas: int, n_con: int, f
 
     Returns (gamma_initial, the divisor, the normalized plant, the controller, its gamma).
     """
-    with single_threaded_blas():
+    with synthesis.single_threaded_blas():
         try:
             gamma_initial = _gamma_optimum(plant, n_meas, n_con)
         except SlycotError as exc:
-            raise fail(f"two-degree-of-freedom synthesis failed: {slycot_reason(exc)}") from exc
+            raise fail(f"two-degree-of-freedom synthesis failed: {synthesis.slycot_reason(exc)}") from exc
         divisor = gamma_initial * (1.0 + TWO_DOF_BACKOFF)
-        plant_normalized, k_full, gamma_normalized = normalized_synthesis(make_plant, divisor, n_meas, n_con, fail)
+        plant_normalized, k_full, gamma_normalized = synthesis.normalized_synthesis(make_plant, divisor, n_meas, n_con,
+                                                                                    fail)
     return gamma_initial, divisor, plant_normalized, k_full, gamma_normalized
 
 
@@ -606,9 +594,9 @@ def _reduced_two_dof(k_full: control.StateSpace, model: ModeModel, weights: TwoD
     Returns (design, the continuous reduced controller, the HSV rule's order, the HSVs, slow modes).
     """
     n_full = k_full.nstates
-    with single_threaded_blas():
+    with synthesis.single_threaded_blas():
         try:
-            order_hsv, hsv, n_slow = split_hankel(k_full, weights.hsv_tolerance, SLOW_MODE_RADS)
+            order_hsv, hsv, n_slow = synthesis.split_hankel(k_full, weights.hsv_tolerance, SLOW_MODE_RADS)
             for order in range(order_hsv, n_full + 1):
                 k_reduced = k_full if order == n_full else _split_truncate(k_full, order, SLOW_MODE_RADS)
                 design = _pack_two_dof(k_reduced, model, active, weighted, relative, weights.rate_leak_rads,
@@ -616,7 +604,8 @@ def _reduced_two_dof(k_full: control.StateSpace, model: ModeModel, weights: TwoD
                 if np.abs(closed_loop_poles(design, model)).max() < 1.0 - 1e-9:
                     break
         except (SlycotError, ValueError, np.linalg.LinAlgError) as exc:
-            raise fail(f"order reduction of the {n_full}-state controller failed: {slycot_reason(exc)}") from exc
+            reason = synthesis.slycot_reason(exc)
+            raise fail(f"order reduction of the {n_full}-state controller failed: {reason}") from exc
     return design, k_reduced, order_hsv, hsv, n_slow
 
 
@@ -635,7 +624,7 @@ def _report(model: ModeModel, weights: TwoDofHinfWeights, design: ControllerDesi
         "gamma_reduced": gamma_reduced,
         "normalization_divisor": divisor,
         "backoff": TWO_DOF_BACKOFF,
-        "gamma_rtol": GAMMA_RTOL,
+        "gamma_rtol": synthesis.GAMMA_RTOL,
         "regularization_eps": 0.0,
         "full_order": k_full.nstates,
         "synthesis_reduced_order": k_reduced.nstates,
@@ -644,13 +633,13 @@ def _report(model: ModeModel, weights: TwoDofHinfWeights, design: ControllerDesi
         "hsv_rule_order": order_hsv,
         "slow_modes_kept": n_slow,
         "unstable_controller_modes": int(np.sum(np.linalg.eigvals(np.asarray(k_full.A)).real >= 0.0)),
-        "thesis_full_order": THESIS_ORDERS.get(mode, (None, None))[0],
-        "thesis_reduced_order": THESIS_ORDERS.get(mode, (None, None))[1],
-        "thesis_gamma_initial": THESIS_GAMMAS.get(mode, (None, None))[0],
-        "thesis_gamma_normalized": THESIS_GAMMAS.get(mode, (None, None))[1],
+        "thesis_full_order": synthesis.THESIS_ORDERS.get(mode, (None, None))[0],
+        "thesis_reduced_order": synthesis.THESIS_ORDERS.get(mode, (None, None))[1],
+        "thesis_gamma_initial": synthesis.THESIS_GAMMAS.get(mode, (None, None))[0],
+        "thesis_gamma_normalized": synthesis.THESIS_GAMMAS.get(mode, (None, None))[1],
         "hsv": hsv,
         "hsv_tolerance": weights.hsv_tolerance,
-        "discretization": DISCRETIZATION,
+        "discretization": synthesis.DISCRETIZATION,
         "synthesis_inputs": [g.input_labels[j] for j in active],
         "weighted_outputs": list(weighted_names),
         "relative_outputs": [model.output_names[j] for j in relative],
@@ -707,7 +696,7 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
                              input_scale=input_scale, input_weight=input_weight)
 
     plant = make_plant()
-    unposable = synthesis_conditions(plant, n_meas, n_con)
+    unposable = synthesis.synthesis_conditions(plant, n_meas, n_con)
     if unposable:
         raise fail(f"SB10AD cannot pose the two-degree-of-freedom problem: {unposable}")
     gamma_initial, divisor, plant_normalized, k_full, gamma_normalized = _synthesis(plant, make_plant, n_meas,
@@ -715,7 +704,8 @@ def two_dof_from_model(model: ModeModel, weights: TwoDofHinfWeights,
     design, k_reduced, order_hsv, hsv, n_slow = _reduced_two_dof(k_full, model, weights, active, weighted, relative,
                                                                  lead_s, c_rate, fail)
     poles = check_design(design, model)
-    gamma_reduced = hinf_norm(plant_normalized.lft(k_reduced)) if k_reduced is not k_full else gamma_normalized
+    gamma_reduced = (synthesis.hinf_norm(plant_normalized.lft(k_reduced)) if k_reduced is not k_full
+                     else gamma_normalized)
     report = _report(model, weights, design, k_full, k_reduced, (gamma_initial, gamma_normalized, gamma_reduced),
                      divisor, (order_hsv, hsv, n_slow), active, weighted_names, relative, lead_s, c_rate,
                      input_weight, poles, started)

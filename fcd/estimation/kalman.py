@@ -237,6 +237,15 @@ _REASON_OF_CODE = {
 }
 
 
+def _load_vector(inp: np.ndarray, have: int, first: int, value: tuple[float, float, float] | None) -> None:
+    """``inp[have] = 1`` and the 3 values from ``first`` on, or ``inp[have] = 0`` without a value."""
+    if value is None:
+        inp[have] = 0.0
+    else:
+        inp[have] = 1.0
+        inp[first], inp[first + 1], inp[first + 2] = value
+
+
 class KalmanFilter:
     """The thesis's linear Kalman filter, multi-rate and guarded (module docstring).
 
@@ -550,19 +559,8 @@ class KalmanFilter:
 
     def _load_inertial_inputs(self, measured: StepMeasurements) -> None:
         """'imu' and 'ins': the accelerometer's mean and the gyro into the kernel's inputs."""
-        inp = self._inp
-        accel = measured.accel
-        if accel is not None:
-            inp[IN_HAVE_ACCEL] = 1.0
-            inp[IN_ACCEL], inp[IN_ACCEL + 1], inp[IN_ACCEL + 2] = accel
-        else:
-            inp[IN_HAVE_ACCEL] = 0.0
-        gyro = measured.gyro
-        if gyro is not None:
-            inp[IN_HAVE_GYRO] = 1.0
-            inp[IN_GYRO], inp[IN_GYRO + 1], inp[IN_GYRO + 2] = gyro
-        else:
-            inp[IN_HAVE_GYRO] = 0.0
+        _load_vector(self._inp, IN_HAVE_ACCEL, IN_ACCEL, measured.accel)
+        _load_vector(self._inp, IN_HAVE_GYRO, IN_GYRO, measured.gyro)
 
     def _compiled_period(self, du: np.ndarray, n_predict: int, n_rows: int) -> int:
         """The kernel's period (:func:`fcd.estimation.kalman_kernels.step_kernel`): its coded result."""
