@@ -177,8 +177,12 @@ def test_low_battery_fires_rtl_and_critical_battery_lands():
     assert not out.armed and hw.simulation.plant.landed
 
 
-def test_gnss_loss_in_a_position_mode_holds_altitude_then_lands():
+@pytest.mark.parametrize("mode", ["guided", "circle"])
+def test_gnss_loss_in_a_position_mode_holds_altitude_then_lands(mode):
+    """In every mode that needs a position: Circle was left out while the failsafe listed the modes by name."""
     core, hw = airborne(10.0)
+    assert core.set_mode(mode).ok
+    fly(core, hw, 1.0)
     hw.failed_sensors.add(GnssSample)
     last_fix = core.links.gnss_fix_s
     fly(core, hw, core.params["FS_GNSS_TIMEOUT"] + 1.5)

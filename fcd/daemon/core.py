@@ -47,6 +47,7 @@ from fcd.daemon.fence import FenceGeometry, FenceMonitor, FenceStatus
 from fcd.daemon.health import Health
 from fcd.daemon.hover_thrust import HoverThrustLearner
 from fcd.daemon.land_detector import LandDetector
+from fcd.daemon.response import Response
 from fcd.daemon.sensors import CompassCalState, SensorFrontEnd
 from fcd.estimation.kalman import EstimateFlag, KalmanConfig, KalmanFilter
 from fcd.geodesy.projection import HomeLocation
@@ -347,7 +348,7 @@ class FlightCore:
         reasons = prearm_failures(self.health(), self.modes.current, self.params, sorted(self.failsafes.active))
         if self.sensors.calibration is not None:
             reasons.insert(0, f"{self.sensors.calibration.name} calibration running")
-        if self.modes.name in ("rtl", "land", "brake"):
+        if not self.modes.current.allows_arming:
             reasons.insert(0, f"mode {self.modes.name} does not allow arming")
         return reasons
 
@@ -674,16 +675,13 @@ class FlightCore:
         health = self.health()
         self._accel_lost = any(kind == "accel" for kind, _ in health.sensor_faults)
         for action in self.failsafes.evaluate(health, self.params, self.armed, self.land_detector.landed,
-                                              self.modes.name):
+                                              self.modes.current):
             self.event(Severity.CRITICAL, f"failsafe {action.failsafe}: {action.reason} -> {action.action}")
-            if action.action == "disarm":
-                self.disarm(f"failsafe {action.failsafe}", force=True)
-            elif action.action in ("rtl", "brake") and self.set_mode(action.action, f"failsafe {action.failsafe}").ok:
-                pass
-            elif action.action in ("rtl", "brake", "land"):
-                self.set_mode("land", f"failsafe {action.failsafe}")
-            else:
-                self.set_mode(action.action, f"failsafe {action.failsafe}")
+            why = f"failsafe {action.failsafe}"
+            if action.action is Response.DISARM:
+                self.disarm(why, force=True)
+            elif not self.set_mode(action.action.mode, why).ok and action.action.falls_back_to_land:
+                self.set_mode(Response.LAND.mode, why)
 
     def step(self, t_s: float, samples: list[SensorSample], gateway_heard_s: float | None = None,
              source_faults: dict[str, str] | None = None) -> CoreOutput:

@@ -39,9 +39,13 @@ from dataclasses import dataclass
 
 from fcd.daemon.fence import fence_action
 from fcd.daemon.health import Health
+from fcd.daemon.response import Response
+from fcd.modes.althold import AltHold
+from fcd.modes.base import FlightMode
+from fcd.modes.land import Land
 from fcd.params.registry import ParameterSet, declare
 
-__all__ = ["FailsafeAction", "FailsafeMonitor", "PILOT_MODES"]
+__all__ = ["FailsafeAction", "FailsafeMonitor"]
 
 declare("FS_GCS_ENABLE", int, 1, "", 0, 2, "Ground-station loss: 0 off, 1 RTL, 2 Land.",
         values={0: "Off", 1: "RTL", 2: "Land"})
@@ -57,18 +61,12 @@ declare("FS_GNSS_LAND_S", float, 10.0, "s", 0.0, 300.0, "Time in Altitude Hold w
 declare("FS_GW_TIMEOUT", float, 0.5, "s", 0.05, 5.0, "ESC gateway silence that counts as its loss.")
 declare("DISARM_DELAY", float, 10.0, "s", 0.0, 127.0, "Disarm after this long landed (0: never automatically).")
 
-#: The modes a pilot flies, where an RC loss acts.
-PILOT_MODES = ("stabilize", "althold", "loiter")
-#: The modes that need a position (the GNSS failsafe acts in them).
-POSITION_MODES = ("loiter", "auto", "guided", "rtl", "brake")
-
-
 @dataclass(frozen=True)
 class FailsafeAction:
-    """A failsafe that fired: which, what to do ('rtl', 'land', 'brake', 'althold', 'disarm') and why."""
+    """A failsafe that fired: which, what to do and why."""
 
     failsafe: str
-    action: str
+    action: Response
     reason: str
 
 
@@ -88,30 +86,37 @@ class FailsafeMonitor:
         self._gnss_althold_since_s = None
 
     def evaluate(self, health: Health, params: ParameterSet, armed: bool, landed: bool,
-                 mode: str) -> list[FailsafeAction]:
-        """The actions of the failsafes that fire in this period."""
+                 mode: FlightMode) -> list[FailsafeAction]:
+        """The actions of the failsafes that fire in this period, in the flight mode ``mode``.
+
+        An RC loss acts in the modes a pilot flies (:attr:`~fcd.modes.base.FlightMode.piloted`),
+        a GNSS loss in those that need a position (``requires_position``), a ground-station
+        loss in every mode but Land.
+        """
         actions: list[FailsafeAction] = []
         if not armed:
             self.active.discard("gateway")
             return actions
         t = health.t_s
 
-        def fire(name: str, condition: bool, action: str, reason: str) -> None:
+        def fire(name: str, condition: bool, action: Response, reason: str) -> None:
             if condition and name not in self.active:
                 self.active.add(name)
-                actions.append(FailsafeAction(name, "disarm" if landed and action != "disarm" else action, reason))
+                actions.append(FailsafeAction(name, Response.DISARM if landed else action, reason))
             elif not condition and name in self.active and not name.startswith("battery"):
                 self.active.discard(name)
 
         gcs_lost = health.gcs_age_s is not None and health.gcs_age_s > params["FS_GCS_TIMEOUT"]
         if params["FS_GCS_ENABLE"]:
-            fire("gcs", gcs_lost and mode not in ("land",), "rtl" if params["FS_GCS_ENABLE"] == 1 else "land",
+            fire("gcs", gcs_lost and not isinstance(mode, Land),
+                 Response.RTL if params["FS_GCS_ENABLE"] == 1 else Response.LAND,
                  f"ground station lost for {params['FS_GCS_TIMEOUT']:g} s")
         rc_lost = health.rc_age_s is not None and health.rc_age_s > params["FS_RC_TIMEOUT"]
         if params["FS_RC_ENABLE"]:
-            fire("rc", rc_lost and mode in PILOT_MODES, "rtl" if params["FS_RC_ENABLE"] == 1 else "land",
+            fire("rc", rc_lost and mode.piloted, Response.RTL if params["FS_RC_ENABLE"] == 1 else Response.LAND,
                  f"pilot input lost for {params['FS_RC_TIMEOUT']:g} s")
-        for name, key, action in (("battery-critical", "FS_BATT_CRT_V", "land"), ("battery-low", "FS_BATT_LOW_V", "rtl")):
+        for name, key, action in (("battery-critical", "FS_BATT_CRT_V", Response.LAND),
+                                  ("battery-low", "FS_BATT_LOW_V", Response.RTL)):
             threshold = params[key]
             low = threshold > 0 and health.battery_v is not None and health.battery_v < threshold
             if not low:
@@ -126,23 +131,23 @@ class FailsafeMonitor:
         if not gnss_lost:
             self.active.discard("gnss")
             self._gnss_althold_since_s = None
-        elif mode in POSITION_MODES and "gnss" not in self.active:
-            fire("gnss", True, "althold", "GNSS lost in a position mode")
+        elif mode.requires_position and "gnss" not in self.active:
+            fire("gnss", True, Response.ALTHOLD, "GNSS lost in a position mode")
             self._gnss_althold_since_s = t
-        elif "gnss" in self.active and mode == "althold" and not landed and self._gnss_althold_since_s is not None \
+        elif "gnss" in self.active and isinstance(mode, AltHold) and not landed and self._gnss_althold_since_s is not None \
                 and t - self._gnss_althold_since_s >= params["FS_GNSS_LAND_S"]:
             self._gnss_althold_since_s = None
-            actions.append(FailsafeAction("gnss", "land", f"no GNSS for {params['FS_GNSS_LAND_S']:g} s more"))
-        fire("gateway", health.gateway_age_s > params["FS_GW_TIMEOUT"], "disarm",
+            actions.append(FailsafeAction("gnss", Response.LAND, f"no GNSS for {params['FS_GNSS_LAND_S']:g} s more"))
+        fire("gateway", health.gateway_age_s > params["FS_GW_TIMEOUT"], Response.DISARM,
              f"ESC gateway silent for {params['FS_GW_TIMEOUT']:g} s")
-        fire("estimator", health.estimator_failed, "land", "estimator failed")
+        fire("estimator", health.estimator_failed, Response.LAND, "estimator failed")
         inertial = next((f"{kind} {reason}" for kind, reason in health.sensor_faults
                          if kind in ("gyro", "accel", "attitude")), "")
-        fire("inertial", bool(inertial), "land", inertial)
+        fire("inertial", bool(inertial), Response.LAND, inertial)
         baro = health.sensor_fault("baro")
-        fire("baro", bool(baro), "land", f"baro {baro}")
+        fire("baro", bool(baro), Response.LAND, f"baro {baro}")
         fence = fence_action(params, health.fence_outside_m) if health.fence_breach else None
-        fire("fence", fence is not None, fence or "", f"fence breached: {health.fence_breach}")
+        fire("fence", fence is not None, fence, f"fence breached: {health.fence_breach}")
         for action in actions:
             self.fired.append((t, action))
         return actions

@@ -37,6 +37,7 @@ import numpy as np
 
 from fcd.mission.fence import CIRCLE_COMMANDS, POLYGON_COMMANDS, FenceCommand
 from fcd.mission.items import MissionItem
+from fcd.daemon.response import Response
 from fcd.params.registry import ParameterSet, declare
 
 __all__ = ["Polygon", "FenceGeometry", "FenceStatus", "FenceMonitor", "fence_action", "ALT_MAX", "CIRCLE", "POLYGON",
@@ -44,8 +45,8 @@ __all__ = ["Polygon", "FenceGeometry", "FenceStatus", "FenceMonitor", "fence_act
 
 #: FENCE_TYPE's bits.
 ALT_MAX, CIRCLE, POLYGON, ALT_MIN = 1, 2, 4, 8
-#: FENCE_ACTION's values fcd flies, with the mode each asks for (None: report only).
-ACTIONS = {0: None, 1: "rtl", 2: "land", 4: "brake"}
+#: FENCE_ACTION's values fcd flies, with the response each asks for (None: report only).
+ACTIONS = {0: None, 1: Response.RTL, 2: Response.LAND, 4: Response.BRAKE}
 #: Beyond the fence by more than this, the vehicle lands whatever FENCE_ACTION says [m] (ArduCopter's).
 GIVE_UP_DISTANCE_M = 100.0
 
@@ -190,12 +191,12 @@ class FenceStatus:
     outside_m: float = 0.0
 
 
-def fence_action(params: ParameterSet, outside_m: float) -> str | None:
-    """The mode a breach asks for under ``FENCE_ACTION`` (None: report only); Land beyond the give-up distance."""
-    mode = ACTIONS[params["FENCE_ACTION"]]
-    if mode is not None and outside_m > GIVE_UP_DISTANCE_M:
-        return "land"
-    return mode
+def fence_action(params: ParameterSet, outside_m: float) -> Response | None:
+    """What a breach asks for under ``FENCE_ACTION`` (None: report only); Land beyond the give-up distance."""
+    response = ACTIONS[params["FENCE_ACTION"]]
+    if response is not None and outside_m > GIVE_UP_DISTANCE_M:
+        return Response.LAND
+    return response
 
 
 @dataclass

@@ -54,7 +54,7 @@ class AltitudeReference:
 class AltHold(FlightMode):
     """Altitude held at the value on entry; attitude and heading as in Stabilize."""
 
-    name, number = "althold", 2
+    name, number, piloted = "althold", 2, True
 
     def __init__(self) -> None:
         super().__init__()

@@ -135,15 +135,23 @@ class FlightMode:
     number : int
         ArduCopter's custom mode number (what MAVLink's HEARTBEAT carries).
     requires_position : bool
-        Needs a horizontal position (Loiter, Auto, Guided, RTL, Brake).
+        Needs a horizontal position (Loiter, Circle, Auto, Guided, RTL, Brake); a GNSS
+        loss in it is a failsafe.
     manual_throttle : bool
         Arming needs the throttle low (Stabilize).
+    piloted : bool
+        Flown from the pilot's sticks (Stabilize, Alt Hold, Loiter): an RC loss in it
+        is a failsafe.
+    allows_arming : bool
+        The vehicle may be armed in it (not in RTL, Land or Brake, as ArduCopter).
     """
 
     name = "base"
     number = -1
     requires_position = False
     manual_throttle = False
+    piloted = False
+    allows_arming = True
 
     def __init__(self) -> None:
         self.request: ModeRequest | None = None

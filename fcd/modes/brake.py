@@ -12,7 +12,7 @@ __all__ = ["Brake"]
 class Brake(PositionMode):
     """Hold the position at entry with a zero velocity reference; the leash bounds the error."""
 
-    name, number = "brake", 17
+    name, number, allows_arming = "brake", 17, False
 
     def update(self, inputs: ModeInputs) -> Setpoint:
         if inputs.landed:

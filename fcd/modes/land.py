@@ -31,7 +31,7 @@ def descent_setpoint(target: PositionTarget, psi_rad: float, inputs: ModeInputs)
 class Land(PositionMode):
     """Descend where the vehicle is; without a position, level in Altitude Hold's model."""
 
-    name, number, requires_position = "land", 9, False
+    name, number, requires_position, allows_arming = "land", 9, False, False
 
     def update(self, inputs: ModeInputs) -> Setpoint:
         setpoint = descent_setpoint(self.target, self.psi_rad, inputs)

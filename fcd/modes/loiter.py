@@ -18,7 +18,7 @@ declare("LOIT_SPEED", float, 2.0, "m/s", 0.1, 10.0, "Horizontal speed at full st
 class Loiter(FlightMode):
     """Hold where the vehicle is; the pitch and roll sticks move the hold point in the heading's frame."""
 
-    name, number, requires_position = "loiter", 5, True
+    name, number, requires_position, piloted = "loiter", 5, True, True
 
     def __init__(self) -> None:
         super().__init__()

@@ -52,7 +52,7 @@ def return_point(position_en, home_en, rally_en, include_home: bool, limit_m: fl
 class ReturnToLaunch(PositionMode):
     """Phases climb -> return -> loiter -> descend; the descent ends at touchdown, disarmed."""
 
-    name, number = "rtl", 6
+    name, number, allows_arming = "rtl", 6, False
     PHASES = ("climb", "return", "loiter", "descend")
 
     def __init__(self) -> None:

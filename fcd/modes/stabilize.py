@@ -41,7 +41,7 @@ class Stabilize(FlightMode):
     The throttle's centre is the hover thrust the core has learned (:mod:`fcd.daemon.hover_thrust`).
     """
 
-    name, number, manual_throttle = "stabilize", 0, True
+    name, number, manual_throttle, piloted = "stabilize", 0, True, True
 
     def __init__(self) -> None:
         super().__init__()
