@@ -47,9 +47,9 @@ by the scenario each mode flies, with stability margins, effort and disturbance
 rejection as hard limits (the table in :func:`tune_hinf`); the winners are stored in
 :data:`fcd.control.weights.TUNED_HINF`.  The GNSS-mode H-infinity candidates must
 meet the position-jump limit above as well, which they do by leading with the
-reference's rate (:mod:`fcd.control.hinf`, "Rate lead"), and a limit on the tilt
+reference's rate (:mod:`fcd.control.hinf_two_dof`, "Rate lead"), and a limit on the tilt
 per 0.5 m/s jump of the velocity estimate (:data:`MAX_TILT_PER_HALF_MPS_RAD`),
-which they meet by measuring the Kalman filter's rates (:mod:`fcd.control.hinf`,
+which they meet by measuring the Kalman filter's rates (:mod:`fcd.control.hinf_two_dof`,
 "Measured rates").
 """
 
@@ -377,7 +377,7 @@ def hinf_candidate_weights(mode: str, *params) -> TwoDofHinfWeights:
     Fixed in every candidate: W_k the thesis's for the mode (eq. 4.33, 4.38, 4.42);
     W_s's pole at 1e-3 rad/s; third-order reference models of 7.5 rad/s on psi and
     3 rad/s on z; rho = 10.  In every mode the Kalman filter's rates are measured
-    (``rate_noise_scale``, :mod:`fcd.control.hinf`, "Measured rates": 0.05 rad/s on
+    (``rate_noise_scale``, :mod:`fcd.control.hinf_two_dof`, "Measured rates": 0.05 rad/s on
     psi', theta' and phi') and the input sensitivity of each torque is weighted by
     0.3 (``input_sensitivity_weight``): the attitude loop is stiff enough to trim a
     centre-of-gravity offset's torque (:data:`CG_OFFSET_M`).
