@@ -399,7 +399,7 @@ def hinf_candidate_weights(mode: str, *params) -> TwoDofHinfWeights:
         estimate gets no lead; noise levels 0.05 m on z, 0.01 rad on psi, 0.05 rad
         on theta and phi; the Kalman filter's rates measured with flat noise
         levels of 1 m/s on x' and y', 0.1 m/s on z', 0.05 rad/s on psi', theta'
-        and phi' (``rate_noise_scale``, :mod:`fcd.control.hinf`, "Measured
+        and phi' (``rate_noise_scale``, :mod:`fcd.control.hinf_two_dof`, "Measured
         rates"): stiff on the attitude, gentle on position and velocity; an
         input-sensitivity weight of 0.3 on each torque; 1 N of thrust and of
         horizontal force disturbance.
