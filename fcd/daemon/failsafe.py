@@ -134,8 +134,8 @@ class FailsafeMonitor:
         elif mode.requires_position and "gnss" not in self.active:
             fire("gnss", True, Response.ALTHOLD, "GNSS lost in a position mode")
             self._gnss_althold_since_s = t
-        elif "gnss" in self.active and isinstance(mode, AltHold) and not landed and self._gnss_althold_since_s is not None \
-                and t - self._gnss_althold_since_s >= params["FS_GNSS_LAND_S"]:
+        elif "gnss" in self.active and isinstance(mode, AltHold) and not landed \
+                and self._gnss_althold_since_s is not None and t - self._gnss_althold_since_s >= params["FS_GNSS_LAND_S"]:
             self._gnss_althold_since_s = None
             actions.append(FailsafeAction("gnss", Response.LAND, f"no GNSS for {params['FS_GNSS_LAND_S']:g} s more"))
         fire("gateway", health.gateway_age_s > params["FS_GW_TIMEOUT"], Response.DISARM,
