@@ -48,8 +48,8 @@ def record_flight(seconds: float = 40.0, seed: int = 0, noise: str = "gnss-modul
     truth : dict
         Gyro sample time [s] -> true quaternion (x, y, z, w), body FLU -> ENU.
     """
-    from fcd.daemon.core import FlightCore
-    from fcd.daemon.period import run_period
+    from fcd.flight.core import FlightCore
+    from fcd.flight.period import run_period
     from fcd.frames import quaternion_from_thesis_euler
     from fcd.messages import AccelSample, GyroSample, MagSample
     from fcd.parameter_table import vehicle_parameters

@@ -14,7 +14,7 @@ VERTICES = (4, 32, 128)
 @benchmark("fence-check", "per-period cost of the geofence check: an inclusion polygon of 4, 32, 128 vertices, "
                           "an exclusion circle and the altitude and home-circle limits")
 def fence_check(seconds: float | None = None) -> dict:
-    from fcd.daemon.fence import FenceGeometry, FenceMonitor
+    from fcd.flight.fence import FenceGeometry, FenceMonitor
     from fcd.mission.items import MissionItem
     from fcd.parameter_table import vehicle_parameters
 

@@ -1,7 +1,7 @@
 """What handing a period's output to another process costs the flight core: ``ipc``.
 
 Issue 18 puts the flight core in a process of its own; every period it must hand
-its :class:`fcd.daemon.core.CoreOutput` to the process that runs MAVLink and the
+its :class:`fcd.flight.core.CoreOutput` to the process that runs MAVLink and the
 flight log, without ever waiting for it.  This measures candidate mechanisms
 between two real processes at 400 Hz, with a real output of a SITL core:
 
@@ -88,7 +88,7 @@ def _reader(mechanism: str, source, results) -> None:
 
 def sample_output():
     """A real period's output: a SITL core's, on the ground after a second of filter alignment."""
-    from fcd.daemon.core import FlightCore
+    from fcd.flight.core import FlightCore
     from fcd.params.registry import ParameterSet
     from sitl.vehicle import fly, make_sitl_vehicle
 

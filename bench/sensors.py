@@ -21,7 +21,7 @@ the 10 ms period's budget) or ``reader`` (a source's own thread, off it).
     filter steps);
 ``frontend.period``
     the flight core's whole sensor front end for that period
-    (:meth:`fcd.daemon.sensors.SensorFrontEnd.process`: plausibility,
+    (:meth:`fcd.flight.sensor_front_end.SensorFrontEnd.process`: plausibility,
     corrections, AHRS);
 ``gnss.*``
     the GNSS sources' and the MAVLink injection's figures, from
@@ -60,7 +60,7 @@ def iio_and_ahrs_costs(runs: int = 2000) -> dict[str, dict]:
     """The IIO and AHRS figures of the module docstring, ``{name: {"p50_us", "p99_us", "runs", "thread"}}``."""
     import os
 
-    from fcd.daemon.sensors import SensorFrontEnd
+    from fcd.flight.sensor_front_end import SensorFrontEnd
     from fcd.estimation.ahrs import AttitudeEstimator
     from fcd.messages import GyroSample
     from fcd.parameter_table import vehicle_parameters

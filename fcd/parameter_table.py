@@ -13,7 +13,8 @@ that it misses none.
 from __future__ import annotations
 
 # The declaring modules: importing them fills the registry's table.
-from fcd.daemon import arming, core, design_params, failsafe, fence, hover_thrust, land_detector, sensors  # noqa: F401
+from fcd.flight import (arming, core, design_parameters, failsafe, fence, hover_thrust, land_detector,  # noqa: F401
+                        sensor_front_end)
 from fcd.mission import executor  # noqa: F401
 from fcd.modes import althold, circle, guided, land, loiter, rtl, stabilize  # noqa: F401
 from fcd.params.registry import Parameter, ParameterSet, declared

@@ -4,7 +4,7 @@ ArduPilot's six-position accelerometer calibration asks the user to stand the
 vehicle level, on its left side, on its right side, nose down, nose up and on
 its back (:data:`fcd.sensors.calibration.ACCEL_POSITIONS`).  A SITL plant
 cannot be picked up, so ``fcd run --sitl`` gives the flight core's
-``on_position`` hook (:class:`fcd.daemon.sensors.SensorFrontEnd`) a
+``on_position`` hook (:class:`fcd.flight.sensor_front_end.SensorFrontEnd`) a
 :class:`BenchUser`, who turns the standing plant into each position as soon as
 it is asked, and back on its feet at the end; the ground station still
 confirms each position as it would on a real vehicle, and the calibration

@@ -19,7 +19,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from fcd.control.runtime import POSITION_LEASH_M, LinearController, leash_reference
-from fcd.daemon.hover_thrust import HoverThrustLearner
+from fcd.flight.hover_thrust import HoverThrustLearner
 from fcd.messages import SensorSample
 from fcd.mixing.mixer import Mixer, compensate_thrust
 from fcd.modes.base import PilotInput
@@ -140,7 +140,7 @@ class ClosedLoop:
         scenario's own reference.
     learn_hover : bool
         Learn the hover thrust in flight and fly about it, as the daemon does
-        (:mod:`fcd.daemon.hover_thrust`), where the controller sets the thrust (not
+        (:mod:`fcd.flight.hover_thrust`), where the controller sets the thrust (not
         Stabilize's); off, u_bar is the believed vehicle's m g throughout.
     pilot : ThrottlePilot, optional
         Holds the throttle stick, watching the true altitude and climb rate; the

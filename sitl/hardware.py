@@ -1,4 +1,4 @@
-"""SITL behind the hardware interface (:class:`fcd.daemon.hardware.Hardware`).
+"""SITL behind the hardware interface (:class:`fcd.flight.hardware.Hardware`).
 
 Each :meth:`SitlHardware.read` advances the plant by one control period with the
 commands last written, then returns the sensor samples due meanwhile and, at the
@@ -23,7 +23,7 @@ GATEWAY_TELEMETRY_HZ = 10.0
 
 
 class SitlHardware(KnowsPlantTruth):
-    """The simulated vehicle (a :class:`~fcd.daemon.hardware.Hardware` that knows the plant's truth).
+    """The simulated vehicle (a :class:`~fcd.flight.hardware.Hardware` that knows the plant's truth).
 
     Parameters
     ----------

@@ -5,7 +5,7 @@ simulated time (the motors take the core's commands directly);
 :func:`make_sitl_gateway_vehicle` builds what ``fcd run --sitl`` flies: the
 same plant and sensors, with the motors and the battery behind the real gateway
 driver and a simulated gateway on a pty (:data:`GATEWAYS`).  :func:`fly` runs the
-daemon's own period (:func:`fcd.daemon.period.run_period`) until a condition holds.
+daemon's own period (:func:`fcd.flight.period.run_period`) until a condition holds.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from __future__ import annotations
 import pathlib
 from typing import Callable
 
-from fcd.daemon.core import CoreOutput, FlightCore
-from fcd.daemon.period import run_period
+from fcd.flight.core import CoreOutput, FlightCore
+from fcd.flight.period import run_period
 from fcd.geodesy.projection import HomeLocation, THESIS_HOME
 from fcd.models.vehicle import VehicleParameters
 from sitl.disturbances import Disturbances

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fcd.daemon.core import FlightCore
+from fcd.flight.core import FlightCore
 from fcd.parameter_table import vehicle_parameters
 from fcd.params.registry import ParameterSet
 from sitl.vehicle import fly, make_sitl_vehicle

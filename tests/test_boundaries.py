@@ -8,7 +8,7 @@ import pytest
 pytestmark = pytest.mark.unit
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-CORE = ("fcd/models", "fcd/control", "fcd/estimation", "fcd/mixing", "fcd/geodesy", "fcd/identify")
+CORE = ("fcd/models", "fcd/control", "fcd/estimation", "fcd/mixing", "fcd/geodesy", "fcd/identify", "fcd/flight")
 FORBIDDEN = {"asyncio", "socket", "pymavlink", "serial", "selectors"}
 
 
@@ -26,6 +26,25 @@ def imported_modules(path: pathlib.Path) -> set[str]:
                          ids=lambda p: str(p.relative_to(ROOT)))
 def test_the_control_core_imports_no_io(path):
     assert not imported_modules(path) & FORBIDDEN
+
+
+def _fcd_modules_imported(path: pathlib.Path) -> set[str]:
+    """Every ``fcd.*`` module ``path`` imports, at any depth of the file."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names if alias.name.startswith("fcd."))
+        elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("fcd."):
+            names.add(node.module)
+    return names
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "fcd" / "flight").glob("*.py")), ids=lambda p: p.name)
+def test_the_flight_core_imports_nothing_of_its_shell_or_its_links(path):
+    """fcd.flight is what runs every period; the process around it (fcd.daemon), the MAVLink links and the
+    gateway's serial driver are above it."""
+    above = ("fcd.daemon", "fcd.mavlink", "fcd.gateway", "fcd.cli", "fcd.parameter_table")
+    assert not {name for name in _fcd_modules_imported(path) if name.startswith(above)}
 
 
 #: The simulation entry points, the only fcd modules that import sitl (lazily): the command line offers
@@ -173,8 +192,8 @@ def test_optional_capabilities_are_typed_protocols_not_attribute_probes():
 
 def test_the_simulated_hardware_implements_the_capabilities_the_loop_reads():
     from fcd.capabilities import KnowsPlantTruth, ReportsSensorFaults, has_capability
-    from fcd.daemon.core import FlightCore
-    from fcd.daemon.period import run_period
+    from fcd.flight.core import FlightCore
+    from fcd.flight.period import run_period
     from fcd.parameter_table import vehicle_parameters
     from fcd.sensors.hub import SourceHub
     from sitl.real_paths import RealPathSensors

@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from daemon_helpers import fly, ready_vehicle, truth_position
-from fcd.daemon.design_params import CONTROLLER_KINDS
+from fcd.flight.design_parameters import CONTROLLER_KINDS
 from fcd.models.vehicle import VehicleParameters
 from fcd.modes.base import PilotInput
 from fcd.params.registry import ParameterSet

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from daemon_helpers import airborne, fly, ready_vehicle, truth_position
-from fcd.daemon.arming import prearm_failures
-from fcd.daemon.commands import CommandResult
+from fcd.flight.arming import prearm_failures
+from fcd.flight.commands import CommandResult
 from fcd.messages import GnssSample
 from fcd.modes.base import PilotInput
 

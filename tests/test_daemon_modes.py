@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from daemon_helpers import airborne, fly, ready_vehicle, truth_position
-from fcd.daemon.commands import CommandResult
+from fcd.flight.commands import CommandResult
 from fcd.messages import GnssSample
 from fcd.mission.items import MissionCommand as C, MissionItem
 from fcd.modes.base import PilotInput

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from daemon_helpers import airborne, truth_position
-from fcd.daemon import parameters
-from fcd.daemon.commands import CommandResult
-from fcd.daemon.core import CoreOutput, design_bank
-from fcd.daemon.parameters import ParameterService
+from fcd.daemon import parameter_service
+from fcd.flight.commands import CommandResult
+from fcd.flight.core import CoreOutput, design_bank
+from fcd.daemon.parameter_service import ParameterService
 from fcd.daemon.runtime import Daemon, Pacing
 
 pytestmark = pytest.mark.e2e
@@ -54,7 +54,7 @@ async def test_a_physical_change_redesigns_while_flying_and_swaps_in_bumplessly(
         if isinstance(item, CoreOutput):
             positions.append((item.t_s, np.array(item.sim_truth.position_enu_m)))
 
-    monkeypatch.setattr(parameters, "design_bank", design_uncached)
+    monkeypatch.setattr(parameter_service, "design_bank", design_uncached)
     try:
         hold = truth_position(hardware).copy()  # the control thread has not started yet
         daemon.on_output = record

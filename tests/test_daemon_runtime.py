@@ -220,7 +220,7 @@ assert not core.armed
 
 _WARM_UP_BEFORE_THE_FIRST_PERIOD = """
 import numpy as np
-from fcd.daemon.core import FlightCore
+from fcd.flight.core import FlightCore
 from fcd.estimation.kalman_kernels import step_kernel
 from fcd.params.registry import ParameterSet
 from sitl.plant import _step_n
@@ -271,7 +271,7 @@ async def test_a_failing_output_consumer_is_counted_and_the_vehicle_flies_on():
 
 
 async def test_a_parameter_store_the_core_asks_for_that_fails_is_an_event_not_an_exception(tmp_path):
-    from fcd.daemon.parameters import ParameterService
+    from fcd.daemon.parameter_service import ParameterService
 
     (tmp_path / "blocker").write_text("a file where the store's directory should be")
     core, hw = ready_vehicle()

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from daemon_helpers import airborne, fly, ready_vehicle, truth_position
-from fcd.daemon.commands import CommandResult
-from fcd.daemon.fence import ALT_MAX, ALT_MIN, CIRCLE, POLYGON, FenceGeometry, FenceMonitor, Polygon, fence_action
+from fcd.flight.commands import CommandResult
+from fcd.flight.fence import ALT_MAX, ALT_MIN, CIRCLE, POLYGON, FenceGeometry, FenceMonitor, Polygon, fence_action
 from fcd.errors import ParameterError
 from fcd.mavlink.mission_protocol import FENCE, RALLY, Failed, Finished, MissionRefusal, MissionResult, UploadSession, \
     WireItem, check_mission, item_to_wire

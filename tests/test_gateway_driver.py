@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from daemon_helpers import fly
-from fcd.daemon.core import FlightCore
+from fcd.flight.core import FlightCore
 from fcd.gateway.codec import (Arm, Disarm, FrameType, MotorCommand, StatusFlags, StreamDecoder, Telemetry, crc16_ccitt_false,
                                encode)
 from fcd.gateway.codec import pulse_us_of_command

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from daemon_helpers import fly, ready_vehicle, truth_position
-from fcd.daemon.hover_thrust import (LEARN_BOUNDS, LEARN_MAX_DESCENT_MPS, LEARN_MAX_TILT_RAD,
+from fcd.flight.hover_thrust import (LEARN_BOUNDS, LEARN_MAX_DESCENT_MPS, LEARN_MAX_TILT_RAD,
                                      LEARN_TIME_CONSTANT_S, HoverThrustLearner)
 from fcd.errors import ParameterError
 from fcd.models.vehicle import VehicleParameters

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fcd.daemon.land_detector import LandDetector
+from fcd.flight.land_detector import LandDetector
 from fcd.params.registry import ParameterSet
 
 pytestmark = pytest.mark.unit

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from daemon_helpers import airborne, fly, ready_vehicle
-from fcd.daemon.commands import CommandResult
+from fcd.flight.commands import CommandResult
 from fcd.mixing import input_matrix
 from fcd.models.vehicle import VehicleParameters
 from fcd.params.registry import ParameterSet

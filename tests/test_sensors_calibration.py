@@ -18,7 +18,7 @@ from fcd.estimation.ahrs import AhrsConfig, AttitudeEstimator, quaternion_from_a
 from fcd.frames import quaternion_from_thesis_euler, thesis_euler_from_quaternion
 from fcd.messages import AccelSample, GyroSample, MagSample
 from daemon_helpers import fly, ready_vehicle
-from fcd.daemon.commands import CommandResult
+from fcd.flight.commands import CommandResult
 from fcd.sensors.calibration import (ACCEL_POSITIONS, POSITION_UP_FLU, CalibrationError, Corrections, fit_accel_six,
                                      fit_ellipsoid, gyro_bias)
 from mavlink_helpers import VehicleProcess, mavutil

@@ -131,7 +131,7 @@ port = {gpsd_port}
         assert status.onboard_control_sensors_health & sensors == sensors, v.log_tail()
     logs = sorted((tmp_path / "logs").glob("*.tlog"))
     rows = flight_log_errors(logs[0])
-    assert "WARNING fcd.daemon.core: failsafe" not in (tmp_path / "stderr.log").read_text()
+    assert "WARNING fcd.flight.core: failsafe" not in (tmp_path / "stderr.log").read_text()
     loiter_from_s = rows[rows[:, 5] == 5][0, 0]
     loiter = rows[(rows[:, 0] >= HOLD_FROM_S) & (rows[:, 0] <= HOLD_FROM_S + LOITER_S)]
     airborne = np.flatnonzero(rows[:, 4] > rows[0, 4] + 0.1)[0]

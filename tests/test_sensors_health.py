@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from fcd.daemon.commands import CommandResult
-from fcd.daemon.core import FlightCore
-from fcd.daemon.sensors import SensorFrontEnd
+from fcd.flight.commands import CommandResult
+from fcd.flight.core import FlightCore
+from fcd.flight.sensor_front_end import SensorFrontEnd
 from fcd.estimation.ahrs import AhrsConfig
 from fcd.frames import thesis_euler_from_quaternion
 from fcd.mavlink.dialect import mavlink

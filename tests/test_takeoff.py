@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from daemon_helpers import fly, ready_vehicle, truth_position
-from fcd.daemon.design_params import CONTROLLER_KINDS
-from fcd.daemon.land_detector import LandDetector
+from fcd.flight.design_parameters import CONTROLLER_KINDS
+from fcd.flight.land_detector import LandDetector
 from fcd.params.registry import ParameterSet
 
 pytestmark = pytest.mark.scenario

@@ -186,7 +186,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 async def _serve(config: dict, args: argparse.Namespace) -> int:
-    from fcd.daemon.core import FlightCore
+    from fcd.flight.core import FlightCore
     from fcd.geodesy.projection import HomeLocation
     from fcd.mission.fence import validate_fence, validate_rally
     from fcd.mission.store import list_store_path, load_mission
@@ -286,7 +286,7 @@ def _on_the_ground(heading_deg: float):
 
 def _front_end(config: dict, sitl: bool):
     """The core's sensor front end for the config: attitude source, expected sensors, AHRS gains."""
-    from fcd.daemon.sensors import SensorFrontEnd
+    from fcd.flight.sensor_front_end import SensorFrontEnd
     from fcd.estimation.ahrs import AhrsConfig
 
     sensors = config["sensors"]
@@ -332,7 +332,7 @@ async def _serve_hardware(config: dict, core, store, mission_store, links) -> in
 async def _fly(config: dict, args, core, hardware, store, mission_store, links, hub=None) -> int:
     """Run the daemon on ``hardware`` until stopped: the open ``links``, flight log, parameters (``hub``: its
     sensor sources)."""
-    from fcd.daemon.parameters import ParameterService
+    from fcd.daemon.parameter_service import ParameterService
     from fcd.daemon.runtime import Daemon, Pacing
     from fcd.daemon.scheduler import format_loop_statistics
     from fcd.gateway.driver import GatewayHardware

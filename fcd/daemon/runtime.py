@@ -12,7 +12,7 @@ Why a thread, not the event loop, and not a process
     benchmark (``fcd bench loop-jitter``) measures the thread's jitter under a
     flood, which is what decides it (figures in docs/daemon.md).
 Threads and queues
-    The control thread owns the :class:`~fcd.daemon.core.FlightCore` and the
+    The control thread owns the :class:`~fcd.flight.core.FlightCore` and the
     hardware; nothing else touches them.  The I/O side calls
     :meth:`Daemon.call`, which queues a function for the control thread and
     returns a future: the control thread runs queued calls at the start of a
@@ -20,7 +20,7 @@ Threads and queues
     the other way through a queue to the flight log and telemetry.
 Start
     Before the loop starts, the flight core runs once what only flight reaches
-    (:meth:`~fcd.daemon.core.FlightCore.warm_up`: numba loads a kernel on its first
+    (:meth:`~fcd.flight.core.FlightCore.warm_up`: numba loads a kernel on its first
     call, tens of milliseconds), and the objects start-up made are frozen out of the
     garbage collector's scans (``gc.freeze``); the control thread then takes
     SCHED_FIFO when :attr:`Pacing.rt_priority` asks for it.  Its first period has
@@ -55,10 +55,10 @@ from typing import Callable
 
 import numpy as np
 
-from fcd.daemon.core import CoreOutput, FlightCore
-from fcd.daemon.hardware import Hardware
+from fcd.flight.core import CoreOutput, FlightCore
+from fcd.flight.hardware import Hardware
 from fcd.daemon.notify import Notifier, watchdog_interval_s
-from fcd.daemon.period import run_period
+from fcd.flight.period import run_period
 from fcd.daemon.scheduler import PeriodStats, format_tasks, task_named
 
 __all__ = ["Daemon", "Pacing", "SWITCH_INTERVAL_S", "MAX_CALLS_PER_PERIOD", "LAND_ON_EXIT_TIMEOUT_S"]

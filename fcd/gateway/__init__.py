@@ -3,7 +3,7 @@
 :mod:`fcd.gateway.codec` is pure and is what ``protocols/esc_gateway.md`` specifies;
 :mod:`fcd.gateway.link` drives a serial port (a USB serial device or a pty) with it,
 without blocking; :mod:`fcd.gateway.driver` is the daemon's driver on top of it (the host
-state machine, reconnection, battery telemetry) and the :class:`~fcd.daemon.hardware.Hardware`
+state machine, reconnection, battery telemetry) and the :class:`~fcd.flight.hardware.Hardware`
 that sends the motors through the gateway.
 """
 

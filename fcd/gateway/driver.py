@@ -18,12 +18,12 @@ LINKED      motor frame every period; ARM / DISARM resent   no valid frame for `
 LOST        keeps sending and reading                       a valid frame: LINKED
 ==========  ==============================================  ====================================
 
-The runtime's gateway failsafe (``FS_GW_TIMEOUT``, :mod:`fcd.daemon.failsafe`)
+The runtime's gateway failsafe (``FS_GW_TIMEOUT``, :mod:`fcd.flight.failsafe`)
 watches :attr:`GatewayDriver.heard_s`, the time of the last valid frame from the
 gateway; LOST is the driver's own, earlier, report of the same silence.
 
 :class:`GatewayHardware` composes the driver with a sensor source into the
-daemon's :class:`~fcd.daemon.hardware.Hardware`: sensors from the source (the
+daemon's :class:`~fcd.flight.hardware.Hardware`: sensors from the source (the
 SITL plant, or real drivers), motors and battery through the gateway.
 
 Examples
@@ -338,7 +338,7 @@ class GatewayHardware(KnowsPlantTruth, ReportsSensorFaults):
     Notes
     -----
     The flight core cannot tell this from :class:`sitl.hardware.SitlHardware`:
-    the same :class:`~fcd.daemon.hardware.Hardware` calls, with battery samples
+    the same :class:`~fcd.flight.hardware.Hardware` calls, with battery samples
     that come from the gateway's telemetry and a ``gateway_heard_s`` that stops
     when it falls silent.
     """
@@ -363,14 +363,14 @@ class GatewayHardware(KnowsPlantTruth, ReportsSensorFaults):
     def truth(self):
         """In SITL, the plant's :class:`~fcd.messages.PlantTruth` (None on a vehicle).
 
-        :class:`~fcd.daemon.hardware.KnowsPlantTruth` when its sensor source is.
+        :class:`~fcd.flight.hardware.KnowsPlantTruth` when its sensor source is.
         """
         return self.sensors.truth() if has_capability(self.sensors, KnowsPlantTruth) else None
 
     def sensor_faults(self) -> dict[str, str]:
         """What the sensor sources report by sensor kind (empty when the sensors report nothing).
 
-        :class:`~fcd.daemon.hardware.ReportsSensorFaults` when its sensor source is.
+        :class:`~fcd.flight.hardware.ReportsSensorFaults` when its sensor source is.
         """
         return self.sensors.sensor_faults() if has_capability(self.sensors, ReportsSensorFaults) else {}
 

@@ -48,7 +48,7 @@ import math
 import numpy as np
 
 from fcd import __version__
-from fcd.daemon.commands import CommandResult, Outcome
+from fcd.flight.commands import CommandResult, Outcome
 from fcd.mavlink.dialect import mavlink
 from fcd.mavlink.streams import StreamSchedule
 from fcd.mavlink.telemetry import autopilot_version

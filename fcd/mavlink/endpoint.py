@@ -30,7 +30,7 @@ import asyncio
 import logging
 import time
 
-from fcd.daemon.core import CoreOutput, VehicleStatus
+from fcd.flight.core import CoreOutput, VehicleStatus
 from fcd.mavlink.command_server import FORCE_MAGIC, CommandServer
 from fcd.mavlink.dialect import encoder, mavlink
 from fcd.mavlink.ftp_server import FtpServer

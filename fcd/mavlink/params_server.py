@@ -2,7 +2,7 @@
 
 The wire table and its encodings are :mod:`fcd.mavlink.params_protocol`; values
 are read as one snapshot taken on the control thread (:meth:`Daemon.call`), and
-sets go through :class:`fcd.daemon.parameters.ParameterService` (checked,
+sets go through :class:`fcd.daemon.parameter_service.ParameterService` (checked,
 re-designed off the control path when needed, stored atomically).  Every set is
 answered by a PARAM_VALUE broadcast on every link: the new value, or the old one
 with a STATUSTEXT saying why the set was refused.  The same parameters as one
@@ -14,7 +14,7 @@ from __future__ import annotations
 import asyncio
 import logging
 
-from fcd.daemon.parameters import ParameterService
+from fcd.daemon.parameter_service import ParameterService
 from fcd.mavlink.dialect import mavlink
 from fcd.mavlink.params_protocol import ParamRefusal, ParamTable, ParamValue
 

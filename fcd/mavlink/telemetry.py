@@ -1,7 +1,7 @@
 """Telemetry messages built from a period's output and the vehicle's status: no I/O, one function each.
 
-Every builder takes the period output (:class:`fcd.daemon.core.CoreOutput`),
-the last :class:`fcd.daemon.core.VehicleStatus` and the projection of the
+Every builder takes the period output (:class:`fcd.flight.core.CoreOutput`),
+the last :class:`fcd.flight.core.VehicleStatus` and the projection of the
 estimate's frame, and returns a pymavlink message.  Conventions: the estimate
 is ENU in the thesis's state order (eq. 2.30); MAVLink wants NED and
 FRD, heading clockwise from North; altitudes in mm, speeds in cm/s where the
@@ -263,7 +263,7 @@ def fence_status(out, status, projection):
         return None
     kind = mavlink.FENCE_BREACH_NONE
     for bits, breach in ((8, mavlink.FENCE_BREACH_MINALT), (1, mavlink.FENCE_BREACH_MAXALT),
-                         (2 | 4, mavlink.FENCE_BREACH_BOUNDARY)):  # FENCE_TYPE's bits (fcd.daemon.fence)
+                         (2 | 4, mavlink.FENCE_BREACH_BOUNDARY)):  # FENCE_TYPE's bits (fcd.flight.fence)
         if fence.breaches & bits:
             kind = breach
     return mavlink.MAVLink_fence_status_message(int(bool(fence.breaches)), fence.breach_count, kind,

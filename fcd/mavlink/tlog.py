@@ -45,7 +45,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from fcd.daemon.core import CoreOutput, VehicleStatus
+from fcd.flight.core import CoreOutput, VehicleStatus
 from fcd.frames import mavlink_attitude
 from fcd.gateway.codec import pulse_us_of_command
 from fcd.mavlink.dialect import NED_FROM_ENU, encoder, mavlink

@@ -9,7 +9,7 @@ download returns what was uploaded; what a fence item means is in ``p1``
 A polygon is a run of consecutive vertices of one command, each carrying the
 polygon's vertex count in ``p1``: at least 3, the same on every vertex, and the
 run exactly that long.  The vehicle must stay inside every inclusion polygon and
-circle and outside every exclusion one (:mod:`fcd.daemon.fence`).  A rally point
+circle and outside every exclusion one (:mod:`fcd.flight.fence`).  A rally point
 is a position with its altitude above home; RTL goes to the nearest
 (:mod:`fcd.modes.rtl`).  A bad item raises :class:`fcd.mission.items.MissionError`
 naming the field, so that the protocol answers with the MISSION_ACK result of that

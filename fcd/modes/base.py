@@ -68,7 +68,7 @@ class ModeInputs:
     position_ok : bool
         Whether the horizontal position is trustworthy (GNSS fix, filter aligned).
     hover_thrust_n : float
-        The thrust the vehicle hovers at [N], learned in flight (:mod:`fcd.daemon.hover_thrust`):
+        The thrust the vehicle hovers at [N], learned in flight (:mod:`fcd.flight.hover_thrust`):
         Stabilize's throttle centre.
     home_enu_m : ndarray, shape (3,)
         Home in the estimate's frame [m] (set at arming).

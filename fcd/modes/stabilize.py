@@ -38,7 +38,7 @@ def pilot_thrust_n(pilot: PilotInput, hover_thrust_n: float) -> float:
 class Stabilize(FlightMode):
     """Attitude references from the pilot (level by default), thrust straight from the throttle.
 
-    The throttle's centre is the hover thrust the core has learned (:mod:`fcd.daemon.hover_thrust`).
+    The throttle's centre is the hover thrust the core has learned (:mod:`fcd.flight.hover_thrust`).
     """
 
     name, number, manual_throttle, piloted = "stabilize", 0, True, True

@@ -4,7 +4,7 @@
 drains them all in :meth:`SourceHub.read` (each ``poll`` only empties its
 queue, so the period never waits on a device), and reports their health by
 sensor kind in :meth:`SourceHub.sensor_faults` for the flight core
-(:meth:`fcd.daemon.core.FlightCore.step`).  :func:`make_sources` builds the
+(:meth:`fcd.flight.core.FlightCore.step`).  :func:`make_sources` builds the
 sources of a ``[sensors]`` config.
 """
 

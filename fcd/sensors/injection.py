@@ -42,7 +42,7 @@ Position samples and the Kalman filter
     takes no local position directly, and core.py passes it only the types it
     knows.  :func:`gnss_sample_from_position` turns a PositionSample whose frame is
     the filter's (origin at home) into a GnssSample the filter can use; wiring it
-    into :meth:`fcd.daemon.core.FlightCore._intake` is left to the composition of
+    into :meth:`fcd.flight.core.FlightCore._intake` is left to the composition of
     sources (docs/sensors-gnss.md).
 """
 

@@ -20,7 +20,7 @@ bit   limit
 Nothing is checked while ``FENCE_ENABLE`` is 0.  A breach is reported once when it
 begins (the core's STATUSTEXT "Fence breached: ..."), counted and timed for
 FENCE_STATUS; its action (``FENCE_ACTION``, :func:`fence_action`) is a failsafe
-(:mod:`fcd.daemon.failsafe`) that the core carries out in the same period.  As
+(:mod:`fcd.flight.failsafe`) that the core carries out in the same period.  As
 ArduCopter, a breach more than :data:`GIVE_UP_DISTANCE_M` beyond the fence lands
 whatever the action, and a breach that goes on does not act again: a pilot who takes
 over may fly back in.  ``FENCE_MARGIN`` keeps RTL under the ceiling
@@ -37,7 +37,7 @@ import numpy as np
 
 from fcd.mission.fence import CIRCLE_COMMANDS, POLYGON_COMMANDS, FenceCommand
 from fcd.mission.items import MissionItem
-from fcd.daemon.response import Response
+from fcd.flight.response import Response
 from fcd.params.registry import ParameterSet, declare
 
 __all__ = ["Polygon", "FenceGeometry", "FenceStatus", "FenceMonitor", "fence_action", "ALT_MAX", "CIRCLE", "POLYGON",

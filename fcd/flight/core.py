@@ -16,7 +16,7 @@ Safety rules kept here:
 * a mode change refused by the manager leaves the vehicle in its mode;
 * every failsafe's action goes through the mode manager, RTL and Brake falling
   back to Land when they cannot be entered;
-* the geofence (:mod:`fcd.daemon.fence`) is checked on each period's estimate
+* the geofence (:mod:`fcd.flight.fence`) is checked on each period's estimate
   before the failsafes, so that a breach acts in the period it is seen.
 
 The GNSS controllers were designed at psi = 0 (eq. 4.40: x'' = g theta,
@@ -38,17 +38,17 @@ import numpy as np
 from fcd.control.design_process import design_isolated
 from fcd.control.designer import DesignRequest
 from fcd.control.runtime import LinearController, leash_reference
-from fcd.daemon.arming import prearm_failures
-from fcd.daemon.commands import CommandResult, Outcome, Severity
-from fcd.daemon.design_params import (CONTROLLER_KINDS, controller_kind, design_name, loop_period_s,
+from fcd.flight.arming import prearm_failures
+from fcd.flight.commands import CommandResult, Outcome, Severity
+from fcd.flight.design_parameters import (CONTROLLER_KINDS, controller_kind, design_name, loop_period_s,
                                       vehicle_from_params, weights_from_params)
-from fcd.daemon.failsafe import FailsafeMonitor
-from fcd.daemon.fence import FenceGeometry, FenceMonitor, FenceStatus
-from fcd.daemon.health import Health
-from fcd.daemon.hover_thrust import HoverThrustLearner
-from fcd.daemon.land_detector import LandDetector
-from fcd.daemon.response import Response
-from fcd.daemon.sensors import CompassCalState, SensorFrontEnd
+from fcd.flight.failsafe import FailsafeMonitor
+from fcd.flight.fence import FenceGeometry, FenceMonitor, FenceStatus
+from fcd.flight.health import Health
+from fcd.flight.hover_thrust import HoverThrustLearner
+from fcd.flight.land_detector import LandDetector
+from fcd.flight.response import Response
+from fcd.flight.sensor_front_end import CompassCalState, SensorFrontEnd
 from fcd.estimation.kalman import EstimateFlag, KalmanConfig, KalmanFilter
 from fcd.geodesy.projection import HomeLocation
 from fcd.messages import BatterySample, GnssSample, SensorSample
@@ -212,7 +212,7 @@ class FlightCore:
         estimated) at the loop period.
     sensors : callable, optional
         ``(params, event) -> SensorFrontEnd``: the plausibility checks, calibration
-        and attitude source (:mod:`fcd.daemon.sensors`); default the hardware's
+        and attitude source (:mod:`fcd.flight.sensor_front_end`); default the hardware's
         attitude (rotation vector), every sensor watched from its first sample.
     """
 

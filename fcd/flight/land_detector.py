@@ -9,7 +9,7 @@ ArduCopter's detector, which waits for the throttle at its lower limit).  Landed
 decided by the flight core when a mode asks to take off.
 
 Hover is the thrust the core has learned the vehicle hovers at
-(:mod:`fcd.daemon.hover_thrust`), so the fraction means the same on a vehicle
+(:mod:`fcd.flight.hover_thrust`), so the fraction means the same on a vehicle
 heavier or lighter than configured.  ``LAND_DETECT_THR`` = 0.95: a vehicle in
 the air with 5 % less than its hover thrust accelerates downwards at 0.05 g =
 0.49 m/s^2, and cannot stay within +-``LAND_DETECT_VZ`` for ``LAND_DETECT_S``

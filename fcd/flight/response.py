@@ -1,7 +1,7 @@
 """What a failsafe or the geofence asks the flight core to do: a typed answer, not a string.
 
 Each response but :attr:`Response.DISARM` names the flight mode it switches to (its value
-is that mode's name).  :meth:`fcd.daemon.core.FlightCore` carries them out: RTL and Brake
+is that mode's name).  :meth:`fcd.flight.core.FlightCore` carries them out: RTL and Brake
 fall back to Land where they cannot be entered (no position), and a vehicle on the ground
 disarms whatever the response.
 """

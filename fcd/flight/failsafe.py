@@ -20,12 +20,12 @@ inertial           the gyro, the accelerometer or the fused      Land (ArduCopte
 baro               the barometer unhealthy                       Land (the height runs on the
                                                                  accelerometer alone and drifts)
 fence              beyond the geofence (``FENCE_ENABLE``,        ``FENCE_ACTION``: 1 RTL, 2 Land, 4 Brake
-                   ``FENCE_TYPE``; :mod:`fcd.daemon.fence`)      (Land where it cannot), 0 none; Land
+                   ``FENCE_TYPE``; :mod:`fcd.flight.fence`)      (Land where it cannot), 0 none; Land
                                                                  beyond 100 m; disarm if landed
 =================  ===========================================  =======================================
 
 A magnetometer failure has no failsafe of its own: the AHRS holds the heading
-on the gyro alone (:mod:`fcd.daemon.sensors`), and arming is refused.
+on the gyro alone (:mod:`fcd.flight.sensor_front_end`), and arming is refused.
 
 RTL and Brake fall back to Land where they cannot be entered (no position).  A failsafe is
 reported in the active set until its condition clears; the battery ones stay
@@ -37,9 +37,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fcd.daemon.fence import fence_action
-from fcd.daemon.health import Health
-from fcd.daemon.response import Response
+from fcd.flight.fence import fence_action
+from fcd.flight.health import Health
+from fcd.flight.response import Response
 from fcd.modes.althold import AltHold
 from fcd.modes.base import FlightMode
 from fcd.modes.land import Land

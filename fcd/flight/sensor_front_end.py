@@ -51,7 +51,7 @@ import logging
 from dataclasses import dataclass, replace
 from typing import Callable
 
-from fcd.daemon.commands import CommandResult, Outcome, Severity
+from fcd.flight.commands import CommandResult, Outcome, Severity
 from fcd.estimation.ahrs import AhrsConfig, AttitudeEstimator
 from fcd.messages import AttitudeSample, GyroSample, MagSample, PositionSample, SensorSample
 from fcd.params.registry import ParameterSet, declare

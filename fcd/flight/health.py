@@ -40,7 +40,7 @@ class Health:
     logging_fault : str
         Why the flight log cannot be written ('' while it can; :mod:`fcd.mavlink.tlog`).
     fence_breach : str
-        The geofence limits the vehicle is beyond, named ('' inside or no fence; :mod:`fcd.daemon.fence`).
+        The geofence limits the vehicle is beyond, named ('' inside or no fence; :mod:`fcd.flight.fence`).
     fence_outside_m : float
         How far beyond the fence [m] (0 inside).
     fence_prearm : str

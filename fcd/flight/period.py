@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from fcd.capabilities import KnowsPlantTruth, ReportsSensorFaults, has_capability
-from fcd.daemon.core import CoreOutput, FlightCore
-from fcd.daemon.hardware import Hardware
+from fcd.flight.core import CoreOutput, FlightCore
+from fcd.flight.hardware import Hardware
 
 __all__ = ["run_period"]
 

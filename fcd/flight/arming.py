@@ -6,7 +6,7 @@ the ESC gateway answers, the battery is above ``ARMING_VOLT_MIN``, a position mo
 has a 3-D fix, a manual-throttle mode has the throttle low, no failsafe is active, and
 the flight log can be written ("Logging failed: ...", as ArduPilot's "PreArm: Logging failed"), and an
 enabled geofence allows it ("Fence: vehicle outside the fence: ...", as ArduCopter's "PreArm: Fence: ...";
-:meth:`fcd.daemon.fence.FenceMonitor.prearm_failure`).
+:meth:`fcd.flight.fence.FenceMonitor.prearm_failure`).
 ``ARMING_CHECK`` = 0 skips them (forced arming, as MAVLink's magic 21196 does).
 """
 
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-from fcd.daemon.health import Health
+from fcd.flight.health import Health
 from fcd.modes.base import FlightMode
 from fcd.params.registry import ParameterSet, declare
 

@@ -1,7 +1,7 @@
 """Parameters of the controller designs: the physical vehicle, the weights and the controller choice.
 
 A change to any parameter of group ``design`` makes the runtime re-design the
-controllers off the control path (:mod:`fcd.daemon.redesign`); the new ones are
+controllers off the control path (:mod:`fcd.daemon.parameter_service`); the new ones are
 swapped in only when every design passes its checks.
 
 The weight parameters hold our tuned design's weights (``CTL_DESIGN`` = 1, the

@@ -20,8 +20,8 @@ import logging
 from pathlib import Path
 
 from fcd.control.design import DesignError
-from fcd.daemon.commands import Outcome, Severity
-from fcd.daemon.core import design_bank
+from fcd.flight.commands import Outcome, Severity
+from fcd.flight.core import design_bank
 from fcd.errors import ParameterError
 from fcd.params.store import save_parameters
 
