@@ -64,7 +64,7 @@ def _plain(value):
 #: The modules whose code decides a design's result.
 DESIGN_SOURCES = ("fcd.control.design", "fcd.control.lqi", "fcd.control.hinf", "fcd.control.hinf_synthesis",
                   "fcd.control.hinf_mixed_sensitivity", "fcd.control.hinf_two_dof", "fcd.models.reduced",
-                  "fcd.models.linearization", "fcd.models.rigid_body")
+                  "fcd.models.linearization", "fcd.models.state", "fcd.models.rigid_body")
 
 
 @functools.lru_cache(maxsize=1)
