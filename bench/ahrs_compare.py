@@ -53,7 +53,7 @@ def record_flight(seconds: float = 40.0, seed: int = 0, noise: str = "gnss-modul
     from fcd.frames import quaternion_from_thesis_euler
     from fcd.messages import AccelSample, GyroSample, MagSample
     from fcd.parameter_table import vehicle_parameters
-    from sitl.sensors import earth_field_enu_ut
+    from sitl.sensors.suite import earth_field_enu_ut
     from sitl.vehicle import make_sitl_vehicle
 
     core = FlightCore(vehicle_parameters())
@@ -95,7 +95,7 @@ def _calibrated(samples, noise: str, seed: int):
     from fcd.parameter_table import vehicle_parameters
     from fcd.sensors.calibration import Corrections, accel_level, gyro_bias
     from sitl.compass_calibration import turned_compass_calibration
-    from sitl.sensors import earth_field_enu_ut
+    from sitl.sensors.suite import earth_field_enu_ut
 
     rest = [s for s in samples if s.t_s < 2.5]
     params = vehicle_parameters()
@@ -178,7 +178,7 @@ def _filters(rate_hz: float):
         from ahrs.filters import EKF, Madgwick, Mahony
     except ImportError:
         return out, False
-    from sitl.sensors import earth_field_enu_ut
+    from sitl.sensors.suite import earth_field_enu_ut
 
     field = np.array(earth_field_enu_ut(declination_deg=0.0))
     out.append(_Package("ahrs Mahony (updateMARG)", lambda: Mahony(frequency=rate_hz),

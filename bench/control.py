@@ -27,9 +27,9 @@ def control_step(seconds: float | None = None) -> dict:
     from fcd.mixing.mixer import Mixer, compensate_thrust
     from fcd.models.linearization import STATE_NAMES, hover_input
     from fcd.models.vehicle import VehicleParameters
-    from sitl.closed_loop import KalmanEstimator
-    from sitl.plant import Plant
-    from sitl.sensors import SensorSuite
+    from sitl.scenarios.closed_loop import KalmanEstimator
+    from sitl.plant.dynamics import Plant
+    from sitl.sensors.suite import SensorSuite
     from sitl.simulation import Simulation
 
     periods = int((10.0 if seconds is None else seconds) * 100)
@@ -74,8 +74,8 @@ def control_step(seconds: float | None = None) -> dict:
 
 @benchmark("closed-loop", "real-time factor of the gnss-square scenario (plant, sensors, Kalman, controller, mixer)")
 def closed_loop(seconds: float | None = None) -> dict:
-    from sitl.scenario_library import SCENARIO_SPECS
-    from sitl.scenarios import run_scenario
+    from sitl.scenarios.library import SCENARIO_SPECS
+    from sitl.scenarios.flights import run_scenario
 
     figures: dict = {}
     sim_s = SCENARIO_SPECS["gnss-square"].duration_s * 2  # the run and its calm twin

@@ -9,7 +9,7 @@ then, in the warm run, the daemon's memory once a client has taken off and
 hovered (``rss_mb_sitl``), the same with numba's JIT where numba is installed
 (``FCD_KERNELS=jit``, ``rss_mb_sitl_jit``), and the memory of ``fcd run`` with a hardware config
 (``[sensors] source = "hardware"`` reading an IMU and a barometer from an IIO
-tree laid out as the kernel's, :class:`sitl.iio_tree.IioTree`, and a gateway port
+tree laid out as the kernel's, :class:`sitl.sensors.iio_tree.IioTree`, and a gateway port
 nobody answers on: the process a vehicle runs, without the plant).
 
 ``install-size``: the daemon-only install (``pip install fcd``, no extras, and the
@@ -122,7 +122,7 @@ def startup(seconds: float | None = None) -> dict:
             built = re.search(r"kernels: built the ahead-of-time module in ([0-9.]+) s", log)
             if run == "cold":
                 figures["kernels_build_s"] = float(built.group(1)) if built else None
-        from sitl.iio_tree import IioTree
+        from sitl.sensors.iio_tree import IioTree
 
         tree = IioTree(workdir / "iio")
         master, slave = os.openpty()  # the gateway's port: a pty nobody answers on

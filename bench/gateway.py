@@ -92,7 +92,7 @@ def _round_trip(build, pings: int) -> dict:
     """Ping to acknowledgement through fcd.gateway.link and a pty to the sketch on simavr in real time."""
     from fcd.gateway.codec import Ack, FrameType
     from fcd.gateway.link import GatewayLink
-    from sitl.gateway_mcu import PtyMcu
+    from sitl.gateway.mcu import PtyMcu
 
     with PtyMcu(build.elf, build.harness) as mcu, GatewayLink(mcu.device) as link:
         time.sleep(0.1)  # past setup() and the first telemetry
@@ -118,7 +118,7 @@ def _round_trip(build, pings: int) -> dict:
 def _driver_period_cost(build, periods: int) -> dict:
     """fcd.gateway.driver flying the sketch on simavr at 100 Hz: the cost of its poll and send each period."""
     from fcd.gateway.driver import GatewayDriver
-    from sitl.gateway_mcu import PtyMcu
+    from sitl.gateway.mcu import PtyMcu
 
     commands = np.full(4, 120.0)
     with PtyMcu(build.elf, build.harness, battery_pin_mv=2900) as mcu:
@@ -146,7 +146,7 @@ def _driver_period_cost(build, periods: int) -> dict:
 def _simavr_rtf(build, sim_s: float) -> float:
     """Armed, a motor frame every 10 ms and telemetry at 20 Hz: the sketch's flying workload."""
     from fcd.gateway.codec import Arm, MotorCommand, encode
-    from sitl.gateway_mcu import ScriptedMcu
+    from sitl.gateway.mcu import ScriptedMcu
 
     with ScriptedMcu(build.elf, build.harness) as mcu:
         mcu.run_us(1000)
@@ -163,7 +163,7 @@ def _simavr_rtf(build, sim_s: float) -> float:
 @benchmark("gateway", "ESC gateway: codec cost, link cost on a silent and a stalled pty, pty round trip to the "
                       "simulated sketch, driver cost per period, flash and RAM, simavr speed")
 def run(seconds: float | None = None) -> dict:
-    from sitl.gateway_mcu import build_firmware
+    from sitl.gateway.mcu import build_firmware
 
     scale = 1.0 if seconds is None else max(seconds / 10.0, 0.02)
     build = build_firmware()

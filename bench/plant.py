@@ -8,7 +8,7 @@ import numpy as np
 
 from bench.registry import benchmark, percentile_us
 from fcd.models.vehicle import VehicleParameters
-from sitl.plant import Plant, PlantConfig
+from sitl.plant.dynamics import Plant, PlantConfig
 
 #: The plant must run this many times faster than real time on one core (issue target).
 TARGET_RTF = 100.0

@@ -48,8 +48,8 @@ def _figures(samples_s, thread: str) -> dict:
 def _period_samples(seconds: float):
     """A plant on the ground with gnss-module noise: (its simulation, one list of samples per 10 ms period)."""
     from fcd.models.vehicle import VehicleParameters
-    from sitl.plant import Plant
-    from sitl.sensors import SensorSuite
+    from sitl.plant.dynamics import Plant
+    from sitl.sensors.suite import SensorSuite
     from sitl.simulation import Simulation
 
     sim = Simulation(Plant(VehicleParameters()), SensorSuite("gnss-module", seed=0))
@@ -65,7 +65,7 @@ def iio_and_ahrs_costs(runs: int = 2000) -> dict[str, dict]:
     from fcd.messages import GyroSample
     from fcd.parameter_table import vehicle_parameters
     from fcd.sensors.iio import IioSource, _DeviceReader, decode_scans, discover, scan_layout
-    from sitl.iio_tree import IioTree
+    from sitl.sensors.iio_tree import IioTree
 
     clock = time.perf_counter
     sim, periods = _period_samples(runs * 0.01 + 1.0)

@@ -50,7 +50,7 @@ def _gnss_inputs():
     from pyubx2 import GET, UBXMessage
 
     from fcd.messages import GnssSample
-    from sitl.nmea_log import DEFAULT_START_UTC, epoch_sentences
+    from sitl.sensors.nmea_log import DEFAULT_START_UTC, epoch_sentences
 
     fix = GnssSample(0.0, 3.3752, -76.5335, 980.0, 1.5, 2.5, 3, 12)
     gpsd = (json.dumps({"class": "TPV", "device": "/dev/ttyAMA0", "mode": 3, "time": "2026-12-16T08:00:00.000Z",

@@ -3,8 +3,8 @@
 What only some hardware can do is a capability it implements, not an attribute the
 loop probes for: :class:`ReportsSensorFaults` (hardware or sources that know their
 devices' health) and :class:`KnowsPlantTruth` (SITL's plant, for the flight log).
-SITL's hardware and sources (:mod:`sitl.hardware`, :mod:`sitl.gateway_plant`,
-:mod:`sitl.real_paths`), the gateway hardware and the source hub name the ones they
+SITL's hardware and sources (:mod:`sitl.hardware`, :mod:`sitl.gateway.plant`,
+:mod:`sitl.sensors.real_paths`), the gateway hardware and the source hub name the ones they
 implement.  The loop asks :func:`has_capability` in every period; the answer is
 decided once per class.  Below the daemon, the gateway and the sensors alike, as
 :mod:`fcd.messages` is.

@@ -28,7 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("sitl.cli", "run a closed-loop SITL scenario"),
     "campaign": ("sitl.campaign.cli", "run a robustness campaign on Dask, or report on one"),
     "design": ("fcd.control.cli", "design a controller and print its figures"),
-    "compare": ("sitl.comparison", "regenerate the thesis comparison page"),
+    "compare": ("sitl.scenarios.comparison", "regenerate the thesis comparison page"),
     "identify": ("fcd.identify.cli", "identify inertia (bifilar pendulum) and the motor thrust curve"),
     "params-metadata": ("fcd.params.cli", "write the parameter metadata for ground stations"),
     "bench": ("bench.cli", "run benchmarks and print their figures"),

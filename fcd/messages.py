@@ -136,7 +136,7 @@ class PlantTruth:
     ``specific_force_flu_mps2`` the specific force at the centre of mass.
     ``imu_rate_rads`` and ``imu_specific_force_mps2`` are what an ideal gyroscope
     and accelerometer at the vehicle's IMU mount measure, in the IMU's own axes
-    (:mod:`sitl.plant`); None: the IMU sits at the centre of mass, aligned with
+    (:mod:`sitl.plant.dynamics`); None: the IMU sits at the centre of mass, aligned with
     the body, and measures the two before.
     """
 

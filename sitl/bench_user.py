@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import math
 
-from sitl.plant import Plant
+from sitl.plant.dynamics import Plant
 
 __all__ = ["BenchUser", "POSITION_ROLL_PITCH_DEG", "TURN_PERIODS_S"]
 

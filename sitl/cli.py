@@ -11,7 +11,7 @@ __all__ = ["add_parser"]
 
 def add_parser(subparsers: argparse._SubParsersAction, help_text: str) -> None:
     """Register ``fcd sim``."""
-    from sitl.scenarios import SCENARIOS
+    from sitl.scenarios.flights import SCENARIOS
 
     p = subparsers.add_parser("sim", help=help_text,
                               description="Run a closed-loop scenario on the built-in plant and print its table.")
@@ -37,8 +37,8 @@ def _refusal(args: argparse.Namespace) -> str | None:
     """One line naming the first unknown name, or None."""
     from fcd.control.design import CONTROLLERS
     from fcd.control.designer import DESIGNS
-    from sitl.noise import PROFILE_NAMES
-    from sitl.scenarios import ESTIMATORS, SCENARIOS
+    from sitl.sensors.noise import PROFILE_NAMES
+    from sitl.scenarios.flights import ESTIMATORS, SCENARIOS
 
     for what, value, valid in (("scenario", args.scenario, tuple(SCENARIOS)),
                                ("controller", args.controller, CONTROLLERS),
@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     from fcd.control.design import DesignError
     from fcd.errors import ParameterError
     from fcd.models.vehicle import VehicleParameters, load_vehicle
-    from sitl.scenarios import SCENARIOS, format_table, plot_result
+    from sitl.scenarios.flights import SCENARIOS, format_table, plot_result
 
     refusal = _refusal(args)
     if refusal:

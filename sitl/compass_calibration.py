@@ -1,7 +1,7 @@
 """The compass calibration of a simulated vehicle, as done on the bench: turned by hand through every attitude.
 
 A SITL plant cannot be picked up and turned, so :func:`turned_compass_calibration`
-feeds the same simulated magnetometer (:class:`sitl.sensors.SensorSuite`, same
+feeds the same simulated magnetometer (:class:`sitl.sensors.suite.SensorSuite`, same
 noise profile and seed, hence the same hard-iron offset) random attitudes and
 fits what it measures with the daemon's own calibration
 (:class:`fcd.sensors.calibration.CalibrationRun`).  The result is the parameter
@@ -17,7 +17,7 @@ import numpy as np
 
 from fcd.messages import MagSample, PlantTruth
 from fcd.sensors.calibration import CalibrationRun
-from sitl.sensors import SensorSuite
+from sitl.sensors.suite import SensorSuite
 
 __all__ = ["turned_compass_calibration"]
 
@@ -29,7 +29,7 @@ def turned_compass_calibration(noise: str = "gnss-module", seed: int = 0, sample
     Parameters
     ----------
     noise : str
-        The noise profile (:mod:`sitl.noise`).
+        The noise profile (:mod:`sitl.sensors.noise`).
     seed : int
         The SITL seed (it sets the magnetometer's offset).
     samples : int

@@ -13,7 +13,7 @@ import numpy as np
 
 from fcd.capabilities import KnowsPlantTruth
 from fcd.messages import BatterySample, SensorSample
-from sitl.battery import Battery
+from sitl.plant.battery import Battery
 from sitl.simulation import Simulation
 
 __all__ = ["SitlHardware", "GATEWAY_TELEMETRY_HZ"]

@@ -3,16 +3,16 @@
 :meth:`Simulation.advance` integrates the plant and collects every sensor sample
 due on the way, sampling the truth at the integration step where each is due.
 The plant runs in chunks up to each due instant, all chunks of one call in one
-compiled call (:meth:`sitl.plant.Plant.step_recording`), planned by the sensors'
-schedules (:meth:`sitl.sensors.SensorSuite.sample_on_grid`): per control period
+compiled call (:meth:`sitl.plant.dynamics.Plant.step_recording`), planned by the sensors'
+schedules (:meth:`sitl.sensors.suite.SensorSuite.sample_on_grid`): per control period
 two compiled calls, and Python only to make the samples.
 """
 
 from __future__ import annotations
 
 from fcd.messages import SensorSample
-from sitl.plant import Plant
-from sitl.sensors import SensorSuite
+from sitl.plant.dynamics import Plant
+from sitl.sensors.suite import SensorSuite
 
 __all__ = ["Simulation"]
 

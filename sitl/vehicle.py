@@ -17,10 +17,10 @@ from fcd.flight.core import CoreOutput, FlightCore
 from fcd.flight.period import run_period
 from fcd.geodesy.projection import HomeLocation, THESIS_HOME
 from fcd.models.vehicle import VehicleParameters
-from sitl.disturbances import Disturbances
+from sitl.plant.disturbances import Disturbances
 from sitl.hardware import SitlHardware
-from sitl.plant import Plant, PlantConfig
-from sitl.sensors import SensorSuite
+from sitl.plant.dynamics import Plant, PlantConfig
+from sitl.sensors.suite import SensorSuite
 from sitl.simulation import Simulation
 
 __all__ = ["GATEWAYS", "REAL_TIME_GATEWAYS", "PROCESS_GATEWAYS", "check_sitl_config", "make_sitl_vehicle",
@@ -51,7 +51,7 @@ def check_sitl_config(section: dict) -> None:
     Raises
     ------
     fcd.daemon.config.ConfigError
-        Naming ``sitl.noise`` (not a profile of :mod:`sitl.noise`) or ``sitl.gateway``
+        Naming ``sitl.sensors.noise`` (not a profile of :mod:`sitl.sensors.noise`) or ``sitl.gateway``
         (not one of :data:`GATEWAYS`).
 
     Examples
@@ -62,7 +62,7 @@ def check_sitl_config(section: dict) -> None:
     fcd.daemon.config.ConfigError: config: sitl.noise: 'loud': one of ideal, thesis-phone, gnss-module
     """
     from fcd.daemon.config import ConfigError
-    from sitl.noise import PROFILES
+    from sitl.sensors.noise import PROFILES
 
     if section["noise"] not in PROFILES:
         raise ConfigError("sitl.noise", f"{section['noise']!r}: one of {', '.join(PROFILES)}")
@@ -103,7 +103,7 @@ def make_sitl_gateway_vehicle(vehicle: VehicleParameters, period_s: float, gatew
         Line rate of the serial link [baud].
     sensor_path : {'models', 'iio-gpsd'}
         ``iio-gpsd``: the daemon reads the plant's sensors through an IIO tree and a gpsd
-        (:class:`sitl.real_paths.RealPathSensors`, configured by ``sensors_config``, the ``[sensors]`` table).
+        (:class:`sitl.sensors.real_paths.RealPathSensors`, configured by ``sensors_config``, the ``[sensors]`` table).
 
     Returns
     -------
@@ -111,7 +111,7 @@ def make_sitl_gateway_vehicle(vehicle: VehicleParameters, period_s: float, gatew
         The latter for ``in-process``.
     """
     from fcd.gateway.driver import GatewayDriver, GatewayHardware
-    from sitl.gateway_plant import EmulatedGatewayPlant, GatewayProcessPlant, TelemetryFedPlant
+    from sitl.gateway.plant import EmulatedGatewayPlant, GatewayProcessPlant, TelemetryFedPlant
 
     if gateway not in GATEWAYS:
         raise ValueError(f"gateway = {gateway!r} is invalid: one of {', '.join(GATEWAYS)}")
@@ -128,20 +128,20 @@ def make_sitl_gateway_vehicle(vehicle: VehicleParameters, period_s: float, gatew
         sensors.driver = GatewayDriver(device, baudrate, clock=sensors.now_s)
         return GatewayHardware(sensors, sensors.driver)
     if gateway == "emulated":
-        from sitl.gateway_emulator import PtyGateway
+        from sitl.gateway.emulator import PtyGateway
 
         sensors = EmulatedGatewayPlant(simulation, period_s, PtyGateway(), lockstep=lockstep)
     elif gateway == "simavr":
-        from sitl.gateway_mcu import PtyMcu, build_firmware
+        from sitl.gateway.mcu import PtyMcu, build_firmware
 
         build = build_firmware()
         sensors = GatewayProcessPlant(simulation, period_s, PtyMcu(build.elf, build.harness, record_path=record_path))
     else:
-        from sitl.gateway_emulator import emulator_process
+        from sitl.gateway.emulator import emulator_process
 
         sensors = GatewayProcessPlant(simulation, period_s, emulator_process(record_path=record_path))
     if sensor_path == "iio-gpsd":
-        from sitl.real_paths import RealPathSensors
+        from sitl.sensors.real_paths import RealPathSensors
 
         if sensors_config is None:
             raise ValueError("sensor_path = 'iio-gpsd' needs the [sensors] config")

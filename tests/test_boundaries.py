@@ -196,7 +196,7 @@ def test_the_simulated_hardware_implements_the_capabilities_the_loop_reads():
     from fcd.flight.period import run_period
     from fcd.parameter_table import vehicle_parameters
     from fcd.sensors.hub import SourceHub
-    from sitl.real_paths import RealPathSensors
+    from sitl.sensors.real_paths import RealPathSensors
     from sitl.vehicle import make_sitl_vehicle
 
     core = FlightCore(vehicle_parameters())

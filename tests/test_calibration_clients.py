@@ -16,7 +16,7 @@ import pytest
 
 from fcd.sensors.calibration import ACCEL_POSITIONS
 from mavlink_helpers import MavProxy, VehicleProcess, free_udp_port, mavsdk_autopilot, mavutil
-from sitl.sensors import SensorSuite
+from sitl.sensors.suite import SensorSuite
 
 pytestmark = pytest.mark.e2e
 

@@ -6,7 +6,7 @@ import pytest
 from sitl.campaign.runner import run_job
 from sitl.campaign.sampling import PER_PART_INPUTS, draw_samples, jobs
 from sitl.campaign.spec import SpecError, parse_spec
-from sitl.scenarios import ScenarioResult
+from sitl.scenarios.flights import ScenarioResult
 
 pytestmark = pytest.mark.unit
 

@@ -8,7 +8,7 @@ from fcd.cli import main
 from sitl.campaign.runner import METRIC_COLUMNS, run_job
 from sitl.campaign.sampling import draw_samples, jobs
 from sitl.campaign.spec import SpecError, parse_spec
-from sitl.scenarios import ScenarioResult
+from sitl.scenarios.flights import ScenarioResult
 
 pytestmark = pytest.mark.scenario
 

@@ -13,7 +13,7 @@ import math
 import pytest
 
 from fcd.models.vehicle import VehicleParameters
-from sitl.scenarios import DEFAULT_ESTIMATOR, run_scenario
+from sitl.scenarios.flights import DEFAULT_ESTIMATOR, run_scenario
 
 pytestmark = pytest.mark.scenario
 

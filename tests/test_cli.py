@@ -173,8 +173,8 @@ def _choices_shown():
     from fcd.models import rigid_body
     from fcd.models.reduced import MODES
     from fcd.models.vehicle import Frame
-    from sitl.noise import PROFILE_NAMES
-    from sitl.scenarios import ESTIMATORS, SCENARIOS
+    from sitl.sensors.noise import PROFILE_NAMES
+    from sitl.scenarios.flights import ESTIMATORS, SCENARIOS
 
     return [("fcd sim", "scenario", SCENARIOS), ("fcd sim", "--controller", CONTROLLERS),
             ("fcd sim", "--design", DESIGNS), ("fcd sim", "--noise", PROFILE_NAMES),

@@ -1,5 +1,5 @@
 """A scenario's calm twin, copied from the disturbed flight where its disturbances start, is the calm
-flight flown from the start, bit for bit (sitl.scenarios.fly_with_calm_twin)."""
+flight flown from the start, bit for bit (sitl.scenarios.flights.fly_with_calm_twin)."""
 
 import numpy as np
 import pytest
@@ -7,10 +7,10 @@ import pytest
 from fcd.control.designer import design_controller
 from fcd.estimation.kalman import KalmanFilter
 from fcd.models.vehicle import VehicleParameters
-from sitl.closed_loop import ClosedLoopLog, kalman_config_for
-from sitl.disturbances import Disturbances, Gusts, Push
-from sitl.scenario_library import SCENARIO_SPECS
-from sitl.scenarios import _flight, fly_with_calm_twin, run_scenario, shortened
+from sitl.scenarios.closed_loop import ClosedLoopLog, kalman_config_for
+from sitl.plant.disturbances import Disturbances, Gusts, Push
+from sitl.scenarios.library import SCENARIO_SPECS
+from sitl.scenarios.flights import _flight, fly_with_calm_twin, run_scenario, shortened
 
 pytestmark = pytest.mark.scenario
 

@@ -223,7 +223,7 @@ import numpy as np
 from fcd.flight.core import FlightCore
 from fcd.estimation.kalman_kernels import step_kernel
 from fcd.params.registry import ParameterSet
-from sitl.plant import _step_n
+from sitl.plant.dynamics import _step_n
 from sitl.vehicle import make_sitl_vehicle
 core = FlightCore(ParameterSet())  # not a period yet
 assert not step_kernel.signatures

@@ -5,7 +5,7 @@ import subprocess
 
 import pytest
 
-from sitl.gateway_mcu import build_firmware
+from sitl.gateway.mcu import build_firmware
 
 pytestmark = pytest.mark.e2e
 

@@ -23,7 +23,7 @@ from fcd.gateway.codec import pulse_us_of_command
 from fcd.gateway.driver import LINK_TIMEOUT_S, GatewayDriver, LinkState
 from fcd.gateway.link import GatewayLink
 from fcd.params.registry import ParameterSet
-from sitl.gateway_emulator import GatewayEmulator, PtyGateway, battery_adc_of_volts, battery_mv_of_adc
+from sitl.gateway.emulator import GatewayEmulator, PtyGateway, battery_adc_of_volts, battery_mv_of_adc
 from sitl.vehicle import make_sitl_gateway_vehicle
 
 pytestmark = pytest.mark.e2e
@@ -301,7 +301,7 @@ def test_the_emulator_behaves_as_the_sketch_on_simavr_through_the_same_script():
     Events sit at least 5 ms away from the instants where the two may differ by
     the UART's time on the wire (1.4 ms a motor frame) and the PWM period (2 ms).
     """
-    from sitl.gateway_mcu import ScriptedMcu, build_firmware
+    from sitl.gateway.mcu import ScriptedMcu, build_firmware
 
     good = encode(MotorCommand(7, (1500,) * 4))
     corrupt = good[:-1] + bytes([good[-1] ^ 0x01])

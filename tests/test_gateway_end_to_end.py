@@ -23,8 +23,8 @@ from fcd.gateway.codec import StatusFlags, Telemetry
 from fcd.gateway.codec import pulse_us_of_command
 from fcd.gateway.driver import GatewayDriver, LinkState
 from fcd.gateway.link import GatewayLink
-from sitl.gateway_emulator import ORPHAN_LINGER_S
-from sitl.gateway_mcu import FAILSAFE_BOUND_US, PtyMcu, build_firmware, drop_after_last_rx
+from sitl.gateway.emulator import ORPHAN_LINGER_S
+from sitl.gateway.mcu import FAILSAFE_BOUND_US, PtyMcu, build_firmware, drop_after_last_rx
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -227,7 +227,7 @@ def test_fcd_run_sitl_flies_a_gateway_on_a_serial_port_and_ignores_its_corrupt_f
     stands in for the Arduino; the test owns it); the plant takes the outputs the board reports.
     Mid-flight the board sends garbage, a corrupt and a malformed frame: counted, ignored, still flying."""
     from fcd.gateway.codec import crc16_ccitt_false, encode
-    from sitl.gateway_emulator import emulator_process
+    from sitl.gateway.emulator import emulator_process
 
     port = free_udp_port()
     with emulator_process(battery_pin_mv=2900) as board:

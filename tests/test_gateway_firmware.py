@@ -8,7 +8,7 @@ import pytest
 
 from fcd.gateway.codec import (Ack, Arm, Disarm, FrameType, Led, MotorCommand, Ping, StatusFlags,
                                StreamDecoder, Telemetry, encode)
-from sitl.gateway_mcu import ScriptedMcu, build_firmware
+from sitl.gateway.mcu import ScriptedMcu, build_firmware
 
 pytestmark = pytest.mark.e2e
 

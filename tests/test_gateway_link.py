@@ -16,8 +16,8 @@ import serial
 from fcd.gateway.codec import (Ack, Arm, Disarm, FrameType, Led, MotorCommand, Ping, StatusFlags,
                                StreamDecoder, Telemetry, encode)
 from fcd.gateway.link import GatewayLink
-from sitl.gateway_emulator import FAILSAFE_TIMEOUT_MS
-from sitl.gateway_mcu import FAILSAFE_BOUND_US, PtyMcu, build_firmware, drop_after_last_rx
+from sitl.gateway.emulator import FAILSAFE_TIMEOUT_MS
+from sitl.gateway.mcu import FAILSAFE_BOUND_US, PtyMcu, build_firmware, drop_after_last_rx
 
 pytestmark = pytest.mark.e2e
 

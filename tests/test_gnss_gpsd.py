@@ -24,7 +24,7 @@ from fcd.geodesy.projection import THESIS_HOME, make_projection
 from fcd.sensors.gnss.gpsd import GST_MAX_AGE_S, GpsdDecoder, GpsdSource
 from fcd.sensors.gnss.stream import Backoff, FixWatch, horizontal_accuracy_m
 from sitl.loopback import free_tcp_port, stop_process
-from sitl.nmea_log import flight_nmea_log
+from sitl.sensors.nmea_log import flight_nmea_log
 
 pytestmark = pytest.mark.unit
 

@@ -19,7 +19,7 @@ from fcd.messages import GnssSample
 from fcd.sensors.gnss.nmea import NmeaDecoder, NmeaSource
 from fcd.sensors.gnss.stream import Backoff
 from fcd.sensors.gnss.ubx import UbxDecoder, UbxSource, nav_pvt_configuration
-from sitl.nmea_log import DEFAULT_START_UTC, epoch_sentences, nmea_sentence
+from sitl.sensors.nmea_log import DEFAULT_START_UTC, epoch_sentences, nmea_sentence
 from gnss_helpers import Receiver, SteppedClock, wait_status
 
 pytestmark = pytest.mark.e2e

@@ -25,7 +25,7 @@ from fcd.sensors.gnss.gpsd import GpsdDecoder
 from fcd.sensors.gnss.nmea import NmeaDecoder
 from fcd.sensors.gnss.ubx import UbxDecoder
 from fcd.sensors.injection import InjectionDecoder
-from sitl.nmea_log import DEFAULT_START_UTC, epoch_sentences
+from sitl.sensors.nmea_log import DEFAULT_START_UTC, epoch_sentences
 
 pytestmark = pytest.mark.unit
 

@@ -21,7 +21,7 @@ from fcd.control.tuning import (MAX_TILT_PER_HALF_MPS_RAD, MAX_TILT_PER_METRE_RA
 from fcd.control.weights import THESIS_HINF, TUNED_HINF, TUNED_LQI, TwoDofHinfWeights
 from fcd.errors import ParameterError
 from fcd.models.reduced import MODES, reduced_model
-from sitl.scenarios import run_scenario
+from sitl.scenarios.flights import run_scenario
 
 pytestmark = pytest.mark.unit
 

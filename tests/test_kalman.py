@@ -19,10 +19,10 @@ from fcd.geodesy.projection import THESIS_HOME, HomeLocation, LocalTangentProjec
 from fcd.messages import AccelSample, AttitudeSample, BaroSample, GnssSample, GyroSample
 from fcd.mixing import input_matrix
 from fcd.models.vehicle import VehicleParameters
-from sitl.disturbances import Disturbances, Gusts
-from sitl.noise import get_profile
-from sitl.plant import Plant, PlantConfig
-from sitl.sensors import SensorSuite
+from sitl.plant.disturbances import Disturbances, Gusts
+from sitl.sensors.noise import get_profile
+from sitl.plant.dynamics import Plant, PlantConfig
+from sitl.sensors.suite import SensorSuite
 
 pytestmark = pytest.mark.unit
 

@@ -32,7 +32,7 @@ from fcd import kernels
 from test_sensors_health import ahrs_vehicle, airborne
 from daemon_helpers import airborne as kalman_airborne, fly
 from fcd.models.thrust import ThrustCurve
-from sitl.scenarios import run_scenario
+from sitl.scenarios.flights import run_scenario
 
 ThrustCurve().command_exact(2.0)  # public, called from Python (bench plant); the flight mixes by eq. 3.6
 core, hardware = ahrs_vehicle()  # [sensors] attitude = "ahrs"
@@ -60,8 +60,8 @@ ENTRY_POINTS = {
     "fcd.mixing.mixer": {"_mix"},
     "fcd.estimation.kalman_kernels": {"step_kernel", "fill_output"},
     "fcd.estimation.ahrs": {"_triad", "_step"},
-    "sitl.plant": {"_step_n", "_truth_row", "_step_recording"},
-    "sitl.sensors": {"_take_due", "_take_due_on_grid"},
+    "sitl.plant.dynamics": {"_step_n", "_truth_row", "_step_recording"},
+    "sitl.sensors.suite": {"_take_due", "_take_due_on_grid"},
 }
 
 

@@ -15,7 +15,7 @@ from fcd.flight.commands import CommandResult
 from fcd.mixing import input_matrix
 from fcd.models.vehicle import VehicleParameters
 from fcd.params.registry import ParameterSet
-from sitl.plant import Plant, PlantConfig
+from sitl.plant.dynamics import Plant, PlantConfig
 
 pytestmark = pytest.mark.scenario
 

@@ -1,10 +1,10 @@
-"""The simulated Stabilize pilot (sitl.pilot): a pure class, judged on what limits a person."""
+"""The simulated Stabilize pilot (sitl.scenarios.pilot): a pure class, judged on what limits a person."""
 
 import numpy as np
 import pytest
 
 from fcd.errors import ParameterError
-from sitl.pilot import HOVER_STICK, ThrottlePilot
+from sitl.scenarios.pilot import HOVER_STICK, ThrottlePilot
 
 pytestmark = pytest.mark.unit
 

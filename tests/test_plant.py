@@ -8,8 +8,8 @@ import pytest
 from fcd.errors import ParameterError
 from fcd.mixing import input_matrix
 from fcd.models.vehicle import VehicleParameters
-from sitl.disturbances import Disturbances, Gusts, Push
-from sitl.plant import Plant, PlantConfig
+from sitl.plant.disturbances import Disturbances, Gusts, Push
+from sitl.plant.dynamics import Plant, PlantConfig
 
 pytestmark = pytest.mark.unit
 
@@ -201,7 +201,7 @@ def test_the_plant_runs_at_1khz_by_default_and_validates_its_config():
 
 
 def test_gusts_are_half_sines_that_stop_at_their_end():
-    from sitl.plant import _external
+    from sitl.plant.dynamics import _external
 
     wind, pushes = Disturbances(gusts=Gusts((2.0, 0.0, 0.0), period_s=4.0, duration_s=1.0, start_s=1.0,
                                             end_s=6.0)).pack()

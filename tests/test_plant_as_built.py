@@ -16,9 +16,9 @@ from fcd.errors import ParameterError
 from fcd.messages import AccelSample, GyroSample
 from fcd.mixing import input_matrix
 from fcd.models.vehicle import VehicleParameters, load_vehicle
-from sitl.disturbances import Disturbances, Push
-from sitl.plant import Plant, PlantConfig
-from sitl.sensors import SensorSuite
+from sitl.plant.disturbances import Disturbances, Push
+from sitl.plant.dynamics import Plant, PlantConfig
+from sitl.sensors.suite import SensorSuite
 from sitl.simulation import Simulation
 
 pytestmark = pytest.mark.unit

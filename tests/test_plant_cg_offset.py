@@ -13,8 +13,8 @@ import pytest
 
 from fcd.errors import ParameterError
 from fcd.models.vehicle import VehicleParameters, load_vehicle
-from sitl.disturbances import Disturbances, Gusts, Push
-from sitl.plant import Plant, PlantConfig
+from sitl.plant.disturbances import Disturbances, Gusts, Push
+from sitl.plant.dynamics import Plant, PlantConfig
 
 pytestmark = pytest.mark.unit
 
@@ -165,7 +165,7 @@ def test_althold_lqi_trims_a_forward_cg_out_with_the_moment_balance_r_x_f_asks_f
     """The transient pitches the nose down; then the theta integrator holds it level, with the front
     motors carrying more: F_front (L_x - c) = F_rear (L_x + c), so the thrust's moment about the CG is zero."""
     from fcd.models.linearization import STATE_NAMES
-    from sitl.scenarios import run_scenario
+    from sitl.scenarios.flights import run_scenario
 
     offset_m = 0.03
     vehicle = VehicleParameters(cg_offset_x_m=offset_m)

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from fcd.models.vehicle import VehicleParameters
-from sitl.disturbances import Push
-from sitl.scenario_library import SCENARIO_SPECS
-from sitl.scenarios import run_scenario
+from sitl.plant.disturbances import Push
+from sitl.scenarios.library import SCENARIO_SPECS
+from sitl.scenarios.flights import run_scenario
 
 pytestmark = pytest.mark.scenario
 
@@ -111,7 +111,7 @@ def test_tuned_hinf_stabilize_beats_the_thesis_simulation():
 
 
 #: The simulated pilot's PD habit leaves a vehicle whose hover stick is off-centre off its height: 30 % of
-#: mass moves the hover stick by 0.15, 1.9 m at 0.08 travel per metre (sitl.pilot); 2.5 m leaves room
+#: mass moves the hover stick by 0.15, 1.9 m at 0.08 travel per metre (sitl.scenarios.pilot); 2.5 m leaves room
 #: for the first correction's overshoot.
 PILOT_ALTITUDE_BAND_M = 2.5
 

@@ -1,4 +1,4 @@
-"""Behaviour of the SITL sensor models (sitl.sensors) and their noise profiles (sitl.noise)."""
+"""Behaviour of the SITL sensor models (sitl.sensors.suite) and their noise profiles (sitl.sensors.noise)."""
 
 from __future__ import annotations
 
@@ -22,9 +22,9 @@ from fcd.messages import (
     PlantTruth,
 )
 from fcd.models.vehicle import VehicleParameters
-from sitl.noise import GNSS_MODULE, PROFILE_NAMES, THESIS_PHONE, get_profile
-from sitl.plant import Plant
-from sitl.sensors import EARTH_FIELD_ENU_UT, SensorRates, SensorSuite
+from sitl.sensors.noise import GNSS_MODULE, PROFILE_NAMES, THESIS_PHONE, get_profile
+from sitl.plant.dynamics import Plant
+from sitl.sensors.suite import EARTH_FIELD_ENU_UT, SensorRates, SensorSuite
 
 pytestmark = pytest.mark.unit
 

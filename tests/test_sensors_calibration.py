@@ -23,7 +23,7 @@ from fcd.sensors.calibration import (ACCEL_POSITIONS, POSITION_UP_FLU, Calibrati
                                      fit_ellipsoid, gyro_bias)
 from mavlink_helpers import VehicleProcess, mavutil
 from sitl.bench_user import BenchUser
-from sitl.sensors import earth_field_enu_ut
+from sitl.sensors.suite import earth_field_enu_ut
 
 pytestmark = pytest.mark.unit
 

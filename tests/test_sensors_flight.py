@@ -4,7 +4,7 @@ The plant flies with ``gnss-module`` noise (MPU-9250, AK8963, BMP280, u-blox M8
 figures); the daemon does not see its samples: they reach it as raw counts in
 an IIO tree (scans through the buffered character device, the barometer
 through sysfs) and as NMEA read by a real gpsd on a pty
-(:mod:`sitl.real_paths`).  A pymavlink ground station calibrates the level and
+(:mod:`sitl.sensors.real_paths`).  A pymavlink ground station calibrates the level and
 the ground pressure with MAV_CMD_PREFLIGHT_CALIBRATION, takes off in Guided,
 switches to Loiter and holds.  The compass calibration was done beforehand, as
 on a vehicle: the same simulated AK8963 turned through every attitude, fitted by
@@ -24,7 +24,7 @@ from fcd.frames import quaternion_from_thesis_euler
 from fcd.geodesy.projection import HomeLocation, make_projection
 from mavlink_helpers import VehicleProcess, free_tcp_port, mavutil
 from sitl.compass_calibration import turned_compass_calibration
-from sitl.sensors import EARTH_FIELD_DECLINATION_DEG
+from sitl.sensors.suite import EARTH_FIELD_DECLINATION_DEG
 
 pytestmark = pytest.mark.e2e
 
@@ -39,7 +39,7 @@ ATTITUDE_RMS_MAX_DEG = 1.0
 LOITER_DRIFT_MAX_M = 2.5
 LOITER_S = 30.0
 #: Lockstep: each period waits until the daemon's IIO readers and gpsd have read back what the plant wrote
-#: (sitl.real_paths, the hand-over), so what the daemon reads, and when in simulated time, does not depend
+#: (sitl.sensors.real_paths, the hand-over), so what the daemon reads, and when in simulated time, does not depend
 #: on this machine's speed; every failsafe and bound below is judged in simulated time.
 PACING = ("--lockstep",)
 #: Longest wall-clock wait for a calibration's report [s]: only a hang reaches it.

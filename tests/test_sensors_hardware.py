@@ -1,7 +1,7 @@
 """``fcd run`` without ``--sitl``: the hardware composition (IIO source, gateway driver) as a vehicle runs it.
 
 The IIO tree stands in for the kernel's: a thread here advances a SITL plant at
-wall-clock pace and writes it (:class:`sitl.iio_tree.IioTree`), and the daemon,
+wall-clock pace and writes it (:class:`sitl.sensors.iio_tree.IioTree`), and the daemon,
 told only ``root`` and ``dev_root``, reads it with its monotonic clock. No ESC
 gateway is plugged in. A pymavlink ground station watches SYS_STATUS and the
 pre-arm reasons while the IMU is unbound and bound again.  The daemon judges its
@@ -23,10 +23,10 @@ import pytest
 
 from fcd.models.vehicle import VehicleParameters
 from mavlink_helpers import free_udp_port, mavutil
-from sitl.iio_tree import IioTree
+from sitl.sensors.iio_tree import IioTree
 from sitl.loopback import stop_process
-from sitl.plant import Plant
-from sitl.sensors import SensorSuite
+from sitl.plant.dynamics import Plant
+from sitl.sensors.suite import SensorSuite
 from sitl.simulation import Simulation
 
 pytestmark = pytest.mark.e2e

@@ -18,7 +18,7 @@ from fcd.mavlink.telemetry import sys_status
 from fcd.messages import AccelSample, AttitudeSample, BaroSample, GnssSample, GyroSample, MagSample
 from fcd.params.registry import ParameterSet
 from fcd.sensors.plausibility import SensorMonitor, implausible
-from sitl.sensors import EARTH_FIELD_DECLINATION_DEG
+from sitl.sensors.suite import EARTH_FIELD_DECLINATION_DEG
 from sitl.vehicle import fly, make_sitl_vehicle
 
 pytestmark = pytest.mark.scenario

@@ -1,6 +1,6 @@
 """The IIO source against a tree laid out as the kernel's, filled from the SITL plant.
 
-Each test builds :class:`sitl.iio_tree.IioTree` in a temporary directory, runs
+Each test builds :class:`sitl.sensors.iio_tree.IioTree` in a temporary directory, runs
 the plant on the ground (or through a manoeuvre) and reads the tree back with
 :class:`fcd.sensors.iio.IioSource`, through the buffered character device (a
 FIFO) or through sysfs, comparing with the samples the plant wrote.
@@ -26,9 +26,9 @@ from fcd.messages import AccelSample, BaroSample, GyroSample, MagSample
 from fcd.models.vehicle import VehicleParameters
 from fcd.sensors.iio import IioChannel, IioSource, discover, parse_scan_type, rotation_matrix, scan_layout
 from fcd.sensors.iio import SysfsSchedule
-from sitl.iio_tree import ACCEL_SCALE, GYRO_SCALE, MAG_ASA, MAG_SCALE_GAUSS, IioTree
-from sitl.plant import Plant
-from sitl.sensors import SensorSuite
+from sitl.sensors.iio_tree import ACCEL_SCALE, GYRO_SCALE, MAG_ASA, MAG_SCALE_GAUSS, IioTree
+from sitl.plant.dynamics import Plant
+from sitl.sensors.suite import SensorSuite
 from sitl.simulation import Simulation
 
 pytestmark = pytest.mark.e2e

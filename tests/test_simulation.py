@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from fcd.models.vehicle import VehicleParameters
-from sitl.disturbances import Disturbances, Gusts
-from sitl.plant import Plant, PlantConfig
-from sitl.sensors import SensorSuite
+from sitl.plant.disturbances import Disturbances, Gusts
+from sitl.plant.dynamics import Plant, PlantConfig
+from sitl.sensors.suite import SensorSuite
 from sitl.simulation import Simulation
 
 pytestmark = pytest.mark.unit

@@ -1,6 +1,6 @@
 """Reference trajectories that designs are judged by: the tuning procedure offline, the scenarios in SITL.
 
-The thesis's GNSS scenario (``gnss-square`` of :mod:`sitl.scenario_library`) goes round a
+The thesis's GNSS scenario (``gnss-square`` of :mod:`sitl.scenarios.library`) goes round a
 square; :mod:`fcd.control.tuning` judges the GNSS-mode candidates on the same reference,
 so both take it from here.
 """

@@ -1,7 +1,7 @@
 """Step-response figures as the thesis reports them: 2 % settling time and overshoot.
 
 A pure function of a response, so the tuning procedure (:mod:`fcd.control.tuning`)
-and the scenarios flown in SITL (:mod:`sitl.scenarios`) judge a step the same way.
+and the scenarios flown in SITL (:mod:`sitl.scenarios.flights`) judge a step the same way.
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ there is one; ``no``: sysfs only).
 ``device``, ``baud`` (a serial receiver).
 ``[sensors.ahrs]`` ``accel_gain``, ``mag_gain``, ``bias_gain``, ``declination_deg``,
 ``gyro_cal_at_start``.
-``[sitl]`` ``noise`` (a profile of :mod:`sitl.noise`), ``seed``, ``sensor_path``: ``models`` (the
+``[sitl]`` ``noise`` (a profile of :mod:`sitl.sensors.noise`), ``seed``, ``sensor_path``: ``models`` (the
 plant's samples straight to the core) or ``iio-gpsd`` (the plant writes an IIO tree and NMEA to a gpsd,
 and the daemon reads them through ``[sensors.iio]`` and gpsd like real hardware), ``gateway``: the simulated ESC
 gateway the motors go through (:data:`sitl.vehicle.GATEWAYS`: ``emulated``, the default, the

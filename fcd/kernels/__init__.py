@@ -68,7 +68,7 @@ MODES = ("auto", "jit", "aot")
 #: sensors' are here too: a SITL flight runs them, and the build only names them.
 KERNEL_MODULES = ("fcd.models.rigid_body", "fcd.models.thrust", "fcd.estimation.measurements",
                   "fcd.estimation.kalman_kernels", "fcd.estimation.ahrs", "fcd.control.runtime", "fcd.mixing.mixer",
-                  "sitl.plant", "sitl.sensors")
+                  "sitl.plant.dynamics", "sitl.sensors.suite")
 #: The extension module's name (its file: this plus the interpreter's extension suffix).
 EXTENSION = "_fcd_kernels"
 #: Longest a build may take when ``fcd run`` starts one [s].

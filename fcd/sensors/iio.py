@@ -383,7 +383,7 @@ class SysfsSchedule:
     once by the next one that falls due, never by a burst.  The reader
     (``_DeviceReader.run_sysfs``) follows it on its clock; on a simulated clock, whoever
     steps the clock asks :meth:`reads_done` how many reads the reader has made once it
-    is done with an instant, and waits for exactly those (:mod:`sitl.real_paths`).
+    is done with an instant, and waits for exactly those (:mod:`sitl.sensors.real_paths`).
 
     Parameters
     ----------
@@ -576,7 +576,7 @@ class IioSource(ReportsFaultsByKind):
     Parameters
     ----------
     root : path
-        Where the devices are listed (:data:`DEFAULT_ROOT`; a tree from :mod:`sitl.iio_tree` in SITL).
+        Where the devices are listed (:data:`DEFAULT_ROOT`; a tree from :mod:`sitl.sensors.iio_tree` in SITL).
     devices : list of str
         Device ``name`` values to use, in order (``["mpu9250", "bmp280"]``).
     dev_root : path

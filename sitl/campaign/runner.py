@@ -38,8 +38,8 @@ def row_columns(input_names) -> list[str]:
 def _plant_of(inputs: dict, scenario: str):
     """The sampled plant vehicle (with its motors and IMU mount) and disturbances."""
     from fcd.models.vehicle import VehicleParameters
-    from sitl.disturbances import Push
-    from sitl.scenario_library import SCENARIO_SPECS
+    from sitl.plant.disturbances import Push
+    from sitl.scenarios.library import SCENARIO_SPECS
 
     nominal = VehicleParameters()
     overrides = {k: inputs[k] for k in ("mass_kg", "jxx_kgm2", "jyy_kgm2", "jzz_kgm2", "arm_length_m",
@@ -90,10 +90,10 @@ def run_job(job: Job, simulate=None) -> dict:
     ----------
     job : Job
     simulate : callable, optional
-        Stand-in for :func:`sitl.scenarios.run_scenario` (tests).
+        Stand-in for :func:`sitl.scenarios.flights.run_scenario` (tests).
     """
     if simulate is None:
-        from sitl.scenarios import run_scenario as simulate
+        from sitl.scenarios.flights import run_scenario as simulate
     inputs = dict(job.inputs)
     row: dict = {"run_id": job.run_id, "sample": job.sample, "scenario": job.scenario,
                  "controller": job.controller, "design": job.design, "status": "ok", "reason": ""}

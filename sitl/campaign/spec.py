@@ -247,9 +247,9 @@ def parse_spec(document: dict) -> CampaignSpec:
     """
     from fcd.control.design import CONTROLLERS
     from fcd.control.designer import DESIGNS
-    from sitl.noise import PROFILE_NAMES
-    from sitl.scenario_library import SCENARIO_SPECS
-    from sitl.scenarios import ESTIMATORS
+    from sitl.sensors.noise import PROFILE_NAMES
+    from sitl.scenarios.library import SCENARIO_SPECS
+    from sitl.scenarios.flights import ESTIMATORS
 
     unknown = sorted(set(document) - {"campaign", "uncertainty"})
     if unknown:

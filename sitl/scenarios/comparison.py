@@ -58,7 +58,7 @@ def _ours(result) -> str:
 def write_comparison(out_path: str = "out/thesis-comparison.md", image_dir: str = "out/img") -> str:
     """Fly every run, write the page and its plots; return the page's path."""
     from fcd.models.vehicle import VehicleParameters
-    from sitl.scenarios import plot_result, run_scenario
+    from sitl.scenarios.flights import plot_result, run_scenario
 
     # The thesis's prototype as the thesis numbers its motors: the same physics as ArduCopter's numbering,
     # whose mirrored spins only reorder the mixer's sums, and these pages stay what they were to the bit.
@@ -81,8 +81,8 @@ def write_comparison(out_path: str = "out/thesis-comparison.md", image_dir: str 
         "the thesis's motor numbering (`motor_order = \"thesis\"`, docs/frames.md), seed 0.",
         "Settling is the 2 % settling time; recovery is the time from a disturbance's start until the",
         "deviation from an identical run without it stays inside 5 cm (position) or 0.01 rad (attitude).",
-        "Scenario definitions: `sitl/scenario_library.py`; in stabilize-steps a simulated pilot holds the",
-        "height with the throttle (`sitl/pilot.py`): Stabilize leaves the thrust to the pilot.",
+        "Scenario definitions: `sitl/scenarios/library.py`; in stabilize-steps a simulated pilot holds the",
+        "height with the throttle (`sitl/scenarios/pilot.py`): Stabilize leaves the thrust to the pilot.",
         "With the phone's noise the true position",
         "wanders with the GNSS error (about 6 m in 60 s, Fig. 4.18): the error against the estimate is",
         "the one the thesis's flight logs could show.",

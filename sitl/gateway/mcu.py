@@ -295,7 +295,7 @@ class PtyMcu:
     The harness keeps the slave open itself, so the device survives a client
     that closes it or is killed; each instance has its own pty, so tests can run
     in parallel.  :meth:`from_command` runs another program with the same
-    interface (``python -m sitl.gateway_emulator --pty``).
+    interface (``python -m sitl.gateway.emulator --pty``).
     """
 
     def __init__(self, elf: pathlib.Path, harness: pathlib.Path, battery_pin_mv: int = 0,

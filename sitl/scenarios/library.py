@@ -31,10 +31,10 @@ alone would pass the first, a flight nobody flies, and could not measure the sec
 and the thrust sets the motors' headroom, which the attitude loop needs.  So a pilot
 holds the scenario's height with the throttle stick as a person would: with a reaction
 delay, a bounded stick rate and a proportional-derivative habit
-(:class:`sitl.pilot.ThrottlePilot` gives the values and why).  The pilot touches
+(:class:`sitl.scenarios.pilot.ThrottlePilot` gives the values and why).  The pilot touches
 only the throttle; the attitude references are the scenario's.
 
-A flight is judged on what its mode holds (:func:`sitl.scenarios.judge`): it fails
+A flight is judged on what its mode holds (:func:`sitl.scenarios.flights.judge`): it fails
 if it tilts too far (lost control) or a position axis that its mode, or its pilot,
 holds goes too far from home ("diverged"): the height in stabilize-steps and
 althold-step, all three axes in gnss-square.  Stabilize and Alt Hold have no
@@ -50,7 +50,7 @@ import numpy as np
 
 from fcd.control.references import GNSS_SQUARE, GNSS_SQUARE_DURATION_S, GNSS_SQUARE_END_S, square_reference
 from fcd.models.linearization import STATE_NAMES
-from sitl.disturbances import Disturbances, Gusts, Push
+from sitl.plant.disturbances import Disturbances, Gusts, Push
 
 __all__ = ["Step", "ScenarioSpec", "SCENARIO_SPECS"]
 

@@ -2,7 +2,7 @@
 
 :func:`flight_gnss_samples` flies a SITL scenario (default the thesis's
 ``gnss-square``, cut to ``duration_s``) and passes its true trajectory through the
-SITL GNSS model (:class:`sitl.sensors.SensorSuite`, with the chosen noise profile
+SITL GNSS model (:class:`sitl.sensors.suite.SensorSuite`, with the chosen noise profile
 and the same projection the estimator uses), giving the fixes a receiver would
 report.  :func:`epoch_sentences` writes one fix as the sentences of one receiver
 epoch, in the order a u-blox receiver sends them:
@@ -145,16 +145,16 @@ def flight_gnss_samples(duration_s: float = 20.0, noise: str = "gnss-module", se
     duration_s : float
         How much of the scenario to fly [s], 10..600 (its position tracking starts at 5 s).
     noise : str
-        The GNSS noise profile (:mod:`sitl.noise`).
+        The GNSS noise profile (:mod:`sitl.sensors.noise`).
     seed : int
         Seeds the noise.
     rate_hz : float
         Fix rate [Hz], 0.1..20.
     scenario : str
-        A scenario of :data:`sitl.scenario_library.SCENARIO_SPECS`.
+        A scenario of :data:`sitl.scenarios.library.SCENARIO_SPECS`.
     """
-    from sitl.scenarios import run_scenario
-    from sitl.sensors import SensorRates, SensorSuite
+    from sitl.scenarios.flights import run_scenario
+    from sitl.sensors.suite import SensorRates, SensorSuite
 
     if not (math.isfinite(duration_s) and 10.0 <= duration_s <= 600.0):
         raise ParameterError("duration_s", duration_s, "10..600 s")

@@ -4,12 +4,12 @@ With these sources the daemon's motor commands leave through the real driver
 (:class:`fcd.gateway.driver.GatewayDriver`) and codec onto a pty, and the plant
 is fed with what the simulated gateway outputs, as the ESCs would be: its
 arming, its failsafe, its frame losses all reach the plant.  The battery
-voltage of :mod:`sitl.battery` goes to the gateway's A0 pin and comes back to
+voltage of :mod:`sitl.plant.battery` goes to the gateway's A0 pin and comes back to
 the daemon in telemetry.
 
 Clocking
     :class:`EmulatedGatewayPlant` steps the Python emulator
-    (:class:`sitl.gateway_emulator.PtyGateway`) with the plant's simulated time,
+    (:class:`sitl.gateway.emulator.PtyGateway`) with the plant's simulated time,
     once per control period, so lockstep, any speedup and real time all give the
     same gateway timing in simulated time; the failsafe trip splits the plant's
     step at its exact instant.  In lockstep it waits (at most
@@ -17,7 +17,7 @@ Clocking
     so no frame slips into a later period.
     :class:`GatewayProcessPlant` follows a gateway that runs in its own process
     in real time (the sketch on simavr, ``gwsim --pty``, or
-    ``python -m sitl.gateway_emulator --pty``): the daemon must run in real time
+    ``python -m sitl.gateway.emulator --pty``): the daemon must run in real time
     too (``--speedup 1``), and the plant holds the outputs last reported for each
     control period.
     :class:`TelemetryFedPlant` is for a real gateway on the bench (an Arduino
@@ -32,8 +32,8 @@ import numpy as np
 from fcd.capabilities import KnowsPlantTruth
 from fcd.gateway.codec import PULSE_MIN_US
 from fcd.messages import SensorSample
-from sitl.battery import Battery
-from sitl.gateway_emulator import PtyGateway, battery_adc_of_volts
+from sitl.plant.battery import Battery
+from sitl.gateway.emulator import PtyGateway, battery_adc_of_volts
 from sitl.simulation import Simulation
 
 __all__ = ["commands_of_pulses", "EmulatedGatewayPlant", "GatewayProcessPlant", "TelemetryFedPlant"]
@@ -141,7 +141,7 @@ class GatewayProcessPlant(_PlantSource):
     ----------
     simulation : Simulation
     period_s : float
-    gateway : sitl.gateway_mcu.PtyMcu
+    gateway : sitl.gateway.mcu.PtyMcu
         Started with ``record_path`` if it must outlive the daemon.
     battery : Battery, optional
     """

@@ -3,7 +3,7 @@
 :class:`IioTree` lays out a directory exactly as the kernel's
 ``/sys/bus/iio/devices`` (``Documentation/ABI/testing/sysfs-bus-iio``) for two
 parts, and :meth:`IioTree.write` turns each period's SITL samples
-(:class:`sitl.sensors.SensorSuite`) into what their drivers would show:
+(:class:`sitl.sensors.suite.SensorSuite`) into what their drivers would show:
 
 ``iio:device0``, ``name`` = ``mpu9250`` (the ``inv_mpu6050`` driver, which exposes the AK8963 too)
     ``in_accel_{x,y,z}_raw`` with ``in_accel_scale`` = 0.004788403 (+-16 g,

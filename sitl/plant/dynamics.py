@@ -57,7 +57,7 @@ from fcd.messages import PlantTruth
 from fcd.mixing.mixer import input_matrix
 from fcd.models import rigid_body as rb
 from fcd.models.vehicle import VehicleParameters
-from sitl.disturbances import Disturbances
+from sitl.plant.disturbances import Disturbances
 
 __all__ = ["PlantConfig", "Plant"]
 
@@ -172,7 +172,7 @@ def _step_n(model, s, motor_force, commands, curve, motors, mix, params, wind, p
 
 #: A truth row: :class:`~fcd.messages.PlantTruth`'s fields flattened in their order, without
 #: ``t_s`` (the step's time).  The kernels write rows; :meth:`Plant.truth` and the sensor
-#: models (:meth:`sitl.sensors.SensorSuite.measure`) read them by these offsets.
+#: models (:meth:`sitl.sensors.suite.SensorSuite.measure`) read them by these offsets.
 TRUTH_POSITION_ENU_M = 0
 TRUTH_VELOCITY_ENU_MPS = 3
 TRUTH_EULER_RAD = 6

@@ -7,7 +7,7 @@ controller (entered bumplessly from the hover input, as a mode switch would) tur
 reference and estimate into du, u = u_bar + du is
 thrust-compensated (eq. 2.49) and mixed, and the commands go back to the plant.  The one-period delay between sampling and
 actuation is the one a real digital loop has.  In Stabilize a simulated pilot
-(:class:`sitl.pilot.ThrottlePilot`) may hold the throttle stick, which sets the
+(:class:`sitl.scenarios.pilot.ThrottlePilot`) may hold the throttle stick, which sets the
 thrust as the daemon's Stabilize does (:func:`fcd.modes.stabilize.pilot_thrust_n`).
 """
 
@@ -26,7 +26,7 @@ from fcd.modes.base import PilotInput
 from fcd.modes.stabilize import pilot_thrust_n
 from fcd.models.linearization import STATE_NAMES, hover_input
 from fcd.models.vehicle import VehicleParameters
-from sitl.pilot import ThrottlePilot
+from sitl.scenarios.pilot import ThrottlePilot
 from sitl.simulation import Simulation
 
 __all__ = ["Estimator", "TruthEstimator", "KalmanEstimator", "kalman_config_for", "ClosedLoopLog", "ClosedLoop"]
@@ -57,7 +57,7 @@ def kalman_config_for(profile, prediction: str = "thesis"):
     each with a floor so that ``ideal`` sensors do not make the filter rigid.
     """
     from fcd.estimation.kalman import KalmanConfig
-    from sitl.noise import get_profile
+    from sitl.sensors.noise import get_profile
 
     p = get_profile(profile) if isinstance(profile, str) else profile
     baro = float(np.sqrt(p.baro.white_sigma_m ** 2 + p.baro.drift_sigma_m ** 2 + p.baro.jump_sigma_m ** 2))
@@ -153,7 +153,7 @@ class ClosedLoop:
     learner, pilot and the log so far) is one object graph, so ``copy.deepcopy`` of a
     flight part-way is a second flight that goes on exactly as the first would: a
     scenario's calm twin is the disturbed flight copied where its first disturbance
-    starts (:func:`sitl.scenarios.run_scenario`), not flown again from the start.
+    starts (:func:`sitl.scenarios.flights.run_scenario`), not flown again from the start.
     """
 
     def __init__(self, simulation: Simulation, controller: LinearController, estimator: Estimator,

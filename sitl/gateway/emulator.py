@@ -12,12 +12,12 @@ Two shells around it:
   speedup or real time alike), so its 100 ms failsafe and 50 ms telemetry are
   exact in simulated time whatever the machine's load.  Its pty is real: the
   driver opens ``device`` (or a symlink to it) with pyserial.
-- ``python -m sitl.gateway_emulator --pty``, a process clocked by the **monotonic
+- ``python -m sitl.gateway.emulator --pty``, a process clocked by the **monotonic
   clock** (real time), with the command-line interface of the simavr harness
   ``gwsim --pty``: it prints ``pty /dev/pts/N``, then ``state t_us=...
   pulse_us=a,b,c,d led=L`` on every change of the outputs and ``rx t_us=... n=N``
   on every read of host bytes, and takes ``adc MV`` (the A0 pin's voltage) and
-  ``inject HEX`` (raw bytes to the host: garbage, corrupt frames) on stdin.    :func:`emulator_process` drives it as :class:`sitl.gateway_mcu.PtyMcu`
+  ``inject HEX`` (raw bytes to the host: garbage, corrupt frames) on stdin.    :func:`emulator_process` drives it as :class:`sitl.gateway.mcu.PtyMcu`
   drives the real sketch; it outlives its parent by :data:`ORPHAN_LINGER_S`, as
   a real gateway outlives a killed host, so the failsafe can be watched.
 """
@@ -351,8 +351,8 @@ def _write_all(fd: int, data: bytes) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m sitl.gateway_emulator --pty``: the emulator on a fresh pty, in real time."""
-    parser = argparse.ArgumentParser(prog="python -m sitl.gateway_emulator", description=__doc__.split("\n")[0])
+    """``python -m sitl.gateway.emulator --pty``: the emulator on a fresh pty, in real time."""
+    parser = argparse.ArgumentParser(prog="python -m sitl.gateway.emulator", description=__doc__.split("\n")[0])
     parser.add_argument("--pty", action="store_true", required=True, help="serve on a fresh pseudo-terminal")
     parser.parse_args(argv)
 
@@ -369,16 +369,16 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def emulator_process(battery_pin_mv: int = 0, record_path=None):
-    """``python -m sitl.gateway_emulator --pty`` as a child process, driven as the simulated sketch is.
+    """``python -m sitl.gateway.emulator --pty`` as a child process, driven as the simulated sketch is.
 
     Returns
     -------
-    sitl.gateway_mcu.PtyMcu
+    sitl.gateway.mcu.PtyMcu
         With the emulator's command line instead of ``gwsim``'s; see its parameters.
     """
-    from sitl.gateway_mcu import PtyMcu
+    from sitl.gateway.mcu import PtyMcu
 
-    return PtyMcu.from_command([sys.executable, "-m", "sitl.gateway_emulator", "--pty"],
+    return PtyMcu.from_command([sys.executable, "-m", "sitl.gateway.emulator", "--pty"],
                                battery_pin_mv=battery_pin_mv, record_path=record_path)
 
 

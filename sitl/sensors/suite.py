@@ -2,7 +2,7 @@
 
 :class:`SensorSuite` turns :class:`fcd.messages.PlantTruth` into the samples the
 LG Nexus 5X would deliver (:mod:`fcd.messages`), each at its own rate (thesis
-Table 3.1), with the noise of a :mod:`sitl.noise` profile:
+Table 3.1), with the noise of a :mod:`sitl.sensors.noise` profile:
 
 ========== ======= ===================================================================
 sensor     rate    measures
@@ -32,7 +32,7 @@ Randomness
     seeds give identical samples and one sensor's draws never shift another's.
     Normals are drawn in blocks of 1024, since one numpy call per value would
     cost about a microsecond.  Coloured processes advance with the time between
-    a sensor's samples (:mod:`sitl.noise`), so their statistics do not depend on
+    a sensor's samples (:mod:`sitl.sensors.noise`), so their statistics do not depend on
     the caller's step.
 Barometer
     Eq. 4.46 with p0 the sea-level pressure gives an altitude above mean sea
@@ -81,8 +81,8 @@ from fcd.messages import (
     SensorSample,
 )
 from fcd.models.rigid_body import rotation_body_to_world
-from sitl.noise import NoiseProfile, get_profile
-from sitl.plant import (
+from sitl.sensors.noise import NoiseProfile, get_profile
+from sitl.plant.dynamics import (
     TRUTH_EULER_RAD,
     TRUTH_IMU_RATE_RADS,
     TRUTH_IMU_SPECIFIC_FORCE_MPS2,
@@ -244,7 +244,7 @@ _kernels_compiled = False
 def _compile_kernels() -> None:
     """Run the schedule's kernels once on scratch arrays, so that the first suite built compiles them.
 
-    As :func:`sitl.plant._compile_kernels`: where numba's cache is empty, compiling in a
+    As :func:`sitl.plant.dynamics._compile_kernels`: where numba's cache is empty, compiling in a
     daemon's first periods would make its commands time out.
     """
     global _kernels_compiled
@@ -321,7 +321,7 @@ class SensorSuite:
     Parameters
     ----------
     profile : NoiseProfile or str
-        Noise figures, or a profile name (:func:`sitl.noise.get_profile`).
+        Noise figures, or a profile name (:func:`sitl.sensors.noise.get_profile`).
     home : HomeLocation
         Where the world frame's origin is (default the thesis's field in Cali).
     projection_name : {'local', 'magna-sirgas'}
@@ -503,7 +503,7 @@ class SensorSuite:
         call, a sensor is due at step k when its slot is at most 1e-9 s after
         ``k * dt_s`` (and within :attr:`tolerance_s`).  ``fly(chunks)`` then steps
         the chunks between those instants and returns the truth row (``TRUTH_*``)
-        before each chunk and after the last (:meth:`sitl.plant.Plant.step_recording`),
+        before each chunk and after the last (:meth:`sitl.plant.dynamics.Plant.step_recording`),
         and every due sensor is measured from its instant's row, in time order and
         in :data:`SENSOR_ORDER` within an instant: what stepping to each instant and
         calling :meth:`sample` there gives, bit for bit.
@@ -536,7 +536,7 @@ class SensorSuite:
         """The samples of the ``due`` sensors (from :meth:`take_due`), stamped ``t_s``, from a truth row.
 
         ``row`` is the truth at ``t_s`` as a sequence of floats in the layout of
-        :mod:`sitl.plant` (``TRUTH_*``).  Each sensor's random stream moves on only
+        :mod:`sitl.plant.dynamics` (``TRUTH_*``).  Each sensor's random stream moves on only
         when it is measured.
         """
         measurers = self._measurers
@@ -551,7 +551,7 @@ class SensorSuite:
         due = self.take_due(truth.t_s)
         return self.measure(truth.t_s, due, truth_row(truth)) if due else []
 
-    # -- the sensors: each measures from a truth row (sitl.plant's TRUTH_* layout) ---------
+    # -- the sensors: each measures from a truth row (sitl.plant.dynamics's TRUTH_* layout) ---------
 
     def _accel(self, row, t: float) -> AccelSample:
         i = TRUTH_IMU_SPECIFIC_FORCE_MPS2

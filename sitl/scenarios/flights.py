@@ -1,7 +1,7 @@
 """Built-in closed-loop scenarios for ``fcd sim``.
 
 The thesis's scenarios (``stabilize-steps``, ``althold-step``, ``gnss-square``,
-described in :mod:`sitl.scenario_library`) run the full chain: plant, sensors,
+described in :mod:`sitl.scenarios.library`) run the full chain: plant, sensors,
 Kalman filter, the mode's LQI or H-infinity controller, mixer
 (:func:`run_scenario`).
 """
@@ -19,12 +19,12 @@ from fcd.control.step_metrics import StepMetrics, step_metrics
 from fcd.errors import ParameterError
 from fcd.models.linearization import STATE_NAMES
 from fcd.models.vehicle import VehicleParameters
-from sitl.closed_loop import ClosedLoop, ClosedLoopLog, KalmanEstimator, TruthEstimator, kalman_config_for
-from sitl.disturbances import Disturbances
-from sitl.pilot import ThrottlePilot
-from sitl.plant import Plant, PlantConfig
-from sitl.scenario_library import SCENARIO_SPECS, ScenarioSpec
-from sitl.sensors import SensorSuite
+from sitl.scenarios.closed_loop import ClosedLoop, ClosedLoopLog, KalmanEstimator, TruthEstimator, kalman_config_for
+from sitl.plant.disturbances import Disturbances
+from sitl.scenarios.pilot import ThrottlePilot
+from sitl.plant.dynamics import Plant, PlantConfig
+from sitl.scenarios.library import SCENARIO_SPECS, ScenarioSpec
+from sitl.sensors.suite import SensorSuite
 from sitl.simulation import Simulation
 
 __all__ = ["ScenarioResult", "SCENARIOS", "run_scenario", "judge", "shortened", "format_table", "plot_result"]
@@ -83,7 +83,7 @@ _PREDICTION = {"kalman": "thesis", "kalman-imu": "imu", "kalman-ins": "ins"}
 MAX_STABLE_TILT_RAD = 1.0
 #: A held position axis further than this from home has diverged [m] (:func:`judge`).
 MAX_POSITION_M = 1e3
-#: The modes whose scenarios fly with a simulated pilot on the throttle (:mod:`sitl.pilot`):
+#: The modes whose scenarios fly with a simulated pilot on the throttle (:mod:`sitl.scenarios.pilot`):
 #: Stabilize leaves the thrust to the pilot.
 PILOTED_MODES = ("stabilize",)
 #: The estimator a design flies with unless told otherwise.
@@ -113,7 +113,7 @@ def fly_with_calm_twin(flight: Callable[[Disturbances], ClosedLoop],
     """Fly ``flight(disturbances)`` and its twin ``flight(Disturbances())``; return both logs.
 
     The two are the same flight until the disturbances first push
-    (:attr:`sitl.disturbances.Disturbances.quiet_until_s`), so the twin is the disturbed
+    (:attr:`sitl.plant.disturbances.Disturbances.quiet_until_s`), so the twin is the disturbed
     flight copied a control period before that and flown on undisturbed: bit for bit the
     calm flight flown from the start (``tests/test_closed_loop_twin.py``), at a fraction of
     its cost (althold-step's pull comes at 40 of its 60 s).
@@ -172,7 +172,7 @@ def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", nois
                  model: str = "newton-euler", plant_vehicle: VehicleParameters | None = None,
                  disturbances: Disturbances | None = None, duration_s: float | None = None,
                  sensor_biases: bool = True) -> ScenarioResult:
-    """Fly one of :data:`sitl.scenario_library.SCENARIO_SPECS` and measure it.
+    """Fly one of :data:`sitl.scenarios.library.SCENARIO_SPECS` and measure it.
 
     Parameters
     ----------
@@ -202,10 +202,10 @@ def run_scenario(name: str, controller: str = "lqi", design: str = "tuned", nois
         Fly only the scenario's first ``duration_s`` (:func:`shortened`).
     sensor_biases : bool
         Whether the sensors have the noise profile's turn-on biases, drawn from
-        ``seed`` (:class:`sitl.sensors.SensorSuite`); False leaves them out.
+        ``seed`` (:class:`sitl.sensors.suite.SensorSuite`); False leaves them out.
     """
     from fcd.control.designer import design_controller
-    from sitl.noise import get_profile
+    from sitl.sensors.noise import get_profile
 
     if name not in SCENARIO_SPECS:
         raise ParameterError("scenario", name, "one of " + ", ".join(SCENARIO_SPECS))

@@ -1,7 +1,7 @@
 """Sensor noise profiles for the SITL sensor models, selected by name.
 
 A profile is a frozen dataclass of figures, grouped by sensor, each with its unit
-in its name and a comment saying where it comes from.  :mod:`sitl.sensors` turns
+in its name and a comment saying where it comes from.  :mod:`sitl.sensors.suite` turns
 them into noise; the processes are:
 
 white noise

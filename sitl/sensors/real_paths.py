@@ -6,9 +6,9 @@ not go to the flight core.  Each period :class:`RealPathSensors`
 1. advances the plant (through the simulated gateway, as ``fcd run --sitl``
    always does) and takes the sensor samples due meanwhile;
 2. writes the inertial and barometer samples into an IIO tree
-   (:class:`sitl.iio_tree.IioTree`: raw counts in sysfs files, scans into the
+   (:class:`sitl.sensors.iio_tree.IioTree`: raw counts in sysfs files, scans into the
    character device's FIFO) and each GNSS fix as the NMEA sentences of one
-   receiver epoch (:func:`sitl.nmea_log.epoch_sentences`) onto a pty;
+   receiver epoch (:func:`sitl.sensors.nmea_log.epoch_sentences`) onto a pty;
 3. hands the period over (:meth:`RealPathSensors._hand_over`): the simulated
    clock stands still until the daemon's own sources have read back what was
    written, and returns that: the IIO source
@@ -62,7 +62,7 @@ from pathlib import Path
 from fcd.capabilities import KnowsPlantTruth, ReportsSensorFaults
 from fcd.messages import GnssSample, SensorSample
 from fcd.sensors.iio import SysfsSchedule
-from sitl.iio_tree import IioTree
+from sitl.sensors.iio_tree import IioTree
 
 __all__ = ["RealPathSensors", "GpsdOnPty", "IIO_DEVICES"]
 
@@ -130,7 +130,7 @@ class RealPathSensors(KnowsPlantTruth, ReportsSensorFaults):
 
     Parameters
     ----------
-    plant : sitl.gateway_plant._PlantSource
+    plant : sitl.gateway.plant._PlantSource
         The plant behind its simulated gateway; its ``read`` advances it one period.
     sensors : dict
         The ``[sensors]`` config: ``iio`` (its ``devices``, ``rotation``, ...) and ``gnss`` (``port``:
@@ -138,13 +138,13 @@ class RealPathSensors(KnowsPlantTruth, ReportsSensorFaults):
     workdir : path, optional
         Where the tree goes (default a new temporary directory, removed on close).
     mount_matrix : str
-        The simulated board's mount matrix (:class:`sitl.iio_tree.IioTree`).
+        The simulated board's mount matrix (:class:`sitl.sensors.iio_tree.IioTree`).
     """
 
     def __init__(self, plant, sensors: dict, workdir: str | os.PathLike | None = None,
                  mount_matrix: str = "1, 0, 0; 0, 1, 0; 0, 0, 1") -> None:
         from fcd.sensors.hub import SourceHub, make_sources
-        from sitl.nmea_log import DEFAULT_START_UTC
+        from sitl.sensors.nmea_log import DEFAULT_START_UTC
 
         self.plant = plant
         self.simulation = plant.simulation
@@ -198,7 +198,7 @@ class RealPathSensors(KnowsPlantTruth, ReportsSensorFaults):
 
     def _write_gnss(self, sample: GnssSample) -> float | None:
         """Write one receiver epoch to gpsd; its UTC [s, UNIX], or None when nothing was written."""
-        from sitl.nmea_log import epoch_sentences
+        from sitl.sensors.nmea_log import epoch_sentences
 
         if self.gpsd is None or not (sample.fix_type >= 3):
             return None
