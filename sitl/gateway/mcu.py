@@ -27,7 +27,7 @@ from sitl.loopback import stop_process
 __all__ = ["ROOT", "FAILSAFE_BOUND_US", "FirmwareBuild", "build_firmware", "Pulses", "ScriptedMcu", "McuState",
            "PtyMcu", "drop_after_last_rx"]
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 #: The failsafe bound the tests check in the gateway's own time [us]: the sketch's 100 ms without a
 #: motor frame, its 1 ms tick and one PWM period (2.04 ms), with margin.
 FAILSAFE_BOUND_US = 120_000
