@@ -57,9 +57,12 @@ def _answer(vehicle, command: int, clock: list[int]):
 
 
 def test_every_command_is_answered_within_100_ms_of_simulated_time_the_unimplemented_unsupported(tmp_path):
+    """The vehicle's clock paced at real time, as on a vehicle: in lockstep the plant runs several times faster
+    than the I/O loop is scheduled, so a 20 ms stall of a loaded machine read as 200 ms of simulated time
+    (NAV_TAKEOFF at 210 ms in one fresh-clone run), a delay no vehicle would see."""
     commands = _every_command()
     assert len(commands) > 150  # the whole of both dialects
-    with VehicleProcess(tmp_path, params={"FS_GCS_ENABLE": 0}) as vehicle:
+    with VehicleProcess(tmp_path, params={"FS_GCS_ENABLE": 0}, pacing=()) as vehicle:
         assert vehicle.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 20_000) == 0
         clock = [0]
         late, wrong, delays = {}, {}, {}
