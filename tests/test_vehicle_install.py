@@ -78,6 +78,10 @@ def test_without_its_kernels_the_vehicle_s_daemon_refuses_to_start_naming_the_bu
     assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1, run.stderr
     assert run.stderr.startswith("fcd run: no ahead-of-time kernels built for this source (digest ")
     assert run.stderr.strip().endswith(", and no numba for the JIT; build them with: python -m fcd.kernels build")
+    jit = subprocess.run([vehicle["python"], "-m", "fcd", "run", "--sitl", "--lockstep"], capture_output=True,
+                         text=True, timeout=120, env=_environment(FCD_KERNELS="jit"))
+    assert jit.returncode == 2, jit.stderr
+    assert jit.stderr.strip() == "fcd run: FCD_KERNELS=jit: numba is not installed (pip install 'fcd[jit]')"
 
 
 @pytest.mark.xfail(strict=True, reason="516 MB measured (2026-12-21): scipy 143, pymavlink 96, numpy 71, slycot 47, "

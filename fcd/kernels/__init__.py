@@ -303,6 +303,8 @@ def ensure_built(before_build: Callable[[], None] | None = None) -> tuple[int, s
         What to log about it, as (logging level, message); None when nothing was to be done.
     """
     requested = requested_mode()
+    if requested == "jit" and not numba_installed():
+        _resolve()  # raises, naming the extra
     if requested == "jit" or built_module() is not None:
         return None
     if requested == "aot" or not numba_installed():
