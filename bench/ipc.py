@@ -89,10 +89,10 @@ def _reader(mechanism: str, source, results) -> None:
 def sample_output():
     """A real period's output: a SITL core's, on the ground after a second of filter alignment."""
     from fcd.flight.core import FlightCore
-    from fcd.params.registry import ParameterSet
+    from fcd.parameter_table import vehicle_parameters
     from sitl.vehicle import fly, make_sitl_vehicle
 
-    core = FlightCore(ParameterSet())
+    core = FlightCore(vehicle_parameters())
     hardware = make_sitl_vehicle(core.vehicle, core.period_s)
     return fly(core, hardware, 1.0)
 

@@ -169,10 +169,10 @@ def _resolve() -> dict:
         if requested == "jit" and not numba_installed():
             raise KernelsUnavailable("FCD_KERNELS=jit: numba is not installed (pip install 'fcd[jit]')")
         if path is None and (requested == "aot" or not numba_installed()):
-            missing = "" if requested == "aot" else ", and no numba for the JIT"
-            raise KernelsUnavailable(f"{'FCD_KERNELS=aot: ' if requested == 'aot' else ''}no ahead-of-time "
-                                     f"kernels built for this source (digest {digest()}){missing}; build them "
-                                     f"with: python -m fcd.kernels build")
+            unbuilt = f"no ahead-of-time kernels built for this source (digest {digest()})"
+            build = "build them with: python -m fcd.kernels build"
+            raise KernelsUnavailable(f"FCD_KERNELS=aot: {unbuilt}; {build}" if requested == "aot"
+                                     else f"{unbuilt}, and no numba for the JIT; {build}")
         _resolved.update(mode="aot" if path else "jit", module=_load(path) if path else None, path=path)
     return _resolved
 
@@ -303,12 +303,12 @@ def ensure_built(before_build: Callable[[], None] | None = None) -> tuple[int, s
         What to log about it, as (logging level, message); None when nothing was to be done.
     """
     requested = requested_mode()
-    if requested == "jit" and not numba_installed():
-        _resolve()  # raises, naming the extra
-    if requested == "jit" or built_module() is not None:
+    if requested != "jit" and built_module() is not None:
         return None
     if requested == "aot" or not numba_installed():
-        _resolve()  # raises, naming the build command
+        _resolve()  # raises, naming the build command or the jit extra
+    if requested == "jit":
+        return None
     if before_build is not None:
         before_build()
     started = time.monotonic()
